@@ -1,0 +1,284 @@
+"""The conformance suite: small named checks of the Planner contract.
+
+Like scikit-learn's ``check_estimator``, each check is a plain function that
+raises AssertionError with a message saying what broke.  Which checks apply
+follows from the planner's tags: an ``optimal`` planner must match an exact
+optimum computed here with scipy, independently of our kernels; a
+``stochastic`` one must be reproducible for a fixed seed and count budget; a
+``learned`` one need not prove a goal unreachable.
+
+Run them all with ``check_planner(planner)``, or one test per check with
+``planners.testing.parametrize_with_checks``.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import pickle
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.sparse import csgraph
+
+import terrain
+from terrain import Terrain, TerrainError
+from terrain.geometry import cell_centre, polyline_blocked, polyline_length
+from terrain.moves import move_graph, path_violation
+
+from .base import Planner
+from .plan import Budget, Plan, Status
+
+#: Budget given to stochastic planners, so every check ends and is reproducible.
+CHECK_BUDGET = Budget(seconds=5.0, expansions=5000)
+
+
+@dataclass(frozen=True)
+class Check:
+    name: str
+    run: Callable[[Planner], None]
+
+    def __call__(self, planner: Planner) -> None:
+        self.run(planner)
+
+
+class PlannerCheckError(AssertionError):
+    """One or more conformance checks failed; the message lists them."""
+
+
+# -- fixtures: small maps with known-reachable queries -------------------------
+
+def check_maps() -> list[Terrain]:
+    """The maps the checks plan on: square, non-square, weighted, a 1-row strip."""
+    return [
+        terrain.make("grid-random-v1", size=16, density=0.2, seed=11),
+        terrain.make("grid-random-v1", size=(9, 23), density=0.2, seed=12),
+        terrain.make("grid-random-v1", size=(14, 11), density=0.15, cost_range=(1.0, 4.0), seed=13),
+        terrain.make("grid-random-v1", size=(1, 12), density=0.0, seed=14),
+    ]
+
+
+def _exact_costs(map_: Terrain, goal: tuple[int, int]) -> np.ndarray:
+    """Optimal cost from every cell to ``goal``, by scipy on the move graph."""
+    h, w = map_.shape
+    dist = csgraph.dijkstra(move_graph(map_.cost), directed=True, indices=goal[0] * w + goal[1])
+    return dist.reshape(h, w)  # moves are symmetric, so dist from goal = cost to goal
+
+
+def _queries(map_: Terrain, count: int = 6, seed: int = 0) -> tuple[tuple[int, int], list[tuple[int, int]]]:
+    """A goal in the largest connected region and starts that can reach it."""
+    _, labels = csgraph.connected_components(move_graph(map_.cost), directed=False)
+    labels = labels.reshape(map_.shape)
+    free = map_.free
+    biggest = np.bincount(labels[free]).argmax()
+    cells = np.argwhere(free & (labels == biggest))
+    rng = np.random.default_rng(seed)
+    picked = cells[rng.choice(len(cells), size=min(len(cells), count + 1), replace=False)]
+    goal = (int(picked[0, 0]), int(picked[0, 1]))
+    return goal, [(int(r), int(c)) for r, c in picked[1:]]
+
+
+def _plan(planner: Planner, map_: Terrain, goal, starts, seed: int = 0) -> Plan:
+    budget = CHECK_BUDGET if "stochastic" in planner.tags else None
+    return planner.plan(map_, goal, starts, budget=budget, seed=seed)
+
+
+def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover) -> None:
+    where = f"{planner!r} on {map_!r}, start {rover.start} -> goal {goal}"
+    if "any_angle" in planner.tags:
+        points = np.asarray(rover.path, dtype=float)
+        assert points.ndim == 2 and points.shape[1] == 2 and len(points) >= 1, f"{where}: waypoints have shape {points.shape}"
+        assert np.allclose(points[0], cell_centre(rover.start)), f"{where}: path starts at {points[0]}, not the start centre"
+        assert np.allclose(points[-1], cell_centre(goal)), f"{where}: path ends at {points[-1]}, not the goal centre"
+        bad = polyline_blocked(map_.cost, points)
+        assert bad < 0, f"{where}: segment {bad} {points[bad]} -> {points[bad + 1]} touches an obstacle"
+        lower = polyline_length(points) * float(map_.cost[map_.free].min())
+        assert math.isfinite(rover.cost) and rover.cost >= lower - 1e-9, f"{where}: cost {rover.cost} below its length bound {lower}"
+        return
+    path = np.asarray(rover.path)
+    assert np.issubdtype(path.dtype, np.integer), f"{where}: a cell path must be integer, got {path.dtype}"
+    problem = path_violation(map_.cost, path)
+    assert problem is None, f"{where}: {problem}"
+    assert tuple(path[0]) == rover.start, f"{where}: path starts at {tuple(path[0])}"
+    assert tuple(path[-1]) == goal, f"{where}: path ends at {tuple(path[-1])}"
+    assert math.isclose(rover.cost, terrain.path_cost(map_.cost, path), rel_tol=1e-9), (
+        f"{where}: reported cost {rover.cost} differs from the path's cost {terrain.path_cost(map_.cost, path)}"
+    )
+
+
+# -- the checks ------------------------------------------------------------------
+
+def check_params(planner: Planner) -> None:
+    """Hyperparameters are keyword-only and read back unchanged; cloning works."""
+    params = planner.get_params()
+    clone = type(planner)(**copy.deepcopy(params))
+    assert clone.get_params().keys() == params.keys(), f"{planner!r}: clone has parameters {clone.get_params()}"
+    for name, value in params.items():
+        assert repr(clone.get_params()[name]) == repr(value), f"{planner!r}: parameter {name} changed on cloning"
+
+
+def check_valid_paths(planner: Planner) -> None:
+    """Every solved path starts and ends right, obeys the move rule, avoids obstacles."""
+    for i, map_ in enumerate(check_maps()):
+        goal, starts = _queries(map_, seed=i)
+        plan = _plan(planner, map_, goal, starts)
+        assert len(plan) == len(starts), f"{planner!r}: {len(plan)} results for {len(starts)} starts"
+        for rover, start in zip(plan.rovers, starts):
+            assert rover.start == start, f"{planner!r}: result for {rover.start} in the slot of start {start}"
+            if rover.solved:
+                _assert_valid_solution(planner, map_, goal, rover)
+            else:
+                assert rover.status is not Status.INVALID, f"{planner!r}: valid start {start} reported INVALID"
+
+
+def check_non_square_map(planner: Planner) -> None:
+    """Rows and columns are not mixed up on a map much wider than tall."""
+    map_ = terrain.make("grid-random-v1", size=(5, 31), density=0.0, seed=3)
+    plan = _plan(planner, map_, (4, 30), [(0, 0), (2, 3)])
+    for rover in plan.rovers:
+        if rover.solved:
+            _assert_valid_solution(planner, map_, (4, 30), rover)
+    if "learned" not in planner.tags:
+        assert all(r.solved for r in plan.rovers), f"{planner!r}: {plan.statuses} on an empty 5x31 map"
+
+
+def check_start_is_goal(planner: Planner) -> None:
+    """A rover already at the goal is SOLVED with a one-point path of cost 0."""
+    map_ = check_maps()[0]
+    goal, _ = _queries(map_)
+    rover = _plan(planner, map_, goal, goal)[0]
+    assert rover.solved, f"{planner!r}: start == goal gave {rover.status}"
+    assert len(rover.path) == 1 and rover.cost == 0.0, f"{planner!r}: start == goal gave path {rover.path}, cost {rover.cost}"
+
+
+def check_bad_queries(planner: Planner) -> None:
+    """Bad starts are INVALID per rover; a bad goal or a non-map is a clear error."""
+    map_ = check_maps()[0]
+    goal, starts = _queries(map_)
+    obstacle = tuple(int(v) for v in np.argwhere(~map_.free)[0])
+    plan = _plan(planner, map_, goal, [starts[0], obstacle, (-1, 0), (0, map_.shape[1])])
+    assert [r.status for r in plan.rovers[1:]] == [Status.INVALID] * 3, f"{planner!r}: bad starts gave {plan.statuses[1:]}"
+    for bad_goal in (obstacle, (map_.shape[0], 0)):
+        try:
+            _plan(planner, map_, bad_goal, starts[0])
+        except TerrainError:
+            pass
+        else:
+            raise AssertionError(f"{planner!r}: goal {bad_goal} (obstacle or outside) did not raise")
+    try:
+        planner.plan(map_.cost, goal, starts[0])  # type: ignore[arg-type]
+    except TypeError:
+        pass
+    else:
+        raise AssertionError(f"{planner!r}: a bare array instead of a Terrain did not raise TypeError")
+
+
+def check_map_untouched(planner: Planner) -> None:
+    """Planning leaves the map's arrays exactly as they were."""
+    map_ = check_maps()[2]
+    cost, image = map_.cost.copy(), map_.image.copy()
+    goal, starts = _queries(map_)
+    _plan(planner, map_, goal, starts)
+    assert np.array_equal(map_.cost, cost) and np.array_equal(map_.image, image), f"{planner!r} changed the map"
+
+
+def check_deterministic(planner: Planner) -> None:
+    """The same call with the same seed gives the same plan."""
+    map_ = check_maps()[0]
+    goal, starts = _queries(map_)
+    first, second = (_plan(planner, map_, goal, starts, seed=7) for _ in range(2))
+    for a, b in zip(first.rovers, second.rovers):
+        same = a.status == b.status and np.array_equal(a.path, b.path) and (a.cost == b.cost or (math.isinf(a.cost) and math.isinf(b.cost)))
+        assert same, f"{planner!r}: two runs with seed 7 differ for start {a.start}"
+
+
+def check_unreachable_goal(planner: Planner) -> None:
+    """A walled-in goal is never SOLVED; a search planner must say NO_PATH."""
+    blocked = np.zeros((12, 12), dtype=bool)
+    blocked[4:9, 4:9] = True
+    blocked[5:8, 5:8] = False  # a free pocket at the centre, walled in
+    map_ = Terrain.from_obstacles(blocked)
+    plan = _plan(planner, map_, (6, 6), [(0, 0), (11, 2)])
+    allowed = {Status.NO_PATH}
+    if "stochastic" in planner.tags:
+        allowed.add(Status.TIMEOUT)
+    if "learned" in planner.tags:
+        allowed = set(Status) - {Status.SOLVED, Status.INVALID}
+    assert set(plan.statuses) <= allowed, f"{planner!r}: a walled-in goal gave {plan.statuses}"
+
+
+def check_multi_rover(planner: Planner) -> None:
+    """K rovers in one call get what each would get alone (deterministic planners)."""
+    map_ = check_maps()[1]
+    goal, starts = _queries(map_, count=5, seed=5)
+    together = _plan(planner, map_, goal, starts)
+    if "stochastic" in planner.tags:
+        assert len(together) == len(starts)
+        return
+    for start, rover in zip(starts, together.rovers):
+        alone = _plan(planner, map_, goal, [start])[0]
+        assert alone.status == rover.status and (alone.cost == rover.cost or not rover.solved), (
+            f"{planner!r}: start {start} alone gave {alone.status}/{alone.cost}, with others {rover.status}/{rover.cost}"
+        )
+
+
+def check_pickle(planner: Planner) -> None:
+    """Planner and Plan survive pickling (worker processes need both)."""
+    clone = pickle.loads(pickle.dumps(planner))
+    map_ = check_maps()[0]
+    goal, starts = _queries(map_)
+    plan = pickle.loads(pickle.dumps(_plan(clone, map_, goal, starts, seed=1)))
+    original = _plan(planner, map_, goal, starts, seed=1)
+    assert plan.statuses == original.statuses, f"{planner!r}: pickled planner gave {plan.statuses}, original {original.statuses}"
+
+
+def check_optimal_cost(planner: Planner) -> None:
+    """An ``optimal`` planner's cost equals the exact optimum (scipy) on every query."""
+    for i, map_ in enumerate(check_maps()):
+        goal, starts = _queries(map_, seed=20 + i)
+        exact = _exact_costs(map_, goal)
+        plan = _plan(planner, map_, goal, starts)
+        for rover in plan.rovers:
+            best = exact[rover.start]
+            assert rover.solved == math.isfinite(best), f"{planner!r}: {rover.status} where the optimum is {best}"
+            assert math.isclose(rover.cost, best, rel_tol=1e-9), f"{planner!r}: cost {rover.cost}, optimum {best} from {rover.start}"
+
+
+_ALL = [
+    check_params,
+    check_valid_paths,
+    check_non_square_map,
+    check_start_is_goal,
+    check_bad_queries,
+    check_map_untouched,
+    check_deterministic,
+    check_unreachable_goal,
+    check_multi_rover,
+    check_pickle,
+]
+
+
+def planner_checks(planner: Planner) -> list[Check]:
+    """The checks that apply to this planner, given its tags."""
+    functions = list(_ALL)
+    if "optimal" in planner.tags:
+        functions.append(check_optimal_cost)
+    return [Check(f.__name__, f) for f in functions]
+
+
+def check_planner(planner: Planner) -> list[str]:
+    """Run every applicable check; raise PlannerCheckError listing each failure.
+
+    Returns the names of the checks that ran (all passed).
+    """
+    failures = []
+    checks = planner_checks(planner)
+    for check in checks:
+        try:
+            check(planner)
+        except Exception as error:  # report every broken promise, not only the first
+            failures.append(f"{check.name}: {type(error).__name__}: {error}")
+    if failures:
+        raise PlannerCheckError(f"{type(planner).__name__} fails {len(failures)} check(s):\n  " + "\n  ".join(failures))
+    return [check.name for check in checks]

@@ -1,0 +1,113 @@
+"""The planner registry: build planners by name, list them, discover plugins.
+
+Built-in planners are listed here by import path; every other planner,
+roverbench's own learned ones included, joins through the entry-point group
+``roverbench.planners`` exactly as a third-party package would::
+
+    [project.entry-points."roverbench.planners"]
+    greedy = "my_package.greedy:GreedyPlanner"
+
+Nothing is imported until a planner is asked for, so listing names is cheap;
+a plugin that fails to import is reported, not fatal.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from dataclasses import dataclass
+from importlib.metadata import entry_points
+from typing import Any
+
+from .base import Planner
+
+ENTRY_POINT_GROUP = "roverbench.planners"
+
+_BUILTIN = {
+    "dijkstra": "planners.dijkstra:DijkstraPlanner",
+    "astar": "planners.astar:AStarPlanner",
+}
+
+
+class UnknownPlannerError(KeyError):
+    """No planner of that name; the message lists close matches."""
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class PlannerInfo:
+    """What ``available()`` says about one registered planner."""
+
+    name: str
+    target: str
+    source: str
+    tags: frozenset[str] = frozenset()
+    description: str = ""
+    error: str = ""  # why the planner cannot be loaded here, if it cannot
+
+
+_extra: dict[str, tuple[str | type[Planner], str]] = {}
+
+
+def register(name: str, target: str | type[Planner], *, replace: bool = False) -> None:
+    """Register a planner class (or a ``"module:Class"`` path) in this process."""
+    if not replace and name in _targets():
+        raise ValueError(f"a planner named {name!r} is already registered; pass replace=True to override it")
+    _extra[name] = (target, "registered")
+
+
+def _targets() -> dict[str, tuple[str | type[Planner], str]]:
+    targets: dict[str, tuple[str | type[Planner], str]] = {name: (path, "builtin") for name, path in _BUILTIN.items()}
+    for point in entry_points(group=ENTRY_POINT_GROUP):
+        dist = getattr(point.dist, "name", None) or "?"
+        targets.setdefault(point.name, (point.value, f"plugin ({dist})"))
+    targets.update(_extra)
+    return targets
+
+
+def _load(name: str, target: str | type[Planner]) -> type[Planner]:
+    if isinstance(target, str):
+        module_name, _, attribute = target.partition(":")
+        cls = getattr(importlib.import_module(module_name), attribute)
+    else:
+        cls = target
+    if not (isinstance(cls, type) and issubclass(cls, Planner)):
+        raise TypeError(f"planner {name!r} points to {cls!r}, which is not a planners.Planner subclass")
+    return cls
+
+
+def planner_class(name: str) -> type[Planner]:
+    """The class registered as ``name``; unknown names fail with close matches."""
+    targets = _targets()
+    if name not in targets:
+        close = difflib.get_close_matches(name, list(targets), n=3, cutoff=0.5)
+        hint = f"; did you mean {', '.join(close)}?" if close else f"; available: {', '.join(sorted(targets))}"
+        raise UnknownPlannerError(f"unknown planner {name!r}{hint}")
+    return _load(name, targets[name][0])
+
+
+def make(name: str, **params: Any) -> Planner:
+    """Build the planner registered as ``name`` with keyword hyperparameters."""
+    cls = planner_class(name)
+    accepted = cls.param_names()
+    unknown = sorted(set(params) - set(accepted))
+    if unknown:
+        takes = f"it takes {', '.join(accepted)}" if accepted else "it takes no parameters"
+        raise TypeError(f"planner {name!r} has no parameter {', '.join(map(repr, unknown))}; {takes}")
+    return cls(**params)
+
+
+def available() -> dict[str, PlannerInfo]:
+    """Every registered planner with its tags, loaded to read them."""
+    infos = {}
+    for name, (target, source) in sorted(_targets().items()):
+        shown = target if isinstance(target, str) else f"{target.__module__}:{target.__qualname__}"
+        try:
+            cls = _load(name, target)
+        except Exception as error:  # a broken plugin must not break the listing
+            infos[name] = PlannerInfo(name, shown, source, error=f"{type(error).__name__}: {error}")
+            continue
+        infos[name] = PlannerInfo(name, shown, source, frozenset(cls.tags), cls.description)
+    return infos

@@ -1,0 +1,98 @@
+"""Map generators behind versioned ids: ``terrain.make("grid-random-v1", ...)``.
+
+An id names exactly what it produces: when a generator's output for the same
+parameters and seed changes, its version goes up, so results computed on an
+old id stay comparable.  Every generator takes a ``seed`` and is a pure
+function of its parameters.
+"""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from .grid import Terrain, TerrainError
+
+
+@dataclass(frozen=True)
+class GeneratorSpec:
+    id: str
+    function: Callable[..., Terrain]
+    description: str
+
+
+_GENERATORS: dict[str, GeneratorSpec] = {}
+
+
+def register_generator(id: str, description: str) -> Callable[[Callable[..., Terrain]], Callable[..., Terrain]]:
+    """Decorator: make a generator function available under a versioned id."""
+    if not id.rsplit("-v", 1)[-1].isdigit():
+        raise ValueError(f"generator id {id!r} must end in a version, like 'name-v1'")
+
+    def decorate(function: Callable[..., Terrain]) -> Callable[..., Terrain]:
+        _GENERATORS[id] = GeneratorSpec(id, function, description)
+        return function
+
+    return decorate
+
+
+def available_generators() -> dict[str, str]:
+    """Generator ids with their one-line descriptions."""
+    return {id: spec.description for id, spec in sorted(_GENERATORS.items())}
+
+
+def make(id: str, *, seed: int, **params: Any) -> Terrain:
+    """Generate a map by id; unknown ids and parameters fail with suggestions."""
+    if id not in _GENERATORS:
+        close = difflib.get_close_matches(id, list(_GENERATORS), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else f"; known: {', '.join(sorted(_GENERATORS))}"
+        raise TerrainError(f"unknown terrain generator {id!r}{hint}")
+    function = _GENERATORS[id].function
+    accepted = set(inspect.signature(function).parameters) - {"rng"}
+    unknown = sorted(set(params) - accepted)
+    if unknown:
+        raise TerrainError(f"{id} has no parameter {', '.join(map(repr, unknown))}; it takes {', '.join(sorted(accepted))}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise TerrainError(f"seed must be a non-negative integer; got {seed!r}")
+    bound = inspect.signature(function).bind_partial(**params)
+    bound.apply_defaults()
+    arguments = {k: v for k, v in bound.arguments.items() if k != "rng"}
+    terrain = function(rng=np.random.default_rng(int(seed)), **arguments)
+    spec = {"generator": id, "params": _jsonable(arguments), "seed": int(seed)}
+    return Terrain(terrain.cost, terrain.image, terrain.cell_px, terrain.meters_per_cell, {**spec, **terrain.spec})
+
+
+def grid_shape(size: int | tuple[int, int] | list[int]) -> tuple[int, int]:
+    """A map size given as one side or (rows, cols)."""
+    shape = (size, size) if isinstance(size, (int, np.integer)) else tuple(size)
+    if len(shape) != 2 or not all(isinstance(s, (int, np.integer)) and s >= 1 for s in shape):
+        raise TerrainError(f"size must be a positive integer or (rows, cols); got {size!r}")
+    return int(shape[0]), int(shape[1])
+
+
+def _jsonable(params: dict) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}
+
+
+@register_generator("grid-random-v1", "independent random obstacle cells, optional random cell costs")
+def grid_random(
+    rng: np.random.Generator,
+    size: int | tuple[int, int] = 64,
+    density: float = 0.25,
+    cost_range: tuple[float, float] = (1.0, 1.0),
+) -> Terrain:
+    """Each cell is an obstacle with probability ``density``; free cells cost
+    uniformly in ``cost_range`` (``(1, 1)``: a uniform grid)."""
+    shape = grid_shape(size)
+    if not 0.0 <= density < 1.0:
+        raise TerrainError(f"density must be in [0, 1); got {density!r}")
+    low, high = cost_range
+    if not 1.0 <= low <= high:
+        raise TerrainError(f"cost_range must satisfy 1 <= low <= high; got {cost_range!r}")
+    blocked = rng.random(shape) < density
+    costs = low + (high - low) * rng.random(shape) if high > low else np.full(shape, float(low))
+    return Terrain(np.where(blocked, np.inf, costs))

@@ -1,0 +1,168 @@
+"""The move rule: the one definition of how a rover may move and what it costs.
+
+Every planner, the expert labels, the learned rollouts and the metrics use this
+module, so that "optimal" means the same thing everywhere:
+
+* 8-connected moves, in the paper's action order (E, S, W, N, SE, NE, SW, NW);
+* both cells of a move are free (finite cost);
+* a diagonal move needs both orthogonal cells beside it free (no corner cutting);
+* a move from u to v costs ``length * (cost[u] + cost[v]) / 2``, with length 1
+  or sqrt(2).
+
+Search kernels work on exact integers: :func:`fixed_point_scale` picks a power
+of two ``S`` for a map and :func:`edge_weight` rounds ``S * move cost`` once per
+move.  Sums of integers are exact, so equal paths compare equal and the heap
+order never depends on floating-point noise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy import sparse
+
+ACTION_NAMES = ("E", "S", "W", "N", "SE", "NE", "SW", "NW")
+#: (d_row, d_col) of each action; row grows south.
+ACTION_DELTAS = np.array(
+    [(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)], dtype=np.int64
+)
+ACTION_LENGTHS = np.array([1.0] * 4 + [math.sqrt(2.0)] * 4)
+N_ACTIONS = 8
+
+#: Largest integer path cost a kernel may reach; keeps g + h (and D* Lite's
+#: key modifier) far below the int64 limit.
+INTEGER_COST_LIMIT = 2**60
+MAX_SCALE_EXPONENT = 32
+MIN_SCALE_EXPONENT = 8
+
+#: Per-action row step, column step and length as flat arrays for compiled code.
+DELTA_ROW = ACTION_DELTAS[:, 0].copy()
+DELTA_COL = ACTION_DELTAS[:, 1].copy()
+_LEN = ACTION_LENGTHS.copy()
+
+
+@njit(cache=True, inline="always")
+def move_allowed(cost: np.ndarray, r: int, c: int, action: int) -> bool:
+    """Whether the move ``action`` from the free cell (r, c) obeys the rule.
+
+    The caller guarantees (r, c) is inside the map and free.
+    """
+    h, w = cost.shape
+    dr = DELTA_ROW[action]
+    dc = DELTA_COL[action]
+    nr = r + dr
+    nc = c + dc
+    if nr < 0 or nr >= h or nc < 0 or nc >= w:
+        return False
+    if not np.isfinite(cost[nr, nc]):
+        return False
+    if dr != 0 and dc != 0:
+        return np.isfinite(cost[r + dr, c]) and np.isfinite(cost[r, c + dc])
+    return True
+
+
+@njit(cache=True, inline="always")
+def edge_weight(cost_u: float, cost_v: float, action: int, scale: float) -> np.int64:
+    """Integer cost of one move: round(scale * length * mean cell cost).
+
+    Symmetric in (u, v) and monotone in both costs, which keeps the A*
+    heuristic consistent and D* Lite's keys exact.
+    """
+    return np.int64(scale * _LEN[action] * (0.5 * (cost_u + cost_v)) + 0.5)
+
+
+def fixed_point_scale(cost: np.ndarray) -> float:
+    """The power of two that turns this map's move costs into exact integers.
+
+    Chosen as large as possible (at most 2**32) while a path through every cell
+    at the largest move cost stays below :data:`INTEGER_COST_LIMIT`.
+    """
+    finite = cost[np.isfinite(cost)]
+    if finite.size == 0:
+        return float(2**MAX_SCALE_EXPONENT)
+    worst_path = math.sqrt(2.0) * float(finite.max()) * cost.size
+    exponent = min(MAX_SCALE_EXPONENT, math.floor(math.log2(INTEGER_COST_LIMIT / worst_path)))
+    if exponent < MIN_SCALE_EXPONENT:
+        raise ValueError(
+            f"cell costs up to {float(finite.max()):g} on a {cost.shape[0]}x{cost.shape[1]} map "
+            "are too large for exact integer search; rescale the costs"
+        )
+    return float(2**exponent)
+
+
+def move_cost(cost: np.ndarray, u: tuple[int, int], v: tuple[int, int]) -> float:
+    """Float cost of the single move u -> v (no validity check)."""
+    length = math.sqrt(2.0) if (u[0] != v[0] and u[1] != v[1]) else 1.0
+    return length * 0.5 * (float(cost[u]) + float(cost[v]))
+
+
+def action_between(u: tuple[int, int], v: tuple[int, int]) -> int:
+    """The action index that moves from u to the 8-neighbour v, or -1."""
+    delta = (v[0] - u[0], v[1] - u[1])
+    for action, (dr, dc) in enumerate(ACTION_DELTAS.tolist()):
+        if (dr, dc) == delta:
+            return action
+    return -1
+
+
+def path_violation(cost: np.ndarray, path: np.ndarray) -> str | None:
+    """Why a cell path breaks the move rule, or None when every step is legal."""
+    path = np.asarray(path)
+    if path.ndim != 2 or path.shape[1] != 2 or len(path) == 0:
+        return f"a cell path must be a non-empty (n, 2) array; got shape {path.shape}"
+    h, w = cost.shape
+    for i, (r, c) in enumerate(path.tolist()):
+        if not (0 <= r < h and 0 <= c < w):
+            return f"cell {i} {(r, c)} is outside the {h}x{w} map"
+        if not np.isfinite(cost[r, c]):
+            return f"cell {i} {(r, c)} is an obstacle"
+    for i in range(len(path) - 1):
+        u = (int(path[i, 0]), int(path[i, 1]))
+        v = (int(path[i + 1, 0]), int(path[i + 1, 1]))
+        action = action_between(u, v)
+        if action < 0:
+            return f"step {i} {u} -> {v} is not a move to an 8-neighbour"
+        if not move_allowed(cost, u[0], u[1], action):
+            return f"step {i} {u} -> {v} cuts an obstacle corner"
+    return None
+
+
+def path_cost(cost: np.ndarray, path: np.ndarray) -> float:
+    """Float cost of a legal cell path under the move rule (0 for one cell)."""
+    path = np.asarray(path, dtype=np.int64)
+    if len(path) < 2:
+        return 0.0
+    cells = cost[path[:, 0], path[:, 1]]
+    diagonal = np.all(path[1:] != path[:-1], axis=1)
+    lengths = np.where(diagonal, math.sqrt(2.0), 1.0)
+    return float(np.sum(lengths * 0.5 * (cells[1:] + cells[:-1])))
+
+
+def move_graph(cost: np.ndarray) -> sparse.csr_matrix:
+    """The move rule as a sparse graph over cells ``r * w + c`` (float weights).
+
+    Built with plain numpy, independently of the search kernels, so tests and
+    the conformance suite can check the kernels against scipy or networkx.
+    """
+    h, w = cost.shape
+    free = np.isfinite(cost)
+    rows, cols, weights = [], [], []
+    for action, (dr, dc) in enumerate(ACTION_DELTAS.tolist()):
+        r0, r1 = max(0, -dr), h - max(0, dr)
+        c0, c1 = max(0, -dc), w - max(0, dc)
+        src = free[r0:r1, c0:c1]
+        dst = free[r0 + dr : r1 + dr, c0 + dc : c1 + dc]
+        ok = src & dst
+        if dr != 0 and dc != 0:
+            ok &= free[r0 + dr : r1 + dr, c0:c1] & free[r0:r1, c0 + dc : c1 + dc]
+        rr, cc = np.nonzero(ok)
+        rr += r0
+        cc += c0
+        rows.append(rr * w + cc)
+        cols.append((rr + dr) * w + (cc + dc))
+        weights.append(ACTION_LENGTHS[action] * 0.5 * (cost[rr, cc] + cost[rr + dr, cc + dc]))
+    return sparse.csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w)
+    )
