@@ -16,8 +16,8 @@ from __future__ import annotations
 import copy
 import math
 import pickle
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from scipy.sparse import csgraph
@@ -48,6 +48,7 @@ class PlannerCheckError(AssertionError):
 
 
 # -- fixtures: small maps with known-reachable queries -------------------------
+
 
 def check_maps() -> list[Terrain]:
     """The maps the checks plan on: square, non-square, weighted, a 1-row strip."""
@@ -94,7 +95,9 @@ def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover) -> None
         bad = polyline_blocked(map_.cost, points)
         assert bad < 0, f"{where}: segment {bad} {points[bad]} -> {points[bad + 1]} touches an obstacle"
         lower = polyline_length(points) * float(map_.cost[map_.free].min())
-        assert math.isfinite(rover.cost) and rover.cost >= lower - 1e-9, f"{where}: cost {rover.cost} below its length bound {lower}"
+        assert math.isfinite(rover.cost) and rover.cost >= lower - 1e-9, (
+            f"{where}: cost {rover.cost} below its length bound {lower}"
+        )
         return
     path = np.asarray(rover.path)
     assert np.issubdtype(path.dtype, np.integer), f"{where}: a cell path must be integer, got {path.dtype}"
@@ -108,6 +111,7 @@ def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover) -> None
 
 
 # -- the checks ------------------------------------------------------------------
+
 
 def check_params(planner: Planner) -> None:
     """Hyperparameters are keyword-only and read back unchanged; cloning works."""
@@ -189,7 +193,11 @@ def check_deterministic(planner: Planner) -> None:
     goal, starts = _queries(map_)
     first, second = (_plan(planner, map_, goal, starts, seed=7) for _ in range(2))
     for a, b in zip(first.rovers, second.rovers):
-        same = a.status == b.status and np.array_equal(a.path, b.path) and (a.cost == b.cost or (math.isinf(a.cost) and math.isinf(b.cost)))
+        same = (
+            a.status == b.status
+            and np.array_equal(a.path, b.path)
+            and (a.cost == b.cost or (math.isinf(a.cost) and math.isinf(b.cost)))
+        )
         assert same, f"{planner!r}: two runs with seed 7 differ for start {a.start}"
 
 
@@ -242,7 +250,9 @@ def check_optimal_cost(planner: Planner) -> None:
         for rover in plan.rovers:
             best = exact[rover.start]
             assert rover.solved == math.isfinite(best), f"{planner!r}: {rover.status} where the optimum is {best}"
-            assert math.isclose(rover.cost, best, rel_tol=1e-9), f"{planner!r}: cost {rover.cost}, optimum {best} from {rover.start}"
+            assert math.isclose(rover.cost, best, rel_tol=1e-9), (
+                f"{planner!r}: cost {rover.cost}, optimum {best} from {rover.start}"
+            )
 
 
 _ALL = [

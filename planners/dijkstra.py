@@ -8,15 +8,16 @@ planners' expert labels come from here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from terrain import Cell, Terrain
-from terrain.moves import fixed_point_scale, path_cost
+from terrain.moves import fixed_point_scale, padded_cost, padded_offsets, path_cost
 
 from .base import BudgetExhausted, Planner
-from .kernels import run_budgeted
-from .kernels.search import UNREACHED, dijkstra_expand, follow_actions, optimal_action_masks
+from .kernels import HeapSearch
+from .kernels.search import OUT_OF_BUDGET, UNREACHED, dijkstra_expand, follow_actions, optimal_action_masks
 from .plan import Budget, RoverPlan, Status
 
 
@@ -66,31 +67,23 @@ def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> Co
 
     Raises BudgetExhausted if ``budget`` ends before every reachable cell is settled.
     """
-    cost = terrain.cost
-    h, w = cost.shape
-    n = h * w
-    scale = fixed_point_scale(cost)
-    dist = np.full(n, UNREACHED, dtype=np.int64)
-    closed = np.zeros(n, dtype=np.bool_)
-    tie = np.zeros(n, dtype=np.int64)
-    heap = np.empty(n, dtype=np.int64)
-    position = np.full(n, -1, dtype=np.int64)
-    goal_index = goal[0] * w + goal[1]
+    h, w = terrain.shape
+    padded = padded_cost(terrain.cost)
+    offsets = padded_offsets(w)
+    scale = fixed_point_scale(terrain.cost)
+    dist = np.full(padded.size, UNREACHED, dtype=np.int64)
+    closed = np.zeros(padded.size, dtype=np.bool_)
+    goal_index = (goal[0] + 1) * (w + 2) + goal[1] + 1
     dist[goal_index] = 0
-    heap[0] = goal_index
-    position[goal_index] = 0
-    size = 1
-
-    def step(limit: int) -> tuple[bool, int]:
-        nonlocal size
-        size, used = dijkstra_expand(cost, scale, dist, closed, tie, heap, position, size, limit)
-        return size == 0, used
-
-    finished, expansions = run_budgeted(step, budget or Budget())
-    if not finished:
+    search = HeapSearch(padded.size // 4)
+    search.push(goal_index, 0)
+    kernel = partial(dijkstra_expand, padded, offsets, scale, dist, closed)
+    outcome, expansions = search.run(kernel, budget or Budget())
+    if outcome == OUT_OF_BUDGET:
         raise BudgetExhausted(f"Dijkstra settled {expansions} cells before the budget ended")
-    integer = dist.reshape(h, w)
-    return CostToGo(goal, integer, scale, optimal_action_masks(cost, scale, dist), expansions)
+    masks = optimal_action_masks(padded, offsets, (h, w), scale, dist)
+    integer = dist.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
+    return CostToGo(goal, integer, scale, masks, expansions)
 
 
 class DijkstraPlanner(Planner):

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """How one rover's query ended."""
 
     SOLVED = "solved"
@@ -36,7 +36,9 @@ class Budget:
     def __post_init__(self) -> None:
         if self.seconds is not None and not (self.seconds > 0 and math.isfinite(self.seconds)):
             raise ValueError(f"budget seconds must be a positive number; got {self.seconds!r}")
-        if self.expansions is not None and (isinstance(self.expansions, bool) or int(self.expansions) != self.expansions or self.expansions < 1):
+        if self.expansions is not None and (
+            isinstance(self.expansions, bool) or int(self.expansions) != self.expansions or self.expansions < 1
+        ):
             raise ValueError(f"budget expansions must be a positive integer; got {self.expansions!r}")
 
     @classmethod

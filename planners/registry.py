@@ -26,6 +26,8 @@ ENTRY_POINT_GROUP = "roverbench.planners"
 _BUILTIN = {
     "dijkstra": "planners.dijkstra:DijkstraPlanner",
     "astar": "planners.astar:AStarPlanner",
+    "dstar_lite": "planners.dstar_lite:DStarLitePlanner",
+    "theta_star": "planners.theta_star:ThetaStarPlanner",
 }
 
 

@@ -1,15 +1,15 @@
 """pytest helper: one test per conformance check, as scikit-learn's ``parametrize_with_checks``.
 
-    from planners.testing import parametrize_with_checks
+from planners.testing import parametrize_with_checks
 
-    @parametrize_with_checks([MyPlanner(alpha=0.5)])
-    def test_my_planner(planner, check):
-        check(planner)
+@parametrize_with_checks([MyPlanner(alpha=0.5)])
+def test_my_planner(planner, check):
+    check(planner)
 """
 
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 from .base import Planner
 from .checks import planner_checks

@@ -3,9 +3,12 @@
 This layer imports nothing else of roverbench.
 """
 
+from . import gridmaps, mars  # noqa: F401  (importing them registers their generators)
 from .generators import available_generators, make, register_generator
 from .grid import Cell, Terrain, TerrainError, as_cell, as_cells
+from .loaders import TerrainFileError, load_occupancy, load_orbital
 from .moves import ACTION_DELTAS, ACTION_LENGTHS, ACTION_NAMES, N_ACTIONS, move_graph, path_cost, path_violation
+from .perception import obstacle_recovery, perceive
 
 __all__ = [
     "ACTION_DELTAS",
@@ -15,12 +18,17 @@ __all__ = [
     "Cell",
     "Terrain",
     "TerrainError",
+    "TerrainFileError",
     "as_cell",
     "as_cells",
     "available_generators",
+    "load_occupancy",
+    "load_orbital",
     "make",
     "move_graph",
+    "obstacle_recovery",
     "path_cost",
     "path_violation",
+    "perceive",
     "register_generator",
 ]

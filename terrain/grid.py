@@ -34,9 +34,7 @@ def _validated_cost(cost: Any) -> np.ndarray:
     low = np.isfinite(array) & (array < 1.0)
     if low.any():
         r, c = np.argwhere(low)[0]
-        raise TerrainError(
-            f"finite cell costs must be >= 1; found {array[r, c]:g} at cell {(int(r), int(c))}"
-        )
+        raise TerrainError(f"finite cell costs must be >= 1; found {array[r, c]:g} at cell {(int(r), int(c))}")
     return array
 
 

@@ -25,9 +25,7 @@ from scipy import sparse
 
 ACTION_NAMES = ("E", "S", "W", "N", "SE", "NE", "SW", "NW")
 #: (d_row, d_col) of each action; row grows south.
-ACTION_DELTAS = np.array(
-    [(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)], dtype=np.int64
-)
+ACTION_DELTAS = np.array([(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)], dtype=np.int64)
 ACTION_LENGTHS = np.array([1.0] * 4 + [math.sqrt(2.0)] * 4)
 N_ACTIONS = 8
 
@@ -37,13 +35,19 @@ INTEGER_COST_LIMIT = 2**60
 MAX_SCALE_EXPONENT = 32
 MIN_SCALE_EXPONENT = 8
 
+#: Decorator for small compiled helpers that read arrays but never allocate.
+#: Numba reference-counts every array passed to a call, which costs more than
+#: such a helper's own work (measured: 5-7x slower search loops), so it is
+#: switched off for them. Never use it on a function that creates arrays.
+array_helper = njit(cache=True, _nrt=False)
+
 #: Per-action row step, column step and length as flat arrays for compiled code.
 DELTA_ROW = ACTION_DELTAS[:, 0].copy()
 DELTA_COL = ACTION_DELTAS[:, 1].copy()
 _LEN = ACTION_LENGTHS.copy()
 
 
-@njit(cache=True, inline="always")
+@array_helper
 def move_allowed(cost: np.ndarray, r: int, c: int, action: int) -> bool:
     """Whether the move ``action`` from the free cell (r, c) obeys the rule.
 
@@ -60,6 +64,31 @@ def move_allowed(cost: np.ndarray, r: int, c: int, action: int) -> bool:
         return False
     if dr != 0 and dc != 0:
         return np.isfinite(cost[r + dr, c]) and np.isfinite(cost[r, c + dc])
+    return True
+
+
+def padded_cost(cost: np.ndarray) -> np.ndarray:
+    """The map with a one-cell obstacle border, flattened: index (r + 1) * (w + 2) + c + 1.
+
+    Search kernels use it so that no move needs a bounds check; the border
+    is an obstacle, so the rule is unchanged.
+    """
+    return np.pad(np.asarray(cost, dtype=np.float64), 1, constant_values=np.inf).ravel()
+
+
+def padded_offsets(width: int) -> np.ndarray:
+    """Index step of each action in a padded map of ``width`` columns (before padding)."""
+    return DELTA_ROW * (width + 2) + DELTA_COL
+
+
+@array_helper
+def padded_move_allowed(padded: np.ndarray, u: int, action: int, offsets: np.ndarray) -> bool:
+    """:func:`move_allowed` on a padded flat map; ``u`` must be free."""
+    if not np.isfinite(padded[u + offsets[action]]):
+        return False
+    if action >= 4:  # diagonal: both orthogonal cells beside it must be free
+        row_step = DELTA_ROW[action] * offsets[1]
+        return np.isfinite(padded[u + row_step]) and np.isfinite(padded[u + DELTA_COL[action]])
     return True
 
 
@@ -163,6 +192,4 @@ def move_graph(cost: np.ndarray) -> sparse.csr_matrix:
         rows.append(rr * w + cc)
         cols.append((rr + dr) * w + (cc + dc))
         weights.append(ACTION_LENGTHS[action] * 0.5 * (cost[rr, cc] + cost[rr + dr, cc + dc]))
-    return sparse.csr_matrix(
-        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w)
-    )
+    return sparse.csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))

@@ -1,11 +1,13 @@
-"""Compiled search kernels (numba, cached on disk) and the loop that budgets them."""
+"""Compiled search kernels (numba, cached on disk) and the Python loop that drives them."""
 
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from ..plan import Budget
+from . import frontier
+from .search import NEED_SPACE, OUT_OF_BUDGET
 
 #: Expansions between two clock checks when a wall-time budget is set.
 CHUNK = 1 << 15
@@ -30,3 +32,34 @@ def run_budgeted(step: Callable[[int], tuple[bool, int]], budget: Budget) -> tup
             return True, total
         if remaining <= 0 or time.perf_counter() >= deadline:
             return False, total
+
+
+class HeapSearch:
+    """The frontier of one resumable search, grown whenever the kernel runs short.
+
+    ``kernel(key1, key2, cells, size, limit)`` is a search kernel with every
+    other argument bound; it returns (outcome, size, expansions).
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.arrays = frontier.allocate(max(64, capacity))
+        self.size = 0
+        self.outcome = OUT_OF_BUDGET
+
+    def push(self, cell: int, key1: int, key2: int = 0) -> None:
+        self.size = frontier.push(*self.arrays, self.size, key1, key2, cell)
+
+    def run(self, kernel: Callable[..., tuple[int, int, int]], budget: Budget) -> tuple[int, int]:
+        """Run to an outcome other than NEED_SPACE; returns (outcome, expansions)."""
+
+        def step(limit: int) -> tuple[bool, int]:
+            used_here = 0
+            while True:
+                self.outcome, self.size, used = kernel(*self.arrays, self.size, limit - used_here)
+                used_here += used
+                if self.outcome != NEED_SPACE:
+                    return self.outcome != OUT_OF_BUDGET, used_here
+                self.arrays = frontier.grown(self.arrays, self.size)
+
+        _, expansions = run_budgeted(step, budget)
+        return self.outcome, expansions

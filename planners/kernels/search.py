@@ -3,7 +3,8 @@
 Both kernels are resumable: the caller owns every array, and a call expands
 at most ``max_expansions`` cells before returning, so a wall-time budget is
 checked between calls without any clock inside compiled code.  Cells are
-flat indices ``r * w + c``.
+indices into the padded flat map of :func:`terrain.moves.padded_cost`, so no
+move needs a bounds check.
 """
 
 from __future__ import annotations
@@ -11,45 +12,50 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from terrain.moves import DELTA_COL, DELTA_ROW, edge_weight, move_allowed
+from terrain.moves import DELTA_COL, DELTA_ROW, edge_weight, padded_move_allowed
 
-from .heap import pop, push_or_update
+from .frontier import pop, push
 
 UNREACHED = np.iinfo(np.int64).max
 
 FOUND = 0
 EXHAUSTED = 1
 OUT_OF_BUDGET = 2
+NEED_SPACE = 3  # the heap arrays are full: grow them and call again
+
+#: Entries one expansion may push (one per action).
+_MAX_PUSHES = 8
 
 
 @njit(cache=True)
-def dijkstra_expand(cost, scale, dist, closed, tie, heap, position, size, max_expansions):
-    """Settle up to ``max_expansions`` cells; returns (heap size, expansions).
+def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, size, max_expansions):
+    """Settle cells in cost order; returns (outcome, heap size, expansions).
 
-    Moves are symmetric, so a search from the goal yields every cell's
-    cost-to-go.
+    The outcome is EXHAUSTED once every reachable cell is settled.  Moves are
+    symmetric, so a search from the goal yields every cell's cost-to-go.
     """
-    w = cost.shape[1]
     expansions = 0
-    while size > 0 and expansions < max_expansions:
-        u, size = pop(heap, position, dist, tie, size)
+    while size > 0:
+        if expansions >= max_expansions:
+            return OUT_OF_BUDGET, size, expansions
+        if size + _MAX_PUSHES > len(cells):
+            return NEED_SPACE, size, expansions
+        u, size = pop(key1, key2, cells, size)
+        if closed[u]:
+            continue  # a stale copy: the cell was settled at a lower cost
         closed[u] = True
         expansions += 1
-        r = u // w
-        c = u - r * w
         for action in range(8):
-            if not move_allowed(cost, r, c, action):
+            if not padded_move_allowed(padded, u, action, offsets):
                 continue
-            nr = r + DELTA_ROW[action]
-            nc = c + DELTA_COL[action]
-            v = nr * w + nc
+            v = u + offsets[action]
             if closed[v]:
                 continue
-            candidate = dist[u] + edge_weight(cost[r, c], cost[nr, nc], action, scale)
+            candidate = dist[u] + edge_weight(padded[u], padded[v], action, scale)
             if candidate < dist[v]:
                 dist[v] = candidate
-                size = push_or_update(heap, position, dist, tie, size, v)
-    return size, expansions
+                size = push(key1, key2, cells, size, candidate, 0, v)
+    return EXHAUSTED, size, expansions
 
 
 @njit(cache=True, inline="always")
@@ -63,48 +69,47 @@ def octile(r, c, goal_r, goal_c, unit_orth, unit_diag):
 
 
 @njit(cache=True)
-def astar_expand(cost, scale, goal, unit_orth, unit_diag, g, f, neg_g, parent, closed, heap, position, size, max_expansions):
+def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, closed, key1, key2, cells, size, max_expansions):
     """Run A* until the goal is popped, the queue empties or the budget ends.
 
-    Returns (outcome, heap size, expansions) with outcome FOUND, EXHAUSTED or
-    OUT_OF_BUDGET.  Ties in f go to the larger g (the deeper cell), then to
-    the lower cell index.
+    Returns (outcome, heap size, expansions).  Ties in f go to the larger g
+    (the deeper cell), then to the lower cell index.
     """
-    w = cost.shape[1]
-    goal_r = goal // w
-    goal_c = goal - goal_r * w
+    width = offsets[1]
+    goal_r = goal // width
+    goal_c = goal - goal_r * width
     expansions = 0
     while size > 0:
         if expansions >= max_expansions:
             return OUT_OF_BUDGET, size, expansions
-        u, size = pop(heap, position, f, neg_g, size)
+        if size + _MAX_PUSHES > len(cells):
+            return NEED_SPACE, size, expansions
+        u, size = pop(key1, key2, cells, size)
+        if closed[u]:
+            continue
         if u == goal:
             return FOUND, size, expansions
         closed[u] = True
         expansions += 1
-        r = u // w
-        c = u - r * w
         for action in range(8):
-            if not move_allowed(cost, r, c, action):
+            if not padded_move_allowed(padded, u, action, offsets):
                 continue
-            nr = r + DELTA_ROW[action]
-            nc = c + DELTA_COL[action]
-            v = nr * w + nc
+            v = u + offsets[action]
             if closed[v]:
                 continue
-            candidate = g[u] + edge_weight(cost[r, c], cost[nr, nc], action, scale)
+            candidate = g[u] + edge_weight(padded[u], padded[v], action, scale)
             if candidate < g[v]:
                 g[v] = candidate
-                neg_g[v] = -candidate
-                f[v] = candidate + octile(nr, nc, goal_r, goal_c, unit_orth, unit_diag)
                 parent[v] = u
-                size = push_or_update(heap, position, f, neg_g, size, v)
+                vr = v // width
+                estimate = candidate + octile(vr, v - vr * width, goal_r, goal_c, unit_orth, unit_diag)
+                size = push(key1, key2, cells, size, estimate, -candidate, v)
     return EXHAUSTED, size, expansions
 
 
 @njit(cache=True)
 def trace_parents(parent, start, goal, width):
-    """Cells from ``start`` to ``goal`` following ``parent`` links back from the goal."""
+    """(row, col) cells from ``start`` to ``goal`` along ``parent`` links of a padded map."""
     length = 1
     cell = goal
     while cell != start:
@@ -113,34 +118,32 @@ def trace_parents(parent, start, goal, width):
     path = np.empty((length, 2), dtype=np.int64)
     cell = goal
     for i in range(length - 1, -1, -1):
-        path[i, 0] = cell // width
-        path[i, 1] = cell - (cell // width) * width
-        if i > 0:
-            cell = parent[cell]
+        path[i, 0] = cell // width - 1
+        path[i, 1] = cell % width - 1
+        cell = parent[cell]
     return path
 
 
 @njit(cache=True)
-def optimal_action_masks(cost, scale, dist):
+def optimal_action_masks(padded, offsets, shape, scale, dist):
     """8-bit mask per cell: bit a is set when action a starts an optimal path.
 
     A move u -> v is optimal exactly when dist[u] == weight(u, v) + dist[v];
     every tied action is kept.  Goal and unreachable cells get 0.
     """
-    h, w = cost.shape
+    h, w = shape
+    width = offsets[1]
     masks = np.zeros((h, w), dtype=np.uint8)
     for r in range(h):
         for c in range(w):
-            u = r * w + c
-            if dist[u] == UNREACHED or dist[u] == 0 or not np.isfinite(cost[r, c]):
+            u = (r + 1) * width + c + 1
+            if dist[u] == UNREACHED or dist[u] == 0:
                 continue
             for action in range(8):
-                if not move_allowed(cost, r, c, action):
+                if not padded_move_allowed(padded, u, action, offsets):
                     continue
-                nr = r + DELTA_ROW[action]
-                nc = c + DELTA_COL[action]
-                v = nr * w + nc
-                if dist[v] != UNREACHED and dist[v] + edge_weight(cost[r, c], cost[nr, nc], action, scale) == dist[u]:
+                v = u + offsets[action]
+                if dist[v] != UNREACHED and dist[v] + edge_weight(padded[u], padded[v], action, scale) == dist[u]:
                     masks[r, c] |= np.uint8(1 << action)
     return masks
 

@@ -1,0 +1,288 @@
+"""OMPL runs in fresh worker processes; this module starts them and talks to them.
+
+Why processes: OMPL's random generator can be seeded only once per process,
+before any planner exists (``ompl.util.RNG.setSeed``), so a reproducible
+solve needs a process in which OMPL has never drawn a random number; and
+OMPL's ``solve`` holds the Python lock, so parallel solves need processes
+anyway.
+
+How: a *fork server* — a plain ``python`` subprocess that imports OMPL and
+loads our compiled kernels but never plans — forks one worker per session
+(one rover's solve, or one PRM* roadmap and its queries).  Each worker starts
+pristine within milliseconds, seeds OMPL, answers its jobs and exits.  The
+server is started with ``subprocess`` rather than ``multiprocessing``, so it
+needs no ``if __name__ == "__main__"`` guard in the caller's script and works
+inside daemonic pool workers; it exits when its parent does.
+
+Nothing here imports ``ompl``; the worker side is :mod:`planners.ompl_worker`.
+Needs ``os.fork`` (Linux, macOS).
+"""
+
+from __future__ import annotations
+
+import atexit
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+import numpy as np
+
+_OPEN = "open"
+_READY = "ready"
+_SERVER_CODE = "import json, sys; sys.path[:] = json.loads(sys.argv[1]); from planners.ompl_process import serve_forever; serve_forever()"
+
+
+@dataclass(frozen=True, eq=False)
+class Job:
+    """One request to a worker.
+
+    ``kind`` is 'solve' (single query), 'roadmap' / 'query' (PRM*) or 'rates'
+    (validity checks per second).  Points are (x, y).  ``iterations`` is the
+    count budget in the planner's own unit; ``seconds`` a wall-time budget,
+    counted from the moment the worker's session was opened.
+    """
+
+    kind: str
+    cost: np.ndarray
+    goal: tuple[float, float]
+    start: tuple[float, float] | None = None
+    ompl_class: str = ""
+    ompl_params: dict[str, Any] = field(default_factory=dict)
+    margin: float = 0.05
+    iterations: int | None = None
+    seconds: float | None = None
+    seed: int | None = None
+    simplify: bool = False
+    deadline: float | None = None  # time.monotonic() value, set by Session.submit
+
+
+@dataclass(frozen=True, eq=False)
+class Reply:
+    """What a worker sends back: outcome 'exact', 'approximate', 'none' or 'error'."""
+
+    outcome: str
+    waypoints: np.ndarray
+    iterations: int
+    seconds: float
+    simplified: bool
+    state_checks: int = 0
+    motion_checks: int = 0
+    error: str = ""
+
+
+def error_reply(message: str) -> Reply:
+    return Reply("error", np.empty((0, 2)), 0, 0.0, False, error=message)
+
+
+class OMPLUnavailable(RuntimeError):
+    """OMPL cannot be imported or used here; the message says why."""
+
+
+def ompl_problem() -> str:
+    """Why OMPL's Python bindings are unusable here, or '' when they import fine."""
+    try:
+        from ompl import base, geometric, util  # noqa: F401
+    except Exception as error:  # an ImportError, or a broken binary
+        return f"OMPL is not installed/usable: {type(error).__name__}: {error}"
+    if not hasattr(os, "fork"):
+        return "OMPL is not installed/usable: the OMPL planners need os.fork (Linux or macOS)"
+    return ""
+
+
+# -- the server side ----------------------------------------------------------------
+
+
+def serve_forever() -> None:
+    """Fork server main loop: one forked worker per 'open', until the parent goes away."""
+    inbox = Connection(os.dup(0), writable=False)
+    outbox = Connection(os.dup(1), readable=False)
+    os.dup2(2, 1)  # OMPL prints to stdout: keep it out of the reply stream
+    os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
+    try:
+        from . import ompl_worker
+    except Exception as error:
+        worker, problem = None, f"OMPL is not installed/usable: {type(error).__name__}: {error}"
+    else:
+        worker, problem = ompl_worker, ""
+    while True:
+        try:
+            message = inbox.recv()
+        except EOFError:
+            os._exit(0)
+        if message != _OPEN or worker is None:
+            outbox.send(error_reply(problem or f"protocol error: expected {_OPEN!r}, got {message!r}"))
+            continue
+        pid = os.fork()
+        if pid == 0:
+            code = 1
+            try:
+                outbox.send(_READY)
+                worker.serve(inbox, outbox)
+                code = 0
+            finally:
+                os._exit(code)
+        _, status = os.waitpid(pid, 0)
+        if status != 0:
+            outbox.send(error_reply(f"the OMPL worker process died ({_describe(status)})"))
+
+
+def _describe(status: int) -> str:
+    if os.WIFSIGNALED(status):
+        return f"signal {os.WTERMSIG(status)}"
+    return f"exit code {os.WEXITSTATUS(status)}"
+
+
+# -- the parent side ------------------------------------------------------------------
+
+
+class _Server:
+    """One fork-server subprocess and the two ends of its pipes."""
+
+    def __init__(self) -> None:
+        paths = [os.path.abspath(p) if p else os.getcwd() for p in sys.path]
+        self.process = subprocess.Popen(
+            [sys.executable, "-c", _SERVER_CODE, json.dumps(paths)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True
+        )
+        self.outbox = Connection(os.dup(self.process.stdin.fileno()), readable=False)
+        self.inbox = Connection(os.dup(self.process.stdout.fileno()), writable=False)
+        self.process.stdin.close()
+        self.process.stdout.close()
+
+    def kill(self) -> None:
+        """End the server and any worker it forked (they share its process group)."""
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.close()
+
+    def close(self) -> None:
+        self.outbox.close()
+        self.inbox.close()
+        try:
+            self.process.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+
+
+_idle: list[_Server] = []
+_lock = threading.Lock()
+
+
+def _acquire() -> _Server:
+    with _lock:
+        if _idle:
+            return _idle.pop()
+    return _Server()
+
+
+def _release(server: _Server, healthy: bool) -> None:
+    if healthy and server.process.poll() is None:
+        with _lock:
+            _idle.append(server)
+    else:
+        server.kill()
+
+
+@atexit.register
+def shutdown() -> None:
+    """Stop the idle fork servers (they also stop by themselves when this process exits)."""
+    with _lock:
+        servers = list(_idle)
+        _idle.clear()
+    for server in servers:
+        server.close()
+
+
+def _receive(server: _Server) -> Any:
+    try:
+        return server.inbox.recv()
+    except EOFError:
+        raise RuntimeError(f"the OMPL fork server exited (code {server.process.poll()})") from None
+
+
+class Session:
+    """One fresh worker, forked for a run of jobs that share OMPL's random stream."""
+
+    def __init__(self, server: _Server) -> None:
+        self.server = server
+        self.opened = time.monotonic()
+        server.outbox.send(_OPEN)
+        self._check(_receive(server))
+
+    @staticmethod
+    def _check(reply: Any) -> Any:
+        if isinstance(reply, Reply) and reply.outcome == "error":
+            raise (OMPLUnavailable if "not installed/usable" in reply.error else RuntimeError)(reply.error)
+        return reply
+
+    def submit(self, job: Job) -> None:
+        deadline = None if job.seconds is None else self.opened + job.seconds
+        self.server.outbox.send(dataclasses.replace(job, deadline=deadline))
+
+    def result(self) -> Reply:
+        return self._check(_receive(self.server))
+
+    def run(self, job: Job) -> Reply:
+        self.submit(job)
+        return self.result()
+
+    def close(self) -> None:
+        self.server.outbox.send(None)
+
+
+@contextmanager
+def session() -> Iterator[Session]:
+    """A fresh worker for the block; a failure discards its server, so no stream is left half-read."""
+    server = _acquire()
+    healthy = False
+    try:
+        opened = Session(server)
+        yield opened
+        opened.close()
+        healthy = True
+    finally:
+        _release(server, healthy)
+
+
+def run_jobs(jobs: list[Job], parallel: int = 1) -> list[Reply]:
+    """Each job in its own fresh worker, at most ``parallel`` at a time; replies in job order."""
+    replies: list[Reply | None] = [None] * len(jobs)
+    queue = list(enumerate(jobs))[::-1]
+    active: dict[Connection, tuple[int, Session]] = {}
+    try:
+        while queue or active:
+            while queue and len(active) < parallel:
+                index, job = queue.pop()
+                server = _acquire()
+                try:
+                    opened = Session(server)
+                except BaseException:
+                    _release(server, False)
+                    raise
+                opened.submit(job)
+                active[server.inbox] = (index, opened)
+            for connection in wait(list(active)):
+                index, opened = active.pop(connection)
+                try:
+                    replies[index] = opened.result()
+                except BaseException:
+                    _release(opened.server, False)
+                    raise
+                opened.close()
+                _release(opened.server, True)
+    finally:
+        for _, opened in active.values():
+            _release(opened.server, False)
+    return replies  # type: ignore[return-value]

@@ -1,0 +1,322 @@
+"""The OMPL side of the OMPL planners: the grid as a continuous space, and the solves.
+
+This module imports ``ompl`` at the top and runs only inside worker processes
+(see :mod:`planners.ompl_process`); ``planners`` itself never imports it, so
+the toolkit works where OMPL does not.
+
+The space is R^2 over the map, x = col + 0.5 at a cell centre.  A state is
+valid when it keeps ``margin`` from the map border and from every obstacle
+square.  Motions are not checked by OMPL's discretised checker (which at its
+default resolution lets edges cut obstacle corners) but by a MotionValidator
+that calls the exact segment test of :mod:`terrain.geometry`: an accepted
+motion never touches an obstacle cell, by construction.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from terrain.geometry import polyline_blocked, polyline_length
+
+from .kernels.continuous import motion_clear, point_clear
+from .ompl_process import Job, Reply, error_reply
+
+ou.setLogLevel(ou.LOG_ERROR)
+
+_CLASSES = {
+    "RRTstar": og.RRTstar,
+    "InformedRRTstar": og.InformedRRTstar,
+    "BITstar": og.BITstar,
+    "PRMstar": og.PRMstar,
+    "FMT": og.FMT,
+    "RRTConnect": og.RRTConnect,
+}
+
+
+class ExactMotionValidator(ob.MotionValidator):
+    """Accepts a motion only if its end state is clear and the straight segment touches no obstacle square.
+
+    The end state is tested too because RRT-style planners never ask for the
+    validity of the states they steer to: the motion check is their only one.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, cost: np.ndarray, margin: float) -> None:
+        super().__init__(si)
+        self.cost = cost
+        self.margin = margin
+        self.checks = 0
+
+    def checkMotion(self, a: ob.State, b: ob.State) -> bool:  # noqa: N802 (OMPL's name)
+        self.checks += 1
+        return motion_clear(self.cost, a[0], a[1], b[0], b[1], self.margin)
+
+
+class ClearanceChecker:
+    """State validity as a plain callable: the point keeps ``margin`` from obstacles and the border."""
+
+    def __init__(self, cost: np.ndarray, margin: float) -> None:
+        self.cost = cost
+        self.margin = margin
+        self.checks = 0
+
+    def __call__(self, state: ob.State) -> bool:
+        self.checks += 1
+        return point_clear(self.cost, state[0], state[1], self.margin)
+
+
+class GridSpace:
+    """SpaceInformation over one map, with the exact motion validator installed."""
+
+    def __init__(self, cost: np.ndarray, margin: float) -> None:
+        h, w = cost.shape
+        self.cost = cost
+        self.space = ob.RealVectorStateSpace(2)
+        bounds = ob.RealVectorBounds(2)
+        bounds.setLow(0, 0.0)
+        bounds.setHigh(0, float(w))
+        bounds.setLow(1, 0.0)
+        bounds.setHigh(1, float(h))
+        self.space.setBounds(bounds)
+        self.si = ob.SpaceInformation(self.space)
+        self.checker = ClearanceChecker(cost, margin)
+        self.si.setStateValidityChecker(self.checker)
+        self.validator = ExactMotionValidator(self.si, cost, margin)
+        self.si.setMotionValidator(self.validator)
+        self.si.setup()
+
+    def state(self, point: tuple[float, float]) -> ob.State:
+        state = self.space.allocState()
+        state[0], state[1] = float(point[0]), float(point[1])
+        return state
+
+    def problem(self, start: tuple[float, float], goal: tuple[float, float]) -> ob.ProblemDefinition:
+        pdef = ob.ProblemDefinition(self.si)
+        pdef.setStartAndGoalStates(self.state(start), self.state(goal))
+        pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(self.si))
+        return pdef
+
+    @property
+    def counters(self) -> dict[str, int]:
+        return {"state_checks": self.checker.checks, "motion_checks": self.validator.checks}
+
+
+# -- planners ---------------------------------------------------------------------
+
+_SETTERS = {
+    "range": "setRange",
+    "goal_bias": "setGoalBias",
+    "rewire_factor": "setRewireFactor",
+    "samples_per_batch": "setSamplesPerBatch",
+    "radius_multiplier": "setRadiusMultiplier",
+}
+
+
+def make_planner(grid: GridSpace, job: Job) -> Any:
+    """The OMPL planner named by the job, with its hyperparameters applied."""
+    planner = _CLASSES[job.ompl_class](grid.si)
+    for name, value in job.ompl_params.items():
+        getattr(planner, _SETTERS[name])(value)
+    if job.ompl_class == "FMT":
+        planner.setNumSamples(int(job.iterations))
+        planner.setFreeSpaceVolume(float(np.isfinite(grid.cost).sum()))
+    return planner
+
+
+def _iteration_counter(planner: Any) -> Callable[[], int]:
+    """How far the planner has got, in the unit the count budget uses."""
+    if hasattr(planner, "numIterations"):
+        return planner.numIterations
+    if hasattr(planner, "milestoneCount"):
+        return planner.milestoneCount
+    calls = [0]
+
+    def count() -> int:  # planners without a counter evaluate the condition once per iteration
+        calls[0] += 1
+        return calls[0] - 1
+
+    return count
+
+
+def termination(planner: Any, job: Job, counted: bool = True) -> tuple[ob.PlannerTerminationCondition, Callable[[], int]]:
+    """Stop at the job's deadline (wall clock shared with the parent) or after its iteration count."""
+    counter = _iteration_counter(planner)
+    conditions = []
+    if job.deadline is not None:
+        conditions.append(ob.timedPlannerTerminationCondition(max(1e-6, job.deadline - time.monotonic())))
+    if counted and job.iterations is not None:
+        limit = int(job.iterations)
+        conditions.append(ob.PlannerTerminationCondition(lambda: counter() >= limit))
+    if not conditions:  # FMT* without a deadline: it stops by itself once its samples are used
+        return ob.plannerNonTerminatingCondition(), counter
+    ptc = conditions[0] if len(conditions) == 1 else ob.plannerOrTerminationCondition(*conditions)
+    return ptc, counter
+
+
+def _waypoints(path: Any) -> np.ndarray:
+    return np.array([(path.getState(i)[0], path.getState(i)[1]) for i in range(path.getStateCount())], dtype=np.float64)
+
+
+def _ends_at(points: np.ndarray, start: tuple[float, float], goal: tuple[float, float]) -> bool:
+    return len(points) >= 2 and np.array_equal(points[0], start) and np.array_equal(points[-1], goal)
+
+
+def _simplified(grid: GridSpace, path: Any, raw: np.ndarray) -> tuple[np.ndarray, bool]:
+    """OMPL's shortcutting, kept only if the exact test passes and the path got no longer."""
+    simplifier = og.PathSimplifier(grid.si)
+    simplifier.ropeShortcutPath(path)
+    simplifier.reduceVertices(path)
+    points = _waypoints(path)
+    ok = (
+        _ends_at(points, tuple(raw[0]), tuple(raw[-1]))
+        and polyline_blocked(grid.cost, points) < 0
+        and polyline_length(points) <= polyline_length(raw)
+    )
+    return (points, True) if ok else (raw, False)
+
+
+def _outcome(grid: GridSpace, pdef: ob.ProblemDefinition, job: Job, start, goal, accept_zero_gap: bool) -> tuple[str, np.ndarray, bool]:
+    """('exact' | 'approximate' | 'none', waypoints, simplified) for a finished solve."""
+    if not pdef.hasSolution():
+        return "none", np.empty((0, 2)), False
+    path = pdef.getSolutionPath()
+    points = _waypoints(path)
+    exact = pdef.hasExactSolution() or (accept_zero_gap and pdef.getSolutionDifference() == 0.0)
+    if not (exact and _ends_at(points, start, goal)):
+        return "approximate", points, False
+    if job.simplify:
+        points, simplified = _simplified(grid, path, points)
+        return "exact", points, simplified
+    return "exact", points, False
+
+
+# -- requests -----------------------------------------------------------------------
+
+class Session:
+    """What one worker keeps between requests: the space and, for PRM*, the roadmap."""
+
+    def __init__(self) -> None:
+        self.grid: GridSpace | None = None
+        self.roadmap: Any = None
+        self.roadmap_job: Job | None = None
+
+    def handle(self, job: Job) -> Reply:
+        if job.seed is not None:
+            ou.RNG.setSeed(int(job.seed) + 1)  # OMPL treats 0 as unset
+        if job.kind == "solve":
+            return self.solve(job)
+        if job.kind == "roadmap":
+            return self.build_roadmap(job)
+        if job.kind == "query":
+            return self.query(job)
+        if job.kind == "rates":
+            return measure_rates(job)
+        raise ValueError(f"unknown OMPL job kind {job.kind!r}")
+
+    def solve(self, job: Job) -> Reply:
+        """One single-query solve from a fresh planner."""
+        grid = GridSpace(job.cost, job.margin)
+        pdef = grid.problem(job.start, job.goal)
+        planner = make_planner(grid, job)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        ptc, counter = termination(planner, job, counted=job.ompl_class != "FMT")
+        started = time.perf_counter()
+        planner.solve(ptc)
+        seconds = time.perf_counter() - started
+        outcome, points, simplified = _outcome(grid, pdef, job, job.start, job.goal, accept_zero_gap=False)
+        iterations = int(job.iterations) if job.ompl_class == "FMT" else counter()
+        return Reply(outcome, points, iterations, seconds, simplified, **grid.counters)
+
+    def build_roadmap(self, job: Job) -> Reply:
+        """Grow a PRM* roadmap (with the goal in it) for the budget; later queries reuse it."""
+        self.grid = GridSpace(job.cost, job.margin)
+        self.roadmap = make_planner(self.grid, job)
+        self.roadmap.setProblemDefinition(self.grid.problem(job.goal, job.goal))
+        self.roadmap.setup()
+        self.roadmap_job = job
+        ptc, counter = termination(self.roadmap, job)
+        started = time.perf_counter()
+        self.roadmap.growRoadmapPtc(ptc)
+        seconds = time.perf_counter() - started
+        return Reply("none", np.empty((0, 2)), counter(), seconds, False, **self.grid.counters)
+
+    def query(self, job: Job) -> Reply:
+        """Answer one start from the roadmap without growing it.
+
+        The start and the goal join the roadmap as milestones (PRM*'s
+        k-nearest connections), then OMPL's graph search runs; with an
+        already-expired termination condition PRM labels the result
+        approximate, so it counts as exact only when it reaches the goal
+        itself (solution difference 0).
+        """
+        if self.roadmap is None or self.grid is None:
+            raise ValueError("a PRM* query needs a roadmap: send a 'roadmap' job first")
+        self.roadmap.clearQuery()
+        pdef = self.grid.problem(job.start, self.roadmap_job.goal)
+        self.roadmap.setProblemDefinition(pdef)
+        before = self.grid.counters
+        started = time.perf_counter()
+        self.roadmap.solve(ob.plannerAlwaysTerminatingCondition())
+        seconds = time.perf_counter() - started
+        outcome, points, simplified = _outcome(self.grid, pdef, job, job.start, self.roadmap_job.goal, accept_zero_gap=True)
+        used = {k: v - before[k] for k, v in self.grid.counters.items()}
+        return Reply(outcome, points, self.roadmap.milestoneCount(), seconds, simplified, **used)
+
+
+def measure_rates(job: Job) -> Reply:
+    """State and motion checks per second through OMPL's SpaceInformation, on random points of the map."""
+    grid = GridSpace(job.cost, job.margin)
+    h, w = job.cost.shape
+    rng = np.random.default_rng(job.seed)
+    count = int(job.iterations)
+    points = rng.uniform((0.0, 0.0), (w, h), size=(count, 2))
+    a, b = grid.space.allocState(), grid.space.allocState()
+    started = time.perf_counter()
+    for x, y in points:
+        a[0], a[1] = x, y
+        grid.si.isValid(a)
+    state_seconds = time.perf_counter() - started
+    reach = min(w, h) / 8.0
+    ends = points + rng.uniform(-reach, reach, size=points.shape)
+    started = time.perf_counter()
+    for (x0, y0), (x1, y1) in zip(points, ends):
+        a[0], a[1] = x0, y0
+        b[0], b[1] = x1, y1
+        grid.si.checkMotion(a, b)
+    motion_seconds = time.perf_counter() - started
+    rates = np.array([[count / state_seconds, count / motion_seconds]])
+    return Reply("none", rates, count, state_seconds + motion_seconds, False, **grid.counters)
+
+
+def serve(inbox: Any, outbox: Any) -> None:
+    """Answer jobs until the parent sends None or goes away."""
+    session = Session()
+    while True:
+        try:
+            job = inbox.recv()
+        except EOFError:
+            return
+        if job is None:
+            return
+        try:
+            reply = session.handle(job)
+        except Exception as error:  # the parent re-raises it with the worker's message
+            reply = error_reply(f"{type(error).__name__}: {error}")
+        outbox.send(reply)
+
+
+def _warm_kernels() -> None:
+    """Load the compiled kernels once in the forkserver, so forked workers start hot."""
+    cost = np.ones((2, 2))
+    point_clear(cost, 1.0, 1.0, 0.1)
+    motion_clear(cost, 0.5, 0.5, 1.5, 1.5, 0.1)
+
+
+_warm_kernels()

@@ -1,0 +1,289 @@
+"""Real data to Terrain: occupancy pictures, orbital images with co-registered DEMs, HiRISE DTMs.
+
+* :func:`load_occupancy` -- a PNG (or any image OpenCV reads) where black means
+  obstacle becomes a uniform-cost grid.
+* :func:`load_orbital` -- a gray orbital image (PNG/TIFF, 8 or 16 bit) and a
+  DEM on the same pixel grid become a Terrain with the (gray, edges) channels
+  of ``mars-synth-v1`` and costs from the same slope rule
+  (:mod:`terrain.slope`).  The DEM is a float (or integer) TIFF/GeoTIFF in
+  metres, read with tifffile, or a HiRISE DTM in PDS ``.IMG`` form, read with
+  rasterio from the optional ``geo`` extra.  Without an image, the DEM is
+  hillshaded instead.
+
+Every problem a user can cause -- a missing, unreadable or mismatched file,
+or values that cannot be elevations -- raises :class:`TerrainFileError`
+naming the file and what is wrong with it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from . import slope as slope_rule
+from .grid import Terrain, TerrainError
+from .mars import canny_edges, hillshade
+
+#: Elevations at or below this are "no data" markers (HiRISE DTMs use -3.4028e38).
+NODATA_BELOW = -1e30
+#: No DEM of one planet spans more than this many metres of relief (Mars: about 30 km).
+MAX_RELIEF_M = 40_000.0
+#: An occupancy picture with more mid-gray pixels than this is probably not one.
+MAX_MID_GRAY = 0.2
+PDS_SUFFIXES = {".img", ".lbl"}
+TIFF_SUFFIXES = {".tif", ".tiff"}
+#: GeoTIFF tags: ModelPixelScale (pixel size in CRS units) and GDAL's no-data value.
+_MODEL_PIXEL_SCALE = 33550
+_GDAL_NODATA = 42113
+
+
+class TerrainFileError(TerrainError):
+    """A file that cannot become a Terrain; the message names the file and the problem."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        super().__init__(f"{path}: {problem}")
+        self.path = str(path)
+        self.problem = problem
+
+
+# ---------------------------------------------------------------------- reading
+
+
+def _existing(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.exists():
+        raise TerrainFileError(path, "no such file")
+    if not path.is_file():
+        raise TerrainFileError(path, "is not a regular file")
+    return path
+
+
+def _file_record(path: Path) -> dict:
+    return {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+
+
+def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages[0]
+            tags = {tag.code: tag.value for tag in page.tags.values() if tag.code in (_MODEL_PIXEL_SCALE, _GDAL_NODATA)}
+            return page.asarray(), tags
+    except (tifffile.TiffFileError, ValueError, OSError, IndexError) as error:
+        raise TerrainFileError(path, f"not a readable TIFF ({error})") from None
+
+
+def _read_raster(path: Path) -> np.ndarray:
+    """Pixels of an image file as stored (2-D, or (H, W, C) for colour)."""
+    if path.suffix.lower() in TIFF_SUFFIXES:
+        return _read_tiff(path)[0]
+    pixels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if pixels is None:
+        raise TerrainFileError(path, "not a readable image (unknown format or corrupt data)")
+    if pixels.ndim == 3 and pixels.shape[2] >= 3:
+        pixels = pixels[..., 2::-1] if pixels.shape[2] == 3 else pixels[..., [2, 1, 0, 3]]  # BGR(A) -> RGB(A)
+    return pixels
+
+
+def _as_unit_gray(path: Path, pixels: np.ndarray, allow_colour: bool) -> tuple[np.ndarray, str]:
+    """Pixels scaled to [0, 1] (float64), and how: 8-bit by /255, others by a 0.1-99.9 % stretch."""
+    if pixels.ndim == 3 and pixels.shape[2] == 1:
+        pixels = pixels[..., 0]
+    if pixels.ndim == 3:
+        if not allow_colour:
+            raise TerrainFileError(path, f"has {pixels.shape[2]} channels; an orbital image must be single-band gray")
+        pixels = pixels[..., :3].astype(np.float64).mean(axis=2).astype(pixels.dtype)
+    if pixels.ndim != 2 or min(pixels.shape) < 1:
+        raise TerrainFileError(path, f"is not a 2-D image (array shape {pixels.shape})")
+    if pixels.dtype == np.uint8:
+        return pixels / 255.0, "uint8/255"
+    if pixels.dtype == np.uint16 and allow_colour:
+        return pixels / 65535.0, "uint16/65535"
+    if not (np.issubdtype(pixels.dtype, np.integer) or np.issubdtype(pixels.dtype, np.floating)):
+        raise TerrainFileError(path, f"holds {pixels.dtype} pixels; expected 8- or 16-bit gray")
+    values = pixels.astype(np.float64)
+    if not np.isfinite(values).all():
+        raise TerrainFileError(path, "contains NaN or infinite pixels")
+    low, high = np.percentile(values, [0.1, 99.9])
+    if high <= low:
+        return np.clip(values, 0.0, 1.0), f"{pixels.dtype} constant"
+    return np.clip((values - low) / (high - low), 0.0, 1.0), f"{pixels.dtype} stretch {low:g}..{high:g}"
+
+
+def read_gray(path: str | Path) -> tuple[np.ndarray, str]:
+    """A single-band orbital image as float64 in [0, 1], quantised to 8 bits, and the scaling used."""
+    path = _existing(path)
+    pixels = _read_raster(path)
+    gray, scaling = _as_unit_gray(path, pixels, allow_colour=False)
+    if gray.max() == gray.min():
+        raise TerrainFileError(path, f"is a constant image (every pixel {pixels.flat[0]}); there is nothing to see")
+    return np.rint(gray * 255.0) / 255.0, scaling
+
+
+def _read_pds(path: Path) -> tuple[np.ndarray, float | None, float | None]:
+    try:
+        import rasterio
+        from rasterio.errors import RasterioIOError
+    except ImportError:
+        raise TerrainFileError(path, "reading PDS .IMG DTMs needs rasterio: pip install 'roverbench[geo]'") from None
+    try:
+        with rasterio.open(path) as source:
+            band = source.read(1, masked=True)
+            georeferenced = source.crs is not None or not source.transform.is_identity
+            res = tuple(abs(float(v)) for v in source.res) if georeferenced else None
+    except RasterioIOError as error:
+        raise TerrainFileError(path, f"not a readable PDS/GDAL raster ({error})") from None
+    dem = np.ma.filled(band.astype(np.float64), np.nan)
+    if res is None:
+        return dem, None, None
+    return dem, res[0], res[1]
+
+
+def read_dem(path: str | Path, meters_per_pixel: float | None = None) -> tuple[np.ndarray, float]:
+    """Elevations in metres (NaN = no data) and the pixel size in metres.
+
+    The pixel size comes from ``meters_per_pixel`` when given, else from the
+    file's georeferencing (GeoTIFF ModelPixelScale, or the PDS label).
+    """
+    path = _existing(path)
+    suffix = path.suffix.lower()
+    if suffix in PDS_SUFFIXES:
+        dem, sx, sy = _read_pds(path)
+    elif suffix in TIFF_SUFFIXES:
+        raw, tags = _read_tiff(path)
+        if not (np.issubdtype(raw.dtype, np.floating) or np.issubdtype(raw.dtype, np.integer)) or raw.dtype == bool:
+            raise TerrainFileError(path, f"holds {raw.dtype} values; a DEM holds elevations in metres")
+        dem = raw.astype(np.float64)
+        if _GDAL_NODATA in tags:
+            dem[dem == float(str(tags[_GDAL_NODATA]).strip("\x00 "))] = np.nan
+        scale = tags.get(_MODEL_PIXEL_SCALE)
+        sx, sy = (float(scale[0]), float(scale[1])) if scale is not None else (None, None)
+    else:
+        raise TerrainFileError(path, f"unsupported DEM format {path.suffix!r}; use a float TIFF/GeoTIFF or a PDS .IMG")
+    if dem.ndim == 3 and dem.shape[-1] == 1:
+        dem = dem[..., 0]
+    if dem.ndim != 2:
+        raise TerrainFileError(path, f"a DEM must be a single band; got array shape {dem.shape}")
+    dem[~np.isfinite(dem) | (dem <= NODATA_BELOW)] = np.nan
+    valid = dem[np.isfinite(dem)]
+    if valid.size == 0:
+        raise TerrainFileError(path, "has no valid elevation (every pixel is no-data)")
+    relief = float(valid.max() - valid.min())
+    if relief > MAX_RELIEF_M:
+        raise TerrainFileError(path, f"spans {relief:.3g} m of relief; not elevations in metres (wrong units or an unmarked no-data value?)")
+    return dem, _pixel_size(path, meters_per_pixel, sx, sy)
+
+
+def _pixel_size(path: Path, given: float | None, sx: float | None, sy: float | None) -> float:
+    if given is not None:
+        if not (isinstance(given, (int, float)) and math.isfinite(given) and given > 0):
+            raise TerrainFileError(path, f"meters_per_pixel must be a positive number; got {given!r}")
+        return float(given)
+    if sx is None or sy is None:
+        raise TerrainFileError(path, "carries no pixel size; pass meters_per_pixel")
+    if not math.isclose(sx, sy, rel_tol=1e-3):
+        raise TerrainFileError(path, f"has non-square pixels ({sx:g} x {sy:g}); resample it to square pixels")
+    if sx < 1e-3:
+        raise TerrainFileError(path, f"pixel size {sx:g} looks like degrees, not metres; reproject the DEM to a metric projection")
+    return sx
+
+
+# ---------------------------------------------------------------------- loaders
+
+
+def _crop(array: np.ndarray, cell_px: int) -> np.ndarray:
+    return array[: array.shape[0] // cell_px * cell_px, : array.shape[1] // cell_px * cell_px]
+
+
+def _check_cell_px(cell_px: int) -> int:
+    if isinstance(cell_px, bool) or not isinstance(cell_px, (int, np.integer)) or cell_px < 1:
+        raise TerrainError(f"cell_px must be a positive integer; got {cell_px!r}")
+    return int(cell_px)
+
+
+def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5) -> Terrain:
+    """An occupancy picture (black = obstacle) as a uniform-cost grid.
+
+    A pixel darker than ``threshold`` (of full scale) is an obstacle; a cell
+    of ``cell_px`` x ``cell_px`` pixels is an obstacle when any of its pixels
+    is.  Colour pictures are averaged to gray; trailing rows and columns that
+    do not fill a cell are cropped (and recorded in ``spec``).
+    """
+    cell_px = _check_cell_px(cell_px)
+    if not 0.0 < threshold < 1.0:
+        raise TerrainError(f"threshold must be in (0, 1); got {threshold!r}")
+    path = _existing(path)
+    gray, _ = _as_unit_gray(path, _read_raster(path), allow_colour=True)
+    mid = float(np.mean((gray > 0.25) & (gray < 0.75)))
+    if mid > MAX_MID_GRAY:
+        raise TerrainFileError(path, f"{mid:.0%} of its pixels are mid-gray; an occupancy map is black (obstacle) and white (free)")
+    if min(gray.shape) < cell_px:
+        raise TerrainFileError(path, f"is {gray.shape[0]}x{gray.shape[1]} px, smaller than one {cell_px}x{cell_px}-pixel cell")
+    blocked_px = _crop(gray < threshold, cell_px)
+    h, w = blocked_px.shape[0] // cell_px, blocked_px.shape[1] // cell_px
+    blocked = blocked_px.reshape(h, cell_px, w, cell_px).any(axis=(1, 3))
+    if blocked.all():
+        raise TerrainFileError(path, "has no free cell (everything is black)")
+    spec = {"loader": "occupancy", **_file_record(path), "threshold": threshold, "cropped_px": [int(s) for s in blocked_px.shape]}
+    return Terrain(np.where(blocked, np.inf, 1.0), blocked_px.astype(np.float32)[None], cell_px=cell_px, spec=spec)
+
+
+def load_orbital(
+    image_path: str | Path | None,
+    dem_path: str | Path,
+    *,
+    meters_per_pixel: float | None = None,
+    cell_px: int = 4,
+    max_slope_deg: float = 25.0,
+    slope_cost: float = 4.0,
+    canny_thresholds: tuple[float, float] = (40.0, 100.0),
+    canny_blur_px: float = 1.0,
+    sun_azimuth_deg: float = 315.0,
+    sun_elevation_deg: float = 45.0,
+) -> Terrain:
+    """An orbital image and its co-registered DEM as a Terrain (channels gray, edges).
+
+    Costs follow the slope rule of ``mars-synth-v1``; DEM pixels without data
+    make their cell an obstacle.  With ``image_path=None`` the DEM is
+    hillshaded under the given sun instead (Lambert shading, no cast
+    shadows, so that large DTMs stay quick).
+    """
+    cell_px = _check_cell_px(cell_px)
+    dem, mpp = read_dem(dem_path, meters_per_pixel)
+    if min(dem.shape) < 2 * cell_px:
+        raise TerrainFileError(dem_path, f"is {dem.shape[0]}x{dem.shape[1]} px, too small for 2x2 cells of {cell_px} px")
+    if image_path is None:
+        filled = np.where(np.isfinite(dem), dem, np.nanmedian(dem))
+        shade = hillshade(filled, mpp, sun_azimuth_deg, sun_elevation_deg, ambient=0.2, shadows=False)
+        gray = np.rint(np.clip(0.45 * shade / (0.2 + 0.8 * math.sin(math.radians(sun_elevation_deg))), 0, 1) * 255) / 255
+        image_record: dict = {"hillshade": {"azimuth_deg": sun_azimuth_deg, "elevation_deg": sun_elevation_deg}}
+    else:
+        gray, scaling = read_gray(image_path)
+        if gray.shape != dem.shape:
+            raise TerrainFileError(
+                image_path,
+                f"is {gray.shape[0]}x{gray.shape[1]} px but the DEM {Path(dem_path).name} is {dem.shape[0]}x{dem.shape[1]}; "
+                "they must be co-registered on the same pixel grid (resample one of them)",
+            )
+        image_record = {"image": {**_file_record(Path(image_path)), "scaling": scaling}}
+    dem, gray = _crop(dem, cell_px), _crop(gray, cell_px)
+    cost, _ = slope_rule.slope_cost(dem, mpp, cell_px, max_slope_deg, slope_cost)
+    if not np.isfinite(cost).any():
+        raise TerrainFileError(dem_path, f"has no cell with slope below {max_slope_deg:g} degrees; check meters_per_pixel ({mpp:g})")
+    edges = canny_edges(gray, canny_thresholds[0], canny_thresholds[1], canny_blur_px)
+    spec = {
+        "loader": "orbital",
+        "dem": {**_file_record(Path(dem_path)), "nodata_fraction": float(np.mean(np.isnan(dem)))},
+        **image_record,
+        "meters_per_pixel": mpp,
+        "cropped_px": [int(s) for s in dem.shape],
+        "channels": ["gray", "edges"],
+        "slope_rule": {"max_slope_deg": max_slope_deg, "slope_cost": slope_cost},
+        "canny": {"thresholds": list(canny_thresholds), "blur_px": canny_blur_px},
+    }
+    return Terrain(cost, np.stack([gray, edges]).astype(np.float32), cell_px=cell_px, meters_per_cell=mpp * cell_px, spec=spec)

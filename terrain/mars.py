@@ -1,0 +1,429 @@
+"""``mars-synth-v1``: synthetic Mars-like terrain, an orbital image of it, and its slope-derived cost grid.
+
+The elevation model (DEM) is the sum of
+
+* a spectral fractal surface (power spectrum ~ f^-(2H+2), Hurst exponent H)
+  scaled to a chosen RMS slope;
+* craters whose diameters follow a truncated power law, N(>=D) ~ D^-b, each a
+  simple bowl (depth/diameter 0.14-0.2) with a raised rim and an ejecta
+  blanket thinning as (r/R)^-3; a fraction of them are older and degraded by
+  topographic diffusion of their own relief;
+* rocks drawn from the Golombek-Rapp abundance model: the fraction of ground
+  covered by rocks of diameter >= D is k * exp(-q D) with q = 1.79 + 0.152/k.
+
+The orbital image is the DEM hillshaded under a recorded sun (Lambert shading
+and cast shadows with a diffuse sky term), times a low-frequency albedo
+field, plus sensor noise, quantised to 8 bits.  A Canny edge image is added as
+a second channel.  The planning grid groups ``cell_px`` x ``cell_px`` pixels
+and applies the slope rule of :mod:`terrain.slope`: what the learned planners
+see is the image; the cost grid is ground truth for labels and scoring.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numba import njit
+
+from . import slope as slope_rule
+from .generators import grid_shape, register_generator
+from .grid import Terrain, TerrainError
+
+#: Diameter (m) at which ``crater_density`` counts craters, N(>= 10 m) per km^2.
+CRATER_REFERENCE_DIAMETER_M = 10.0
+#: Rocks as half-ellipsoids whose height is this fraction of their diameter.
+ROCK_HEIGHT_RATIO = 0.5
+#: The ejecta blanket ends at this many crater radii.
+EJECTA_EXTENT = 3.0
+#: Reflectance of flat, lit ground maps to this gray level.
+FLAT_GRAY = 0.45
+
+
+@dataclass(frozen=True)
+class MarsScene:
+    """Everything a synthesis produced, beyond what :class:`Terrain` keeps.
+
+    ``craters`` is (n, 5): row, col (pixels), diameter (m), depth (m),
+    degradation (0 fresh .. 1 most diffused); ``rocks`` is (m, 3): row, col
+    (pixels), diameter (m).
+    """
+
+    dem: np.ndarray
+    gray: np.ndarray
+    edges: np.ndarray
+    cost: np.ndarray
+    max_slope: np.ndarray
+    craters: np.ndarray
+    rocks: np.ndarray
+    sun_azimuth_deg: float
+    sun_elevation_deg: float
+
+
+# ----------------------------------------------------------------- base surface
+
+
+def fractal_surface(rng: np.random.Generator, shape: tuple[int, int], hurst: float) -> np.ndarray:
+    """A zero-mean Gaussian surface with power spectrum ~ f^-(2H+2), unit RMS height."""
+    if not 0.0 < hurst < 1.0:
+        raise TerrainError(f"hurst must be in (0, 1); got {hurst!r}")
+    f_row = np.fft.fftfreq(shape[0])[:, None]
+    f_col = np.fft.rfftfreq(shape[1])[None, :]
+    frequency = np.hypot(f_row, f_col)
+    frequency[0, 0] = np.inf
+    amplitude = frequency ** -(hurst + 1.0)
+    spectrum = (rng.standard_normal(amplitude.shape) + 1j * rng.standard_normal(amplitude.shape)) * amplitude
+    surface = np.fft.irfft2(spectrum, s=shape)
+    surface -= surface.mean()
+    return surface / max(float(surface.std()), 1e-12)
+
+
+def rms_slope_deg(dem: np.ndarray, meters_per_pixel: float) -> float:
+    """RMS slope, atan(sqrt(mean |grad z|^2)), in degrees."""
+    d_row, d_col = np.gradient(dem, meters_per_pixel)
+    return math.degrees(math.atan(math.sqrt(float(np.mean(d_row**2 + d_col**2)))))
+
+
+# ---------------------------------------------------------------------- craters
+
+
+def crater_expected_count(area_km2: float, density: float, sfd_slope: float, d_min: float, d_max: float) -> float:
+    """Mean number of craters with d_min <= D < d_max under N(>=D) = density (D / 10 m)^-b per km^2."""
+    ref = CRATER_REFERENCE_DIAMETER_M
+    return area_km2 * density * ((d_min / ref) ** -sfd_slope - (d_max / ref) ** -sfd_slope)
+
+
+def sample_crater_diameters(rng: np.random.Generator, n: int, sfd_slope: float, d_min: float, d_max: float) -> np.ndarray:
+    """n diameters from the power law N(>=D) ~ D^-b truncated to [d_min, d_max) (inverse CDF)."""
+    u = rng.random(n)
+    tail = (d_min / d_max) ** sfd_slope
+    return d_min * (1.0 - u * (1.0 - tail)) ** (-1.0 / sfd_slope)
+
+
+@njit(cache=True, inline="always")
+def crater_height(rho: float, depth: float, rim: float) -> float:
+    """Height (m) above the pre-impact surface at ``rho`` crater radii from the centre.
+
+    Inside: a parabolic bowl from ``rim - depth`` at the centre to ``rim`` at
+    the crest; outside: ejecta thinning as rho^-3, shifted to reach zero at
+    :data:`EJECTA_EXTENT` radii.
+    """
+    if rho <= 1.0:
+        return rim - depth + depth * rho * rho
+    if rho >= EJECTA_EXTENT:
+        return 0.0
+    floor = EJECTA_EXTENT**-3
+    return rim * (rho**-3 - floor) / (1.0 - floor)
+
+
+@njit(cache=True)
+def _stamp_craters(dem, rows, cols, radii, depths, rims):
+    """Add each crater's relief to ``dem`` (pixel units for position and radius)."""
+    h, w = dem.shape
+    for i in range(rows.shape[0]):
+        reach = EJECTA_EXTENT * radii[i]
+        r0 = max(0, int(math.floor(rows[i] - reach)))
+        r1 = min(h, int(math.ceil(rows[i] + reach)) + 1)
+        c0 = max(0, int(math.floor(cols[i] - reach)))
+        c1 = min(w, int(math.ceil(cols[i] + reach)) + 1)
+        for r in range(r0, r1):
+            for c in range(c0, c1):
+                rho = math.hypot(r + 0.5 - rows[i], c + 0.5 - cols[i]) / radii[i]
+                if rho < EJECTA_EXTENT:
+                    dem[r, c] += crater_height(rho, depths[i], rims[i])
+
+
+def _add_degraded_crater(dem: np.ndarray, row: float, col: float, radius: float, depth: float, rim: float, sigma: float) -> None:
+    """Add one crater whose relief has diffused: its profile blurred by a Gaussian of ``sigma`` pixels."""
+    margin = int(math.ceil(EJECTA_EXTENT * radius + 3.0 * sigma)) + 1
+    r0, c0 = int(math.floor(row)) - margin, int(math.floor(col)) - margin
+    patch = np.zeros((2 * margin + 1, 2 * margin + 1))
+    one = np.ones(1)
+    _stamp_craters(patch, one * (row - r0), one * (col - c0), one * radius, one * depth, one * rim)
+    patch = cv2.GaussianBlur(patch, (0, 0), sigmaX=sigma, borderType=cv2.BORDER_CONSTANT)
+    h, w = dem.shape
+    pr0, pc0 = max(0, -r0), max(0, -c0)
+    dr0, dc0 = max(0, r0), max(0, c0)
+    dr1, dc1 = min(h, r0 + patch.shape[0]), min(w, c0 + patch.shape[1])
+    if dr1 > dr0 and dc1 > dc0:
+        dem[dr0:dr1, dc0:dc1] += patch[pr0 : pr0 + dr1 - dr0, pc0 : pc0 + dc1 - dc0]
+
+
+# ------------------------------------------------------------------------ rocks
+
+
+def golombek_q(k: float) -> float:
+    """Exponent q of the Golombek-Rapp model for rock abundance k."""
+    return 1.79 + 0.152 / k
+
+
+def rock_area_fraction(k: float, d_min: float, d_max: float) -> float:
+    """Fraction of ground covered by rocks with d_min <= D < d_max: F(d_min) - F(d_max)."""
+    q = golombek_q(k)
+    return k * (math.exp(-q * d_min) - math.exp(-q * d_max))
+
+
+def _rock_cumulative_table(k: float, d_min: float, d_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Diameters and the number of rocks per m^2 with diameter >= each, on a fine grid.
+
+    The number density follows from the area law: dN = -dF / (pi D^2 / 4).
+    """
+    q = golombek_q(k)
+    diameters = np.geomspace(d_min, d_max, 1025)
+    density = 4.0 * k * q * np.exp(-q * diameters) / (math.pi * diameters**2)
+    pieces = 0.5 * (density[1:] + density[:-1]) * np.diff(diameters)
+    at_least = np.concatenate([np.cumsum(pieces[::-1])[::-1], [0.0]])
+    return diameters, at_least
+
+
+def sample_rocks(rng: np.random.Generator, area_m2: float, k: float, d_min: float, d_max: float) -> np.ndarray:
+    """Diameters (m) of the rocks on ``area_m2`` of ground: Poisson count, inverse-CDF sizes."""
+    diameters, at_least = _rock_cumulative_table(k, d_min, d_max)
+    n = int(rng.poisson(at_least[0] * area_m2))
+    u = rng.random(n) * at_least[0]
+    return np.interp(u, at_least[::-1], diameters[::-1])
+
+
+@njit(cache=True)
+def _stamp_rocks(dem, rows, cols, radii, heights):
+    """Raise each rock as a half-ellipsoid; a rock replaces lower ground, it does not stack."""
+    h, w = dem.shape
+    for i in range(rows.shape[0]):
+        r0 = max(0, int(math.floor(rows[i] - radii[i])))
+        r1 = min(h, int(math.ceil(rows[i] + radii[i])) + 1)
+        c0 = max(0, int(math.floor(cols[i] - radii[i])))
+        c1 = min(w, int(math.ceil(cols[i] + radii[i])) + 1)
+        base = dem[min(h - 1, max(0, int(rows[i]))), min(w - 1, max(0, int(cols[i])))]
+        for r in range(r0, r1):
+            for c in range(c0, c1):
+                d = math.hypot(r + 0.5 - rows[i], c + 0.5 - cols[i]) / radii[i]
+                if d < 1.0:
+                    top = base + heights[i] * math.sqrt(1.0 - d * d)
+                    if top > dem[r, c]:
+                        dem[r, c] = top
+
+
+# ------------------------------------------------------------------- rendering
+
+
+@njit(cache=True)
+def _cast_shadows(dem, step_row, step_col, rise_per_step):
+    """True where the sun is visible: march from each pixel towards the sun
+    one pixel at a time and test whether the terrain rises above the ray."""
+    h, w = dem.shape
+    top = dem.max()
+    lit = np.ones((h, w), dtype=np.bool_)
+    for r in range(h):
+        for c in range(w):
+            z = dem[r, c]
+            y = r + 0.0
+            x = c + 0.0
+            while True:
+                y += step_row
+                x += step_col
+                z += rise_per_step
+                if z > top:
+                    break
+                iy = int(math.floor(y + 0.5))
+                ix = int(math.floor(x + 0.5))
+                if iy < 0 or iy >= h or ix < 0 or ix >= w:
+                    break
+                if dem[iy, ix] > z:
+                    lit[r, c] = False
+                    break
+    return lit
+
+
+def hillshade(
+    dem: np.ndarray, meters_per_pixel: float, azimuth_deg: float, elevation_deg: float, ambient: float, shadows: bool = True
+) -> np.ndarray:
+    """Reflectance of a Lambertian surface under the sun, with diffuse sky light and (optionally) cast shadows.
+
+    Azimuth is clockwise from north (up the image); elevation above the horizon.
+    """
+    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
+    d_row, d_col = np.gradient(dem, meters_per_pixel)
+    # Normal (east, north, up) = (-dz/dx, -dz/dnorth, 1); north is up the image, so dz/dnorth = -dz/drow.
+    sun = (math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el))
+    lambert = (-d_col * sun[0] + d_row * sun[1] + sun[2]) / np.sqrt(1.0 + d_row**2 + d_col**2)
+    if not shadows:
+        return ambient + (1.0 - ambient) * np.clip(lambert, 0.0, None)
+    lit = _cast_shadows(dem, -math.cos(az), math.sin(az), math.tan(el) * meters_per_pixel)
+    return ambient + (1.0 - ambient) * np.clip(lambert, 0.0, None) * lit
+
+
+def canny_edges(gray: np.ndarray, low: float, high: float, blur_sigma: float) -> np.ndarray:
+    """Canny edge map (0/1 float32) of a [0, 1] gray image, after a Gaussian blur of ``blur_sigma`` px."""
+    image = np.clip(np.rint(np.asarray(gray) * 255.0), 0, 255).astype(np.uint8)
+    if blur_sigma > 0:
+        image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur_sigma)
+    return (cv2.Canny(image, float(low), float(high), L2gradient=True) > 0).astype(np.float32)
+
+
+def render_gray(
+    rng: np.random.Generator,
+    dem: np.ndarray,
+    meters_per_pixel: float,
+    azimuth_deg: float,
+    elevation_deg: float,
+    ambient: float,
+    albedo_contrast: float,
+    sensor_noise: float,
+) -> np.ndarray:
+    """The orbital gray image in [0, 1], quantised to 8 bits like a camera product."""
+    reflectance = hillshade(dem, meters_per_pixel, azimuth_deg, elevation_deg, ambient)
+    albedo = np.clip(1.0 + albedo_contrast * fractal_surface(rng, dem.shape, 0.95), 0.3, None)
+    flat = ambient + (1.0 - ambient) * math.sin(math.radians(elevation_deg))
+    gray = FLAT_GRAY * albedo * reflectance / flat + sensor_noise * rng.standard_normal(dem.shape)
+    return np.rint(np.clip(gray, 0.0, 1.0) * 255.0) / 255.0
+
+
+# ------------------------------------------------------------------- synthesis
+
+
+def _draw(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    return float(bounds[0]) if bounds[0] == bounds[1] else float(rng.uniform(bounds[0], bounds[1]))
+
+
+def _pair(value: object, name: str, low: float, high: float) -> tuple[float, float]:
+    pair = tuple(value) if isinstance(value, (tuple, list)) else ()
+    if len(pair) != 2 or not all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in pair):
+        raise TerrainError(f"{name} must be a pair of numbers (low, high); got {value!r}")
+    lo, hi = float(pair[0]), float(pair[1])
+    if not low <= lo <= hi <= high:
+        raise TerrainError(f"{name} must satisfy {low:g} <= low <= high <= {high:g}; got {value!r}")
+    return lo, hi
+
+
+def _positive(value: object, name: str, allow_zero: bool = False) -> float:
+    ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not allow_zero):
+        raise TerrainError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number; got {value!r}")
+    return float(value)
+
+
+def synthesize(
+    rng: np.random.Generator,
+    size: int | tuple[int, int] = 128,
+    cell_px: int = 4,
+    meters_per_pixel: float = 0.5,
+    hurst: float = 0.8,
+    base_rms_slope_deg: float = 3.0,
+    crater_density: float = 400.0,
+    crater_sfd_slope: float = 2.0,
+    crater_diameter_m: tuple[float, float] = (2.0, 60.0),
+    depth_ratio: tuple[float, float] = (0.14, 0.2),
+    rim_ratio: float = 0.04,
+    degraded_fraction: float = 0.6,
+    rock_abundance: float = 0.08,
+    rock_diameter_m: tuple[float, float] = (1.0, 4.0),
+    sun_azimuth_deg: tuple[float, float] = (0.0, 360.0),
+    sun_elevation_deg: tuple[float, float] = (25.0, 50.0),
+    ambient: float = 0.2,
+    albedo_contrast: float = 0.08,
+    sensor_noise: float = 0.012,
+    canny_thresholds: tuple[float, float] = (40.0, 100.0),
+    canny_blur_px: float = 1.0,
+    max_slope_deg: float = 25.0,
+    slope_cost: float = 4.0,
+) -> MarsScene:
+    """Build one scene: DEM, gray image, edges and slope-rule costs (``size`` in pixels).
+
+    Lengths are metres; ``crater_density`` counts craters >= 10 m per km^2;
+    ``rock_abundance`` is Golombek's k; ``(low, high)`` ranges are drawn per
+    scene (give ``(x, x)`` for a fixed value).
+    """
+    shape = grid_shape(size)
+    if isinstance(cell_px, bool) or not isinstance(cell_px, (int, np.integer)) or cell_px < 1:
+        raise TerrainError(f"cell_px must be a positive integer; got {cell_px!r}")
+    if shape[0] % cell_px or shape[1] % cell_px or min(shape) < 2 * cell_px:
+        raise TerrainError(f"an image of {shape[0]}x{shape[1]} px must split into at least 2x2 cells of {cell_px} px")
+    mpp = _positive(meters_per_pixel, "meters_per_pixel")
+    d_lo, d_hi = _pair(crater_diameter_m, "crater_diameter_m", 1e-6, math.inf)
+    if d_lo == d_hi:
+        raise TerrainError(f"crater_diameter_m needs low < high; got {crater_diameter_m!r}")
+    depth_lo, depth_hi = _pair(depth_ratio, "depth_ratio", 0.0, 1.0)
+    rock_lo, rock_hi = _pair(rock_diameter_m, "rock_diameter_m", 1e-6, math.inf)
+    if not 0.0 <= degraded_fraction <= 1.0:
+        raise TerrainError(f"degraded_fraction must be in [0, 1]; got {degraded_fraction!r}")
+    if not 0.0 <= rock_abundance < 1.0:
+        raise TerrainError(f"rock_abundance must be in [0, 1); got {rock_abundance!r}")
+    if not 0.0 <= ambient < 1.0:
+        raise TerrainError(f"ambient must be in [0, 1); got {ambient!r}")
+    azimuth = _draw(rng, _pair(sun_azimuth_deg, "sun_azimuth_deg", 0.0, 360.0))
+    elevation = _draw(rng, _pair(sun_elevation_deg, "sun_elevation_deg", 1.0, 90.0))
+    low, high = _pair(canny_thresholds, "canny_thresholds", 0.0, 1e4)
+    slope_scale = math.tan(math.radians(_positive(base_rms_slope_deg, "base_rms_slope_deg", allow_zero=True)))
+
+    base = fractal_surface(rng, shape, hurst)
+    dem = base * (slope_scale / max(math.tan(math.radians(rms_slope_deg(base, mpp))), 1e-12))
+
+    area_km2 = shape[0] * shape[1] * mpp * mpp * 1e-6
+    mean = crater_expected_count(area_km2, _positive(crater_density, "crater_density", allow_zero=True), _positive(crater_sfd_slope, "crater_sfd_slope"), d_lo, d_hi)
+    n = int(rng.poisson(mean))
+    diameters = sample_crater_diameters(rng, n, crater_sfd_slope, d_lo, d_hi)
+    rows, cols = rng.uniform(0, shape[0], n), rng.uniform(0, shape[1], n)
+    depths = diameters * rng.uniform(depth_lo, depth_hi, n)
+    rims = diameters * _positive(rim_ratio, "rim_ratio", allow_zero=True)
+    degradation = np.where(rng.random(n) < degraded_fraction, rng.uniform(0.2, 1.0, n), 0.0)
+    radii_px = diameters / (2.0 * mpp)
+    fresh = degradation == 0.0
+    _stamp_craters(dem, rows[fresh], cols[fresh], radii_px[fresh], depths[fresh], rims[fresh])
+    for i in np.flatnonzero(~fresh):
+        _add_degraded_crater(dem, rows[i], cols[i], radii_px[i], depths[i], rims[i], 0.4 * degradation[i] * radii_px[i])
+
+    rock_d = sample_rocks(rng, shape[0] * shape[1] * mpp * mpp, rock_abundance, rock_lo, rock_hi) if rock_abundance > 0 else np.zeros(0)
+    rock_rows, rock_cols = rng.uniform(0, shape[0], len(rock_d)), rng.uniform(0, shape[1], len(rock_d))
+    _stamp_rocks(dem, rock_rows, rock_cols, rock_d / (2.0 * mpp), ROCK_HEIGHT_RATIO * rock_d)
+
+    gray = render_gray(rng, dem, mpp, azimuth, elevation, ambient, albedo_contrast, _positive(sensor_noise, "sensor_noise", allow_zero=True))
+    edges = canny_edges(gray, low, high, _positive(canny_blur_px, "canny_blur_px", allow_zero=True))
+    cost, steepest = slope_rule.slope_cost(dem, mpp, int(cell_px), max_slope_deg, slope_cost)
+    return MarsScene(
+        dem=dem,
+        gray=gray.astype(np.float32),
+        edges=edges,
+        cost=cost,
+        max_slope=steepest,
+        craters=np.column_stack([rows, cols, diameters, depths, degradation]),
+        rocks=np.column_stack([rock_rows, rock_cols, rock_d]),
+        sun_azimuth_deg=azimuth,
+        sun_elevation_deg=elevation,
+    )
+
+
+def mars_synth(rng: np.random.Generator, **params: object) -> Terrain:
+    """A synthetic Mars scene as a Terrain with image channels (gray, edges).
+
+    Takes the parameters of :func:`synthesize`. ``size`` is the image in
+    pixels (one side or (rows, cols)); the grid has ``size / cell_px`` cells.
+    Ranges (``sun_*``, ``depth_ratio``) are drawn per map and the drawn sun
+    recorded in ``spec``.  Crater counts use ``crater_density`` = N(>= 10 m)
+    per km^2 with cumulative slope ``crater_sfd_slope``; ``rock_abundance`` is
+    Golombek's k.  Cells steeper than ``max_slope_deg`` are obstacles; others
+    cost 1 + slope_cost * (s / max_slope_deg)^2.
+    """
+    bound = inspect.signature(synthesize).bind(rng, **params)
+    bound.apply_defaults()
+    scene = synthesize(rng, **params)
+    meters_per_pixel, cell_px = float(bound.arguments["meters_per_pixel"]), int(bound.arguments["cell_px"])
+    spec = {
+        "meters_per_pixel": meters_per_pixel,
+        "sun": {"azimuth_deg": scene.sun_azimuth_deg, "elevation_deg": scene.sun_elevation_deg},
+        "craters": len(scene.craters),
+        "rocks": len(scene.rocks),
+        "channels": ["gray", "edges"],
+        "obstacle_fraction": float(np.mean(~np.isfinite(scene.cost))),
+    }
+    image = np.stack([scene.gray, scene.edges])
+    return Terrain(scene.cost, image, cell_px=cell_px, meters_per_cell=meters_per_pixel * cell_px, spec=spec)
+
+
+mars_synth.__signature__ = inspect.signature(synthesize)  # type: ignore[attr-defined]
+register_generator(
+    "mars-synth-v1",
+    "Mars-like DEM (fractal + power-law craters + Golombek rocks), hillshaded image + Canny edges, slope-rule costs",
+)(mars_synth)

@@ -1,0 +1,133 @@
+"""The Planner contract, the registry, and the conformance suite's power to fail."""
+
+from __future__ import annotations
+
+import pickle
+
+import networkx as nx
+import numpy as np
+import pytest
+from reference import networkx_graph
+
+import planners
+from planners import Budget, Planner, RoverPlan, Status
+from planners.checks import check_optimal_cost, check_planner, check_valid_paths
+from planners.testing import parametrize_with_checks
+from terrain import Terrain, path_cost
+
+
+@parametrize_with_checks([planners.make("astar"), planners.make("dijkstra")])
+def test_builtin_planners_conform(planner, check):
+    check(planner)
+
+
+class StraightLiner(Planner):
+    """Broken on purpose: walks straight at the goal, through walls and corners."""
+
+    name = "straight"
+    tags = frozenset({"optimal"})
+
+    def solve(self, state, start, budget, seed):
+        (r, c), (gr, gc) = start, state.goal
+        path = [(r, c)]
+        while (r, c) != (gr, gc):
+            r += int(np.sign(gr - r))
+            c += int(np.sign(gc - c))
+            path.append((r, c))
+        return RoverPlan(start, Status.SOLVED, np.array(path), float(len(path) - 1))
+
+
+class Forgetful(Planner):
+    """Broken on purpose: a correct A* that drops the last rover's result."""
+
+    name = "forgetful"
+
+    def solve_all(self, state, starts, budget, seeds):
+        astar = planners.make("astar")
+        return astar.solve_all(astar.setup(state.terrain, state.goal, budget, None), starts, budget, seeds)[:-1]
+
+
+def test_the_suite_catches_a_planner_that_cuts_through_walls():
+    with pytest.raises(planners.PlannerCheckError) as caught:
+        check_planner(StraightLiner())
+    report = str(caught.value)
+    for name in ("check_valid_paths", "check_unreachable_goal", "check_optimal_cost"):
+        assert name in report
+
+
+def test_the_suite_catches_a_planner_that_loses_rovers():
+    with pytest.raises(planners.PlannerCheckError, match="check_valid_paths"):
+        check_planner(Forgetful())
+
+
+class FewestSteps(Planner):
+    """Legal paths with the fewest moves: optimal on uniform maps only."""
+
+    name = "fewest-steps"
+    tags = frozenset({"optimal"})
+
+    def solve(self, state, start, budget, seed):
+        graph = networkx_graph(state.terrain.cost)
+        try:
+            path = np.array(nx.shortest_path(graph, start, state.goal))
+        except nx.NetworkXNoPath:
+            return RoverPlan(start, Status.NO_PATH)
+        return RoverPlan(start, Status.SOLVED, path, path_cost(state.terrain.cost, path))
+
+
+def test_optimal_check_catches_a_planner_that_ignores_cell_costs():
+    with pytest.raises(AssertionError, match="optimum"):
+        check_optimal_cost(FewestSteps())
+    check_valid_paths(FewestSteps())  # its paths are legal: only optimality is broken
+
+
+def test_registry_suggests_close_names_and_rejects_unknown_parameters():
+    with pytest.raises(planners.UnknownPlannerError, match="did you mean astar"):
+        planners.make("astr")
+    with pytest.raises(TypeError, match="no parameter 'weight'"):
+        planners.make("astar", weight=2)
+    infos = planners.available()
+    assert {"astar", "dijkstra"} <= set(infos)
+    assert "optimal" in infos["astar"].tags and infos["astar"].source == "builtin"
+
+
+def test_registering_a_class_in_process():
+    class Mine(planners.astar.AStarPlanner):
+        name = "mine-test"
+
+    planners.register("mine-test", Mine)
+    assert isinstance(planners.make("mine-test"), Mine)
+    with pytest.raises(ValueError, match="already registered"):
+        planners.register("mine-test", Mine)
+    with pytest.raises(TypeError, match="not a planners.Planner"):
+        planners.register("not-a-planner", dict, replace=True)
+        planners.make("not-a-planner")
+
+
+def test_unknown_tags_are_refused_at_class_definition():
+    with pytest.raises(TypeError, match="unknown tags"):
+
+        class Boastful(Planner):
+            tags = frozenset({"fastest"})
+
+
+def test_plan_times_setup_apart_and_keeps_rover_order():
+    terrain = Terrain(np.ones((40, 40)))
+    starts = [(0, 0), (39, 39), (0, 39)]
+    plan = planners.make("dijkstra").plan(terrain, (20, 20), starts)
+    assert [r.start for r in plan.rovers] == starts
+    assert plan.setup_seconds > 0 and plan.planning_seconds >= 0
+    assert plan.setup_expansions == 40 * 40 and all(r.expansions == 0 for r in plan.rovers)
+    assert pickle.loads(pickle.dumps(plan)).statuses == plan.statuses
+
+
+def test_budget_and_seed_validation():
+    with pytest.raises(ValueError, match="seconds"):
+        Budget(seconds=-1)
+    with pytest.raises(ValueError, match="expansions"):
+        Budget(expansions=0)
+    with pytest.raises(TypeError, match="budget"):
+        Budget.coerce("1s")
+    assert Budget.coerce(2) == Budget(seconds=2.0)
+    with pytest.raises(ValueError, match="seed"):
+        planners.make("astar").plan(Terrain(np.ones((3, 3))), (0, 0), (2, 2), seed=-3)
