@@ -151,12 +151,26 @@ def main() -> None:
     parser.add_argument("--slow-repeats", type=int, default=1, help="timed runs per map for networkx and pathfinding")
     parser.add_argument("--slow-max", type=int, default=1024, help="largest map side on which the slow peers run")
     parser.add_argument("--out", type=Path, help="write the rows as JSON here")
+    parser.add_argument("--markdown", action="store_true", help="print the result as a Markdown table at the end")
     args = parser.parse_args()
     rows = run([int(s) for s in args.sizes.split(",")], args.maps, args.repeats, args.slow_repeats, args.slow_max)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         meta = {"machine": platform.processor() or platform.machine(), "python": platform.python_version(), "args": vars(args) | {"out": str(args.out)}}
         args.out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    if args.markdown:
+        print(markdown_table(rows))
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The rows as the table docs/performance.md shows."""
+    lines = ["| map | task | tool | median | ours / peer | runs | problem |", "|---|---|---|---:|---:|---:|---|"]
+    for row in rows:
+        lines.append(
+            f"| {row['size']}² | {row['task']} | {row['tool']} | {row['median_s'] * 1e3:.2f} ms | "
+            f"{row['ours_over_peer']:.3f} | {row['runs']} | {row['note']} |"
+        )
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ class _Workspace:
     g: np.ndarray
     parent: np.ndarray
     closed: np.ndarray
+    touched: np.ndarray  # [count, cell, cell, ...]: the cells the last search set
 
     @classmethod
     def allocate(cls, terrain: Terrain, goal: Cell) -> _Workspace:
@@ -51,10 +52,21 @@ class _Workspace:
             scale,
             int(edge_weight(cheapest, cheapest, 0, scale)),
             int(edge_weight(cheapest, cheapest, 4, scale)),
+            np.full(padded.size, UNREACHED, dtype=np.int64),
             np.empty(padded.size, dtype=np.int64),
-            np.empty(padded.size, dtype=np.int64),
-            np.empty(padded.size, dtype=np.bool_),
+            np.zeros(padded.size, dtype=np.bool_),
+            np.zeros(padded.size + 1, dtype=np.int64),
         )
+
+    def reset(self, start: int) -> None:
+        """Undo the previous rover's search on the cells it touched, then seed ``start``."""
+        touched = self.touched[1 : self.touched[0] + 1]
+        self.g[touched] = UNREACHED
+        self.closed[touched] = False
+        self.touched[0] = 1
+        self.touched[1] = start
+        self.g[start] = 0
+        self.parent[start] = start
 
     def index(self, cell: Cell) -> int:
         return (cell[0] + 1) * int(self.offsets[1]) + cell[1] + 1
@@ -76,15 +88,12 @@ class AStarPlanner(Planner):
 
     def solve(self, state: _Workspace, start: Cell, budget: Budget, seed: int | None) -> RoverPlan:
         start_index = state.index(start)
-        state.g.fill(UNREACHED)
-        state.closed.fill(False)
-        state.g[start_index] = 0
-        state.parent[start_index] = start_index
+        state.reset(start_index)
         search = HeapSearch(state.padded.size // 16)
         search.push(start_index, state.heuristic(start_index), 0)
         kernel = partial(
             astar_expand, state.padded, state.offsets, state.scale, state.goal, state.unit_orth, state.unit_diag,
-            state.g, state.parent, state.closed,
+            state.g, state.parent, state.closed, state.touched,
         )  # fmt: skip
         outcome, expansions = search.run(kernel, budget)
         if outcome == OUT_OF_BUDGET:

@@ -20,7 +20,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csgraph
 
 import terrain
 from terrain import Terrain, TerrainError
@@ -62,6 +61,8 @@ def check_maps() -> list[Terrain]:
 
 def _exact_costs(map_: Terrain, goal: tuple[int, int]) -> np.ndarray:
     """Optimal cost from every cell to ``goal``, by scipy on the move graph."""
+    from scipy.sparse import csgraph
+
     h, w = map_.shape
     dist = csgraph.dijkstra(move_graph(map_.cost), directed=True, indices=goal[0] * w + goal[1])
     return dist.reshape(h, w)  # moves are symmetric, so dist from goal = cost to goal
@@ -69,6 +70,8 @@ def _exact_costs(map_: Terrain, goal: tuple[int, int]) -> np.ndarray:
 
 def _queries(map_: Terrain, count: int = 6, seed: int = 0) -> tuple[tuple[int, int], list[tuple[int, int]]]:
     """A goal in the largest connected region and starts that can reach it."""
+    from scipy.sparse import csgraph
+
     _, labels = csgraph.connected_components(move_graph(map_.cost), directed=False)
     labels = labels.reshape(map_.shape)
     free = map_.free

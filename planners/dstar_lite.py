@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from terrain import Cell, Terrain, TerrainError, as_cell
-from terrain.moves import INTEGER_COST_LIMIT, edge_weight, fixed_point_scale, padded_cost, padded_offsets, path_cost
+from terrain.moves import INTEGER_COST_LIMIT, edge_weight, fixed_point_scale, padded_cost, padded_offsets
 
 from .base import Planner
 from .kernels import run_budgeted
@@ -123,10 +123,6 @@ class DStarLite:
         number or k numbers, each inf or finite >= 1.
         """
         index, values = self._validated_update(cells, costs)
-        changed = self._padded[index] != values
-        index, values = index[changed], values[changed]
-        if len(index) == 0:
-            return 0
         finite = values[np.isfinite(values)]
         if len(finite):
             self._check_integer_range(float(finite.max()))
@@ -134,11 +130,11 @@ class DStarLite:
                 self._floor = float(finite.min())
                 self._set_units()
                 self._rekey()
-        self._size = apply_cell_changes(
+        changed, self._size = apply_cell_changes(
             self._padded, self._offsets, self._scale, self._unit_orth, self._unit_diag, self._goal, self._start, self._km,
             self._g, self._rhs, self._key1, self._key2, self._heap, self._position, self._size, index, values, self._mark,
         )  # fmt: skip
-        return len(index)
+        return int(changed)
 
     # -- the answer ------------------------------------------------------------------
     def plan(self, budget: Budget | float | None = None) -> RoverPlan:
@@ -167,11 +163,10 @@ class DStarLite:
         best = min(self._g[self._start], self._rhs[self._start])
         if best == UNREACHED:
             return RoverPlan(start, Status.NO_PATH, expansions=expansions, message="the goal is not reachable on the current map")
-        cells, total = greedy_path(self._padded, self._offsets, self._scale, self._g, self._start, self._goal)
+        path, total, exact = greedy_path(self._padded, self._offsets, self._scale, self._g, self._start, self._goal)
         if total != best:
             raise RuntimeError(f"D* Lite state is inconsistent: path cost {total} != cost-to-go {best} (a bug)")
-        path = np.stack(np.divmod(cells, self._width), axis=1) - 1
-        return RoverPlan(start, Status.SOLVED, path, path_cost(self.cost, path), expansions=expansions)
+        return RoverPlan(start, Status.SOLVED, path, float(exact), expansions=expansions)
 
     # -- internals ---------------------------------------------------------------------
     def _set_units(self) -> None:
@@ -211,26 +206,30 @@ class DStarLite:
             )
 
     def _validated_update(self, cells: Any, costs: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Padded indices and float costs of an update, or a clear error naming the bad entry."""
         array = np.asarray(cells)
-        if array.ndim == 1 and array.shape == (2,):
+        if array.shape == (2,):
             array = array[None]
         if array.ndim != 2 or array.shape[1] != 2 or not np.issubdtype(array.dtype, np.integer):
             raise TerrainError(f"cells must be one (row, col) pair or a (k, 2) integer array; got {np.shape(cells)}")
+        array = array.astype(np.int64)
         h, w = self._shape
-        outside = (array[:, 0] < 0) | (array[:, 0] >= h) | (array[:, 1] < 0) | (array[:, 1] >= w)
-        if outside.any():
+        if len(array) and (array.min() < 0 or array[:, 0].max() >= h or array[:, 1].max() >= w):
+            outside = (array < 0).any(axis=1) | (array[:, 0] >= h) | (array[:, 1] >= w)
             raise TerrainError(f"cell {tuple(int(v) for v in array[outside][0])} is outside the {h}x{w} map")
-        try:
-            values = np.broadcast_to(np.asarray(costs, dtype=np.float64), (len(array),)).copy()
-        except ValueError:
-            raise ValueError(f"costs must be one number or {len(array)} numbers; got shape {np.shape(costs)}") from None
-        bad = np.isnan(values) | np.isneginf(values) | (values < 1.0)
-        if bad.any():
+        values = np.asarray(costs, dtype=np.float64)
+        if values.ndim == 0:
+            values = np.full(len(array), float(values))
+        elif values.shape != (len(array),):
+            raise ValueError(f"costs must be one number or {len(array)} numbers; got shape {values.shape}")
+        if not (values >= 1.0).all():  # also catches NaN and -inf
+            bad = ~(values >= 1.0)
             raise TerrainError(f"new cell costs must be inf or finite >= 1; got {float(values[bad][0])!r} for cell {tuple(int(v) for v in array[bad][0])}")
-        index = (array[:, 0].astype(np.int64) + 1) * self._width + array[:, 1] + 1
-        if len(np.unique(index)) != len(index):
+        index = array[:, 0] * self._width + array[:, 1] + (self._width + 1)
+        ordered = np.sort(index)
+        if (ordered[1:] == ordered[:-1]).any():
             raise ValueError("a cell is listed twice in one update; report each cell once")
-        return index, values
+        return index, np.ascontiguousarray(values)
 
 
 class DStarLitePlanner(Planner):

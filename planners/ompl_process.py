@@ -39,6 +39,7 @@ import numpy as np
 
 _OPEN = "open"
 _READY = "ready"
+_PING = "ping"
 _SERVER_CODE = "import json, sys; sys.path[:] = json.loads(sys.argv[1]); from planners.ompl_process import serve_forever; serve_forever()"
 
 
@@ -49,7 +50,7 @@ class Job:
     ``kind`` is 'solve' (single query), 'roadmap' / 'query' (PRM*) or 'rates'
     (validity checks per second).  Points are (x, y).  ``iterations`` is the
     count budget in the planner's own unit; ``seconds`` a wall-time budget,
-    counted from the moment the worker's session was opened.
+    counted from the moment the forked worker reported ready.
     """
 
     kind: str
@@ -119,6 +120,9 @@ def serve_forever() -> None:
             message = inbox.recv()
         except EOFError:
             os._exit(0)
+        if message == _PING and worker is not None:
+            outbox.send(_READY)
+            continue
         if message != _OPEN or worker is None:
             outbox.send(error_reply(problem or f"protocol error: expected {_OPEN!r}, got {message!r}"))
             continue
@@ -217,9 +221,9 @@ class Session:
 
     def __init__(self, server: _Server) -> None:
         self.server = server
-        self.opened = time.monotonic()
         server.outbox.send(_OPEN)
         self._check(_receive(server))
+        self.opened = time.monotonic()
 
     @staticmethod
     def _check(reply: Any) -> Any:
@@ -240,6 +244,18 @@ class Session:
 
     def close(self) -> None:
         self.server.outbox.send(None)
+
+
+def prepare() -> None:
+    """Start a fork server now, if none is idle, and wait until it has OMPL loaded."""
+    server = _acquire()
+    healthy = False
+    try:
+        server.outbox.send(_PING)
+        Session._check(_receive(server))
+        healthy = True
+    finally:
+        _release(server, healthy)
 
 
 @contextmanager

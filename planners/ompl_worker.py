@@ -113,6 +113,7 @@ _SETTERS = {
     "range": "setRange",
     "goal_bias": "setGoalBias",
     "rewire_factor": "setRewireFactor",
+    "k_nearest": "setKNearest",
     "samples_per_batch": "setSamplesPerBatch",
     "radius_multiplier": "setRadiusMultiplier",
 }

@@ -21,7 +21,6 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy import sparse
 
 ACTION_NAMES = ("E", "S", "W", "N", "SE", "NE", "SW", "NW")
 #: (d_row, d_col) of each action; row grows south.
@@ -73,7 +72,10 @@ def padded_cost(cost: np.ndarray) -> np.ndarray:
     Search kernels use it so that no move needs a bounds check; the border
     is an obstacle, so the rule is unchanged.
     """
-    return np.pad(np.asarray(cost, dtype=np.float64), 1, constant_values=np.inf).ravel()
+    h, w = cost.shape
+    padded = np.full((h + 2, w + 2), np.inf)
+    padded[1:-1, 1:-1] = cost
+    return padded.ravel()
 
 
 def padded_offsets(width: int) -> np.ndarray:
@@ -102,20 +104,30 @@ def edge_weight(cost_u: float, cost_v: float, action: int, scale: float) -> np.i
     return np.int64(scale * _LEN[action] * (0.5 * (cost_u + cost_v)) + 0.5)
 
 
+@njit(cache=True)
+def _largest_finite(cost: np.ndarray) -> float:
+    """The largest finite cell cost, or 0.0 when every cell is an obstacle (one pass, no copy)."""
+    largest = 0.0
+    for value in cost.ravel():
+        if value > largest and np.isfinite(value):
+            largest = value
+    return largest
+
+
 def fixed_point_scale(cost: np.ndarray) -> float:
     """The power of two that turns this map's move costs into exact integers.
 
     Chosen as large as possible (at most 2**32) while a path through every cell
     at the largest move cost stays below :data:`INTEGER_COST_LIMIT`.
     """
-    finite = cost[np.isfinite(cost)]
-    if finite.size == 0:
+    largest = _largest_finite(cost)
+    if largest == 0.0:  # no free cell
         return float(2**MAX_SCALE_EXPONENT)
-    worst_path = math.sqrt(2.0) * float(finite.max()) * cost.size
+    worst_path = math.sqrt(2.0) * largest * cost.size
     exponent = min(MAX_SCALE_EXPONENT, math.floor(math.log2(INTEGER_COST_LIMIT / worst_path)))
     if exponent < MIN_SCALE_EXPONENT:
         raise ValueError(
-            f"cell costs up to {float(finite.max()):g} on a {cost.shape[0]}x{cost.shape[1]} map "
+            f"cell costs up to {largest:g} on a {cost.shape[0]}x{cost.shape[1]} map "
             "are too large for exact integer search; rescale the costs"
         )
     return float(2**exponent)
@@ -169,12 +181,16 @@ def path_cost(cost: np.ndarray, path: np.ndarray) -> float:
     return float(np.sum(lengths * 0.5 * (cells[1:] + cells[:-1])))
 
 
-def move_graph(cost: np.ndarray) -> sparse.csr_matrix:
+def move_graph(cost: np.ndarray):
     """The move rule as a sparse graph over cells ``r * w + c`` (float weights).
 
     Built with plain numpy, independently of the search kernels, so tests and
     the conformance suite can check the kernels against scipy or networkx.
+    Returns a ``scipy.sparse.csr_matrix`` (scipy is imported here, not at
+    start-up).
     """
+    from scipy import sparse
+
     h, w = cost.shape
     free = np.isfinite(cost)
     rows, cols, weights = [], [], []

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from terrain.moves import edge_weight, padded_move_allowed
+from terrain.moves import ACTION_LENGTHS, array_helper, edge_weight, padded_move_allowed
 
 from .heap import pop, push_or_update, remove
 from .search import OUT_OF_BUDGET, UNREACHED, octile
@@ -31,7 +31,7 @@ from .search import OUT_OF_BUDGET, UNREACHED, octile
 DONE = 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def heuristic(a, b, width, unit_orth, unit_diag):
     """Octile distance between padded cells a and b, in integer cost units."""
     ar = a // width
@@ -39,12 +39,12 @@ def heuristic(a, b, width, unit_orth, unit_diag):
     return octile(ar, a - ar * width, br, b - br * width, unit_orth, unit_diag)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _less(a1, a2, b1, b2):
     return a1 < b1 or (a1 == b1 and a2 < b2)
 
 
-@njit(cache=True, inline="always")
+@array_helper
 def _key(g, rhs, s, start, km, width, unit_orth, unit_diag):
     best = min(g[s], rhs[s])
     if best == UNREACHED:
@@ -52,7 +52,7 @@ def _key(g, rhs, s, start, km, width, unit_orth, unit_diag):
     return best + heuristic(start, s, width, unit_orth, unit_diag) + km, best
 
 
-@njit(cache=True, inline="always")
+@array_helper
 def move_weight(padded, offsets, scale, u, action):
     """Integer cost of the move ``action`` out of u, or UNREACHED when the rule forbids it."""
     if not np.isfinite(padded[u]) or not padded_move_allowed(padded, u, action, offsets):
@@ -60,7 +60,7 @@ def move_weight(padded, offsets, scale, u, action):
     return edge_weight(padded[u], padded[u + offsets[action]], action, scale)
 
 
-@njit(cache=True)
+@array_helper
 def lookahead(padded, offsets, scale, g, s):
     """rhs by its definition: the cheapest legal move out of s plus the g of where it lands."""
     best = UNREACHED
@@ -76,7 +76,11 @@ def lookahead(padded, offsets, scale, g, s):
 def update_vertex(g, rhs, key1, key2, heap, position, size, s, start, km, width, unit_orth, unit_diag):
     """Queue s with a fresh key when it is inconsistent (g != rhs), drop it otherwise."""
     if g[s] != rhs[s]:
-        key1[s], key2[s] = _key(g, rhs, s, start, km, width, unit_orth, unit_diag)
+        new1, new2 = _key(g, rhs, s, start, km, width, unit_orth, unit_diag)
+        if position[s] >= 0 and key1[s] == new1 and key2[s] == new2:
+            return size  # queued already, with this very key
+        key1[s] = new1
+        key2[s] = new2
         return push_or_update(heap, position, key1, key2, size, s)
     return remove(heap, position, key1, key2, size, s)
 
@@ -136,20 +140,25 @@ def compute_shortest_path(
 def apply_cell_changes(
     padded, offsets, scale, unit_orth, unit_diag, goal, start, km, g, rhs, key1, key2, heap, position, size, cells, costs, mark
 ):
-    """Write new costs into ``padded`` and repair rhs for every move they change; returns the heap size.
+    """Write new costs into ``padded`` and repair rhs for every move they change.
 
     A cell's cost enters the moves into and out of it, and its being free
     enters the diagonal moves between its orthogonal neighbours (no corner
     cutting), so every move starting in the 3x3 block around a changed cell is
     compared before and after.  ``mark`` is all False on entry and on return.
+    Returns (cells whose cost really changed, heap size).
     """
     width = offsets[1]
     affected = np.empty(9 * len(cells), dtype=np.int64)
     count = 0
-    for cell in cells:
+    changed = 0
+    for i in range(len(cells)):
+        if padded[cells[i]] == costs[i]:
+            continue
+        changed += 1
         for dr in range(-1, 2):
             for dc in range(-1, 2):
-                u = cell + dr * width + dc
+                u = cells[i] + dr * width + dc
                 if not mark[u]:
                     mark[u] = True
                     affected[count] = u
@@ -180,7 +189,7 @@ def apply_cell_changes(
         if recompute:
             rhs[u] = lookahead(padded, offsets, scale, g, u)
         size = update_vertex(g, rhs, key1, key2, heap, position, size, u, start, km, width, unit_orth, unit_diag)
-    return size
+    return changed, size
 
 
 @njit(cache=True)
@@ -198,37 +207,44 @@ def rekey(unit_orth, unit_diag, width, start, g, rhs, key1, key2, heap, position
 
 @njit(cache=True)
 def greedy_path(padded, offsets, scale, g, start, goal):
-    """Padded cells from start to goal, each step the move minimising weight + g.
+    """(row, col) cells from start to goal, each step the move minimising weight + g.
 
-    Returns (cells, integer cost); an empty array when the walk gets stuck or
-    revisits as many cells as the map holds (an inconsistent state).
+    Returns (path, integer cost, float cost by the move rule); the path is
+    empty when the walk gets stuck or grows longer than the map has cells
+    (an inconsistent state).
     """
-    path = np.empty(64, dtype=np.int64)
-    path[0] = start
+    width = offsets[1]
+    cells = np.empty(64, dtype=np.int64)
+    cells[0] = start
     n = 1
     total = 0
+    exact = 0.0
     u = start
     while u != goal:
         if n >= len(padded):
-            return path[:0], UNREACHED
+            return np.empty((0, 2), dtype=np.int64), UNREACHED, np.inf
         best = UNREACHED
-        best_weight = UNREACHED
-        nxt = -1
+        best_action = -1
         for action in range(8):
             weight = move_weight(padded, offsets, scale, u, action)
             v = u + offsets[action]
             if weight != UNREACHED and g[v] != UNREACHED and g[v] + weight < best:
                 best = g[v] + weight
-                best_weight = weight
-                nxt = v
-        if nxt < 0:
-            return path[:0], UNREACHED
-        if n == len(path):
+                best_action = action
+        if best_action < 0:
+            return np.empty((0, 2), dtype=np.int64), UNREACHED, np.inf
+        v = u + offsets[best_action]
+        total += move_weight(padded, offsets, scale, u, best_action)
+        exact += ACTION_LENGTHS[best_action] * 0.5 * (padded[u] + padded[v])
+        if n == len(cells):
             longer = np.empty(2 * n, dtype=np.int64)
-            longer[:n] = path
-            path = longer
-        path[n] = nxt
+            longer[:n] = cells
+            cells = longer
+        cells[n] = v
         n += 1
-        total += best_weight
-        u = nxt
-    return path[:n], total
+        u = v
+    path = np.empty((n, 2), dtype=np.int64)
+    for i in range(n):
+        path[i, 0] = cells[i] // width - 1
+        path[i, 1] = cells[i] % width - 1
+    return path, total, exact

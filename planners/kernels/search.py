@@ -69,11 +69,13 @@ def octile(r, c, goal_r, goal_c, unit_orth, unit_diag):
 
 
 @njit(cache=True)
-def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, closed, key1, key2, cells, size, max_expansions):
+def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, closed, touched, key1, key2, cells, size, max_expansions):
     """Run A* until the goal is popped, the queue empties or the budget ends.
 
     Returns (outcome, heap size, expansions).  Ties in f go to the larger g
-    (the deeper cell), then to the lower cell index.
+    (the deeper cell), then to the lower cell index.  Every cell whose g is
+    set for the first time is appended to ``touched`` (its slot 0 holds the
+    count), so the next rover resets only those cells.
     """
     width = offsets[1]
     goal_r = goal // width
@@ -99,6 +101,9 @@ def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, 
                 continue
             candidate = g[u] + edge_weight(padded[u], padded[v], action, scale)
             if candidate < g[v]:
+                if g[v] == UNREACHED:
+                    touched[0] += 1
+                    touched[touched[0]] = v
                 g[v] = candidate
                 parent[v] = u
                 vr = v // width

@@ -20,13 +20,13 @@ import numpy as np
 from numba import njit
 
 from terrain.geometry import segment_blocked
-from terrain.moves import DELTA_COL, DELTA_ROW, edge_weight, move_allowed
+from terrain.moves import DELTA_COL, DELTA_ROW, array_helper, edge_weight, move_allowed
 
 from .heap import pop, push_or_update
 from .search import EXHAUSTED, FOUND, OUT_OF_BUDGET
 
 
-@njit(cache=True)
+@array_helper
 def segment_cost(cost, x0, y0, x1, y1):
     """Line integral of ``cost`` along (x0, y0)-(x1, y1), for end points inside cells.
 
@@ -71,21 +71,21 @@ def segment_cost(cost, x0, y0, x1, y1):
     return total * length
 
 
-@njit(cache=True, inline="always")
+@array_helper
 def _centre_cost(cost, a, b, width):
     ar = a // width
     br = b // width
     return segment_cost(cost, a - ar * width + 0.5, ar + 0.5, b - br * width + 0.5, br + 0.5)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sees(cost, a, b, width):
     ar = a // width
     br = b // width
     return not segment_blocked(cost, a - ar * width + 0.5, ar + 0.5, b - br * width + 0.5, br + 0.5)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def euclidean_bound(r, c, goal_r, goal_c, unit):
     """Straight-line distance times the cheapest cell cost, rounded down: admissible and consistent."""
     return np.int64(unit * math.hypot(r - goal_r, c - goal_c))

@@ -1,0 +1,501 @@
+"""Expert datasets: maps from a generator, goals and rover starts, and exact labels from Dijkstra.
+
+For each map and goal the dataset keeps the cost-to-go of every cell, the
+8-bit mask of all optimal actions (ties kept), a canonical label (the
+lowest-index optimal action, as the paper's single-label accuracy needs) and
+reachability -- all from :func:`planners.dijkstra.cost_to_go`, the exact
+search every planner is scored against.
+
+Reproducibility: map ``i`` uses seeds derived from ``SeedSequence(seed,
+spawn_key=(i, attempt))`` only, so the arrays are byte-identical whatever the
+number of workers.  A map whose free space cannot host the requested queries
+(no connected pair of free cells, or no start within the distance band) is
+redrawn with the next ``attempt``; the seed actually used is stored per map
+(``map_seed``), so ``terrain.make(generator, seed=map_seed[i], **params)``
+rebuilds it.  Goals are drawn uniformly from the largest connected free
+region (under the move rule, 4-connected free cells are exactly the mutually
+reachable ones), starts uniformly from the cells that reach the goal.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, replace
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+import terrain
+from planners.dijkstra import cost_to_go
+from terrain import ACTION_NAMES, Terrain
+
+from . import storage
+from .storage import DatasetCorruptError, DatasetError
+
+FORMAT = "roverbench-expert-dataset"
+FORMAT_VERSION = 1
+#: Redraws of a map (and of a goal within a map) before a build gives up.
+MAX_ATTEMPTS = 100
+GOAL_TRIES = 16
+TRAIN, TEST = 0, 1
+#: 1/7 of the maps, chosen by a seeded permutation, are the test split (as in the paper).
+TEST_FRACTION = 1 / 7
+_SPLIT_KEY = (2**32 - 1,)
+_FOUR_CONNECTED = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """What to build: generator and parameters, how many maps, goals per map and starts per goal.
+
+    ``start_band`` restricts starts to cells whose optimal cost to the goal
+    lies in ``[low, high]`` (cost units: cells on a uniform grid).
+    """
+
+    generator: str
+    params: dict = field(default_factory=dict)
+    maps: int = 1
+    goals_per_map: int = 1
+    starts_per_goal: int = 8
+    start_band: tuple[float, float] | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("maps", "goals_per_map"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise DatasetError(f"{name} must be a positive integer; got {value!r}")
+        if isinstance(self.starts_per_goal, bool) or not isinstance(self.starts_per_goal, (int, np.integer)) or self.starts_per_goal < 0:
+            raise DatasetError(f"starts_per_goal must be a non-negative integer; got {self.starts_per_goal!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise DatasetError(f"seed must be a non-negative integer; got {self.seed!r}")
+        if self.start_band is not None:
+            band = tuple(self.start_band)
+            if len(band) != 2 or not 0 <= band[0] <= band[1] or not np.isfinite(band[0]):
+                raise DatasetError(f"start_band must be (low, high) with 0 <= low <= high; got {self.start_band!r}")
+            object.__setattr__(self, "start_band", (float(band[0]), float(band[1])))
+        if self.generator not in terrain.available_generators():
+            terrain.make(self.generator, seed=0)  # raises with suggestions
+
+
+#: The paper's two datasets, the 25-degree rover variant, and small ones for tests and CI.
+PRESETS: dict[str, DatasetConfig] = {
+    "paper-grid64": DatasetConfig("grid-rects-v1", {"size": 64}, maps=10_000, goals_per_map=1, starts_per_goal=8),
+    "paper-mars128": DatasetConfig("mars-synth-v1", {"size": 128, "max_slope_deg": 10.0}, maps=10_000, goals_per_map=1, starts_per_goal=8),
+    "mars128-rover25": DatasetConfig("mars-synth-v1", {"size": 128, "max_slope_deg": 25.0}, maps=10_000, goals_per_map=1, starts_per_goal=8),
+    "vin-grid16": DatasetConfig("grid-vin-v1", {"size": 16}, maps=5_000, goals_per_map=4, starts_per_goal=8),
+    "tiny-grid16": DatasetConfig("grid-rects-v1", {"size": 16}, maps=42, goals_per_map=2, starts_per_goal=4),
+    "tiny-mars64": DatasetConfig("mars-synth-v1", {"size": 64, "max_slope_deg": 10.0}, maps=14, goals_per_map=2, starts_per_goal=4),
+}
+
+
+def preset(name: str, **overrides: object) -> DatasetConfig:
+    """A preset by name, with fields (``maps``, ``seed``, ...) replaced."""
+    if name not in PRESETS:
+        raise DatasetError(f"unknown dataset preset {name!r}; known: {', '.join(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
+
+
+# ------------------------------------------------------------------ one map
+
+
+@dataclass(frozen=True)
+class MapLabels:
+    """Everything the dataset stores for one map."""
+
+    map_seed: int
+    terrain: Terrain
+    goal: np.ndarray  # (G, 2) int32
+    start: np.ndarray  # (G, K, 2) int32
+    cost_to_go: np.ndarray  # (G, h, w) float64, inf = unreachable
+    action_mask: np.ndarray  # (G, h, w) uint8
+    label: np.ndarray  # (G, h, w) int8, -1 = no action (goal, obstacle, unreachable)
+    reachable: np.ndarray  # (G, h, w) bool
+
+
+def _seeds(seed: int, index: int, attempt: int) -> tuple[int, np.random.Generator]:
+    """(terrain seed, sampling generator) of one map attempt, from the dataset seed alone."""
+    terrain_seq, sample_seq = np.random.SeedSequence(seed, spawn_key=(index, attempt)).spawn(2)
+    return int(terrain_seq.generate_state(1, np.uint64)[0] >> np.uint64(1)), np.random.default_rng(sample_seq)
+
+
+def largest_region(free: np.ndarray) -> np.ndarray:
+    """Flat indices of the largest set of mutually reachable free cells (lowest label on ties)."""
+    labels, count = ndimage.label(free, structure=_FOUR_CONNECTED)
+    if count == 0:
+        return np.zeros(0, dtype=np.int64)
+    sizes = np.bincount(labels.ravel())[1:]
+    return np.flatnonzero(labels.ravel() == int(np.argmax(sizes)) + 1)
+
+
+def _pick(rng: np.random.Generator, candidates: np.ndarray, k: int) -> np.ndarray:
+    return rng.choice(candidates, size=k, replace=len(candidates) < k)
+
+
+def _label_goal(world: Terrain, goal: tuple[int, int], config: DatasetConfig, rng: np.random.Generator) -> tuple | None:
+    field_ = cost_to_go(world, goal)
+    costs = field_.cost
+    candidates = field_.reachable.ravel().copy()
+    candidates[goal[0] * world.shape[1] + goal[1]] = False
+    if config.start_band is not None:
+        low, high = config.start_band
+        candidates &= (costs.ravel() >= low) & (costs.ravel() <= high)
+    candidates = np.flatnonzero(candidates)
+    if len(candidates) == 0:
+        return None
+    starts = _pick(rng, candidates, config.starts_per_goal)
+    start = np.stack(np.unravel_index(starts, world.shape), axis=-1).astype(np.int32)
+    return costs, field_.action_mask, field_.canonical_action, field_.reachable, start
+
+
+def label_map(config: DatasetConfig, index: int) -> MapLabels:
+    """Generate map ``index`` of a dataset and label all its goals (pure function of config and index)."""
+    for attempt in range(MAX_ATTEMPTS):
+        map_seed, rng = _seeds(config.seed, index, attempt)
+        world = terrain.make(config.generator, seed=map_seed, **config.params)
+        region = largest_region(world.free)
+        if len(region) < 2:
+            continue
+        goals, per_goal = [], []
+        for _ in range(config.goals_per_map):
+            for _ in range(GOAL_TRIES):
+                unused = np.setdiff1d(region, goals, assume_unique=True) if len(goals) < len(region) else region
+                goal = int(_pick(rng, unused, 1)[0])
+                result = _label_goal(world, divmod(goal, world.shape[1]), config, rng)
+                if result is not None:
+                    goals.append(goal)
+                    per_goal.append(result)
+                    break
+            else:
+                break
+        if len(per_goal) < config.goals_per_map:
+            continue
+        costs, masks, labels, reachable, starts = (np.stack(parts) for parts in zip(*per_goal))
+        goal_cells = np.stack(np.unravel_index(np.array(goals), world.shape), axis=-1).astype(np.int32)
+        return MapLabels(map_seed, world, goal_cells, starts, costs, masks, labels.astype(np.int8), reachable)
+    raise DatasetError(
+        f"{config.generator} with {config.params} gave no map able to hold {config.goals_per_map} goal(s)"
+        f"{' with starts in ' + str(config.start_band) if config.start_band else ''} in {MAX_ATTEMPTS} attempts (map {index})"
+    )
+
+
+# -------------------------------------------------------------- the build
+
+
+def _array_layout(config: DatasetConfig, probe: Terrain) -> dict[str, tuple[tuple[int, ...], str]]:
+    n, g, k = config.maps, config.goals_per_map, config.starts_per_goal
+    grid = probe.shape
+    return {
+        "map_seed": ((n,), "<i8"),
+        "split": ((n,), "u1"),
+        "cost": ((n, *grid), "<f8"),
+        "image": ((n, *probe.image.shape), "<f4"),
+        "goal": ((n, g, 2), "<i4"),
+        "start": ((n, g, k, 2), "<i4"),
+        "cost_to_go": ((n, g, *grid), "<f8"),
+        "action_mask": ((n, g, *grid), "u1"),
+        "label": ((n, g, *grid), "i1"),
+        "reachable": ((n, g, *grid), "?"),
+    }
+
+
+def split_assignment(maps: int, seed: int) -> np.ndarray:
+    """0 (train) or 1 (test) per map: a seeded permutation, its first round(maps / 7) maps are test."""
+    order = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=_SPLIT_KEY)).permutation(maps)
+    split = np.full(maps, TRAIN, dtype=np.uint8)
+    split[order[: round(maps * TEST_FRACTION)]] = TEST
+    return split
+
+
+class _Writer:
+    """Fills rows of the preallocated arrays; used in-process or once per worker process."""
+
+    def __init__(self, directory: str, config: DatasetConfig, expected: tuple) -> None:
+        self.config = config
+        self.expected = expected
+        self.arrays = {name: np.load(Path(directory) / f"{name}.npy", mmap_mode="r+", allow_pickle=False) for name in _PER_MAP}
+
+    def write(self, indices: range) -> int:
+        for i in indices:
+            labels = label_map(self.config, i)
+            world = labels.terrain
+            found = (world.shape, world.image.shape, world.cell_px, world.meters_per_cell)
+            if found != self.expected:
+                raise DatasetError(f"{self.config.generator} map {i} has layout {found}, map 0 had {self.expected}")
+            self.arrays["map_seed"][i] = labels.map_seed
+            self.arrays["cost"][i] = world.cost
+            self.arrays["image"][i] = world.image
+            for name in ("goal", "start", "cost_to_go", "action_mask", "label", "reachable"):
+                self.arrays[name][i] = getattr(labels, name)
+        for array in self.arrays.values():
+            array.flush()
+        return len(indices)
+
+
+_PER_MAP = ("map_seed", "cost", "image", "goal", "start", "cost_to_go", "action_mask", "label", "reachable")
+_worker: _Writer | None = None
+
+
+def _init_worker(directory: str, config: DatasetConfig, expected: tuple) -> None:
+    global _worker
+    _worker = _Writer(directory, config, expected)
+
+
+def _work(bounds: tuple[int, int]) -> int:
+    if _worker is None:
+        raise RuntimeError("dataset worker used before its initializer ran")
+    return _worker.write(range(*bounds))
+
+
+def _chunks(maps: int, workers: int) -> list[tuple[int, int]]:
+    size = max(1, min(256, maps // (8 * workers)))
+    return [(start, min(maps, start + size)) for start in range(0, maps, size)]
+
+
+def _run(directory: Path, config: DatasetConfig, expected: tuple, workers: int, tick: Callable[[int], None]) -> None:
+    chunks = _chunks(config.maps, workers)
+    if workers == 1:
+        writer = _Writer(str(directory), config, expected)
+        for bounds in chunks:
+            tick(writer.write(range(*bounds)))
+        return
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(workers, initializer=_init_worker, initargs=(str(directory), config, expected)) as pool:
+        for done in pool.imap_unordered(_work, chunks):
+            tick(done)
+
+
+def _roverbench_version() -> str:
+    try:
+        return version("roverbench")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def default_workers() -> int:
+    """The CPUs this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def build_dataset(
+    config: DatasetConfig,
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    progress: bool = True,
+    preset_name: str | None = None,
+) -> Dataset:
+    """Generate, label and store a dataset in the new directory ``out``; returns it opened."""
+    workers = default_workers() if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise DatasetError(f"workers must be a positive integer; got {workers!r}")
+    workers = min(workers, config.maps)
+    started = time.perf_counter()
+    probe = label_map(config, 0).terrain
+    directory = Path(out)
+    layout = _array_layout(config, probe)
+    split = split_assignment(config.maps, config.seed)
+    arrays = storage.allocate(directory, layout)
+    arrays["split"][:] = split
+    del arrays
+    expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
+    with _Progress(progress, config.maps, f"{config.generator} x{config.maps}") as tick:
+        _run(directory, config, expected, workers, tick)
+    manifest = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "roverbench_version": _roverbench_version(),
+        "preset": preset_name,
+        "generator": {"id": config.generator, "params": probe.spec["params"], "description": terrain.available_generators()[config.generator]},
+        "seed": int(config.seed),
+        "seeding": "map i, attempt a: SeedSequence(seed, spawn_key=(i, a)).spawn(2) -> (terrain seed, goal/start sampler)",
+        "counts": {
+            "maps": config.maps,
+            "goals_per_map": config.goals_per_map,
+            "starts_per_goal": config.starts_per_goal,
+            "samples": config.maps * config.goals_per_map,
+        },
+        "start_band": list(config.start_band) if config.start_band else None,
+        "grid": {"shape": list(probe.shape), "cell_px": probe.cell_px, "meters_per_cell": probe.meters_per_cell},
+        "image": {"shape": list(probe.image.shape), "channels": probe.spec.get("channels", ["obstacles"])},
+        "split": {
+            "rule": "seeded permutation of the maps; the first round(maps/7) are test",
+            "codes": {"train": TRAIN, "test": TEST},
+            "train": int(np.sum(split == TRAIN)),
+            "test": int(np.sum(split == TEST)),
+        },
+        "labels": {
+            "source": "planners.dijkstra.cost_to_go (exact, fixed-point integer Dijkstra)",
+            "actions": list(ACTION_NAMES),
+            "action_mask": "bit a set where action a starts an optimal path; 0 at the goal and unreachable cells",
+            "label": "lowest-index optimal action, -1 where there is none",
+            "cost_to_go": "optimal path cost to the goal; inf where unreachable",
+        },
+        "build_seconds": round(time.perf_counter() - started, 3),
+        "workers": workers,
+    }
+    storage.finalize(directory, layout, manifest)
+    return Dataset(directory)
+
+
+class _Progress:
+    """A rich progress bar (or nothing) as a context manager that yields ``tick(n)``."""
+
+    def __init__(self, enabled: bool, total: int, label: str) -> None:
+        self.enabled, self.total, self.label = enabled, total, label
+
+    def __enter__(self) -> Callable[[int], None]:
+        if not self.enabled:
+            return lambda n: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+        self.bar.start()
+        task = self.bar.add_task(self.label, total=self.total)
+        return lambda n: self.bar.advance(task, n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            self.bar.stop()
+
+
+# -------------------------------------------------------------- reading
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One map of a dataset with its G goals, read and verified."""
+
+    index: int
+    map_seed: int
+    split: str
+    terrain: Terrain
+    goal: np.ndarray
+    start: np.ndarray
+    cost_to_go: np.ndarray
+    action_mask: np.ndarray
+    label: np.ndarray
+    reachable: np.ndarray
+
+
+class Dataset:
+    """An expert dataset opened lazily: the manifest and headers are read, arrays memory-mapped.
+
+    ``dataset[i]`` returns map i as a :class:`Sample` after verifying the
+    checksum blocks it lies in; ``array(name)`` is the bare memory map for
+    bulk use (checked for size and header, verified by :meth:`verify`).
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.store = storage.ArrayStore(directory)
+        self.manifest = self.store.manifest
+        if self.manifest.get("format") != FORMAT:
+            raise DatasetError(f"{directory}: not an expert dataset (format {self.manifest.get('format')!r})")
+        if self.manifest.get("format_version") != FORMAT_VERSION:
+            raise DatasetError(
+                f"{directory}: dataset format version {self.manifest.get('format_version')!r}; this roverbench reads {FORMAT_VERSION}"
+            )
+        missing = (set(_PER_MAP) | {"split"}) - set(self.store.names)
+        if missing:
+            raise DatasetCorruptError(f"{directory}: manifest lists no array {', '.join(sorted(missing))}")
+        counts = self.manifest["counts"]
+        self.maps, self.goals_per_map, self.starts_per_goal = counts["maps"], counts["goals_per_map"], counts["starts_per_goal"]
+        grid = self.manifest["grid"]
+        self.grid_shape, self.cell_px, self.meters_per_cell = tuple(grid["shape"]), grid["cell_px"], grid["meters_per_cell"]
+        self.image_shape = tuple(self.manifest["image"]["shape"])
+
+    @property
+    def directory(self) -> Path:
+        return self.store.directory
+
+    def __len__(self) -> int:
+        return self.maps
+
+    def __iter__(self) -> Iterator[Sample]:
+        return (self[i] for i in range(self.maps))
+
+    def array(self, name: str) -> np.ndarray:
+        return self.store.raw(name)
+
+    def __getitem__(self, index: int) -> Sample:
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+            raise TypeError(f"dataset index must be an integer; got {index!r}")
+        i = int(index) + (self.maps if index < 0 else 0)
+        if not 0 <= i < self.maps:
+            raise IndexError(f"map {index} outside a dataset of {self.maps} maps")
+        row = {name: self.store.rows(name, i)[0] for name in (*_PER_MAP, "split")}
+        world = Terrain(
+            row["cost"], row["image"], cell_px=self.cell_px, meters_per_cell=self.meters_per_cell, spec=self.map_spec(int(row["map_seed"]))
+        )
+        return Sample(
+            index=i,
+            map_seed=int(row["map_seed"]),
+            split="test" if row["split"] == TEST else "train",
+            terrain=world,
+            **{name: row[name] for name in ("goal", "start", "cost_to_go", "action_mask", "label", "reachable")},
+        )
+
+    def map_spec(self, map_seed: int) -> dict:
+        generator = self.manifest["generator"]
+        return {"generator": generator["id"], "params": generator["params"], "seed": map_seed}
+
+    def regenerate(self, index: int) -> Terrain:
+        """Map ``index`` rebuilt from its generator and stored seed (independent of the stored arrays)."""
+        spec = self.map_spec(int(self.array("map_seed")[index]))
+        return terrain.make(spec["generator"], seed=spec["seed"], **spec["params"])
+
+    def indices(self, split: str) -> np.ndarray:
+        """Map indices of the ``"train"`` or ``"test"`` split."""
+        if split not in ("train", "test"):
+            raise DatasetError(f"split must be 'train' or 'test'; got {split!r}")
+        return np.flatnonzero(self.store.rows("split", 0, self.maps) == (TEST if split == "test" else TRAIN))
+
+    def verify(self) -> None:
+        """Hash every array file against the manifest (reads everything once)."""
+        self.store.verify()
+
+
+def open_dataset(directory: str | Path) -> Dataset:
+    """Open a dataset directory lazily (reads the manifest and the .npy headers only)."""
+    return Dataset(directory)
+
+
+def goal_image(grid_shape: tuple[int, int], goal: tuple[int, int], cell_px: int = 1) -> np.ndarray:
+    """The target image a network is given: 1 on the goal cell's pixels, 0 elsewhere (float32)."""
+    image = np.zeros((grid_shape[0] * cell_px, grid_shape[1] * cell_px), dtype=np.float32)
+    image[goal[0] * cell_px : (goal[0] + 1) * cell_px, goal[1] * cell_px : (goal[1] + 1) * cell_px] = 1.0
+    return image
+
+
+def describe(dataset: Dataset) -> dict:
+    """The manifest's summary fields (no checksums) and the size on disk, for ``compare dataset info``."""
+    summary = {key: value for key, value in dataset.manifest.items() if key != "arrays"}
+    summary["arrays"] = {
+        name: {"dtype": entry["dtype"], "shape": entry["shape"], "bytes": entry["header_bytes"] + entry["data_bytes"]}
+        for name, entry in dataset.manifest["arrays"].items()
+    }
+    return summary
+
+
+__all__ = [
+    "PRESETS",
+    "Dataset",
+    "DatasetConfig",
+    "DatasetCorruptError",
+    "DatasetError",
+    "MapLabels",
+    "Sample",
+    "build_dataset",
+    "describe",
+    "goal_image",
+    "label_map",
+    "largest_region",
+    "open_dataset",
+    "preset",
+    "split_assignment",
+]

@@ -1,0 +1,174 @@
+"""The four networks of the paper (DB-CNN, VIN, ResNet, DCNN) as fully convolutional PyTorch modules.
+
+Every network maps inputs (B, C_in, H, W) at pixel resolution to Q values
+(B, 8, h, w) at planning-cell resolution (h = H / cell_px): one forward pass
+gives Q for all 8 actions at every cell, which is what lets many rovers share
+one pass.  Where the paper has fully connected layers over a flattened map
+(DB-CNN's branch one), global average pooling comes first, so any map size
+works; docs/models.md lists this and every other choice the paper leaves open.
+
+This module imports torch; import it only where a network is needed.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from terrain.moves import N_ACTIONS
+
+from .models import NetworkConfig
+
+
+def pool_strides(cell_px: int) -> tuple[int, int, int]:
+    """Strides of Pool-00 and Pool-01 (each 1 or 2) and of an extra pool for what remains of ``cell_px``.
+
+    The reprocessing layers shrink the image exactly to the planning grid:
+    grid maps (cell_px 1) are not downsampled, Mars images (cell_px 4) are
+    downsampled 4x by the two 3x3 stride-2 pools of Table 3.1.
+    """
+    first = 2 if cell_px % 2 == 0 else 1
+    second = 2 if (cell_px // first) % 2 == 0 else 1
+    return first, second, cell_px // (first * second)
+
+
+def _conv(in_ch: int, out_ch: int, kernel: int) -> nn.Module:
+    """Stride-1 convolution with "same" zero padding; an even kernel pads one more on the bottom/right."""
+    if kernel % 2:
+        return nn.Conv2d(in_ch, out_ch, kernel, padding=kernel // 2)
+    before, after = kernel // 2 - 1, kernel // 2
+    return nn.Sequential(nn.ZeroPad2d((before, after, before, after)), nn.Conv2d(in_ch, out_ch, kernel))
+
+
+def _pool(stride: int) -> nn.Module:
+    """3x3 max pool with padding 1: keeps the size (stride 1) or halves an even size (stride 2)."""
+    return nn.MaxPool2d(3, stride=stride, padding=1)
+
+
+class ConvReLU(nn.Sequential):
+    def __init__(self, in_ch: int, out_ch: int, kernel: int) -> None:
+        super().__init__(_conv(in_ch, out_ch, kernel), nn.ReLU())
+
+
+class Residual(nn.Module):
+    """A residual convolutional layer of Table 3.1: y = ReLU(x + conv3x3(x)), 20 -> 20 channels."""
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.conv = nn.Conv2d(channels, channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(x + self.conv(x))
+
+
+class Reprocessing(nn.Sequential):
+    """Conv-00 (6@5x5), Pool-00, Conv-01 (12@4x4), Pool-01: filters the image and shrinks it to the grid."""
+
+    def __init__(self, in_ch: int, cell_px: int) -> None:
+        first, second, rest = pool_strides(cell_px)
+        layers = [ConvReLU(in_ch, 6, 5), _pool(first), ConvReLU(6, 12, 4), _pool(second)]
+        if rest > 1:
+            layers.append(nn.MaxPool2d(rest, stride=rest))
+        super().__init__(*layers)
+
+
+class BranchOne(nn.Module):
+    """Global features f1 (10 numbers per map): Conv-10, Res-11..13 with Pool-10..13, global pool, Fc-1 (192), Fc-2 (10)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.features = nn.Sequential(
+            ConvReLU(12, 20, 5), _pool(2), Residual(20), _pool(2), Residual(20), _pool(1), Residual(20), _pool(1)
+        )
+        self.fc1 = nn.Linear(20, 192)
+        self.fc2 = nn.Linear(192, 10)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        pooled = self.features(x).mean(dim=(2, 3))
+        return F.relu(self.fc2(F.relu(self.fc1(pooled))))
+
+
+class BranchTwo(nn.Sequential):
+    """Local features f2 (10 per cell): Conv-20, Res-21..24 (or plain convs for DCNN), Conv-21."""
+
+    def __init__(self, residual: bool = True) -> None:
+        middle = [Residual(20) if residual else ConvReLU(20, 20, 3) for _ in range(4)]
+        super().__init__(ConvReLU(12, 20, 5), *middle, ConvReLU(20, 10, 3))
+
+
+class DBCNN(nn.Module):
+    """Double-branch CNN: Q(cell) = Fc-3([f1, f2(cell)]), Fc-3 applied per cell as a 1x1 convolution."""
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
+        self.branch_one = BranchOne()
+        self.branch_two = BranchTwo()
+        self.fc3 = nn.Conv2d(20, N_ACTIONS, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        features = self.reprocessing(x)
+        f1, f2 = self.branch_one(features), self.branch_two(features)
+        # Fc-3 on [f1, f2(cell)] at every cell, without materialising the broadcast f1:
+        # its f1 columns give one offset per map and action, its f2 columns a 1x1 convolution.
+        weight = self.fc3.weight.flatten(1)
+        per_map = f1 @ weight[:, : f1.shape[1]].T
+        per_cell = F.conv2d(f2, self.fc3.weight[:, f1.shape[1] :], self.fc3.bias)
+        return per_cell + per_map[:, :, None, None]
+
+
+class LocalCNN(nn.Module):
+    """ResNet (residual=True) and DCNN (residual=False): DB-CNN without branch one; Fc-3 sees f2 only."""
+
+    def __init__(self, config: NetworkConfig, residual: bool) -> None:
+        super().__init__()
+        self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
+        self.branch_two = BranchTwo(residual)
+        self.fc3 = nn.Conv2d(10, N_ACTIONS, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc3(self.branch_two(self.reprocessing(x)))
+
+
+class VIN(nn.Module):
+    """Value Iteration Network (Tamar et al. 2016), read out at every cell.
+
+    h: 3x3 conv to ``vin_hidden`` channels; r: 1x1 conv to one reward channel;
+    then K times q = conv3x3([r, v]) to ``vin_q_channels`` channels and
+    v = max over those channels; Q = 1x1 conv of the last q to the 8 actions
+    (the original reads q at the rover's cell through a linear layer; the
+    same linear layer applied at every cell gives every rover's Q at once).
+    For images with cell_px > 1, h is max-pooled to the planning grid.
+    """
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        self.iterations = config.vin_iterations
+        self.h = nn.Conv2d(config.in_channels, config.vin_hidden, 3, padding=1)
+        self.downsample = nn.MaxPool2d(config.cell_px) if config.cell_px > 1 else nn.Identity()
+        self.r = nn.Conv2d(config.vin_hidden, 1, 1, bias=False)
+        self.q = nn.Conv2d(2, config.vin_q_channels, 3, padding=1, bias=False)
+        self.policy = nn.Conv2d(config.vin_q_channels, N_ACTIONS, 1, bias=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        r = self.r(self.downsample(self.h(x)))
+        v = torch.zeros_like(r)
+        q = r
+        for _ in range(self.iterations):
+            q = self.q(torch.cat([r, v], dim=1))
+            v = q.amax(dim=1, keepdim=True)
+        return self.policy(q)
+
+
+def build_network(config: NetworkConfig) -> nn.Module:
+    """A freshly initialised network for ``config`` (seed torch first for repeatable weights)."""
+    if config.arch == "dbcnn":
+        return DBCNN(config)
+    if config.arch == "vin":
+        return VIN(config)
+    return LocalCNN(config, residual=config.arch == "resnet")
+
+
+def parameter_count(network: nn.Module) -> int:
+    return sum(p.numel() for p in network.parameters())
