@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import statistics
 import time
@@ -49,7 +50,9 @@ def corner_query(map_: Terrain) -> tuple[tuple[int, int], tuple[int, int]]:
     return (int(start[0]), int(start[1])), (int(goal[0]), int(goal[1]))
 
 
-def edit_near(rng: np.random.Generator, cost: np.ndarray, centre, radius: float, count: int, keep) -> tuple[np.ndarray, np.ndarray]:
+def edit_near(
+    rng: np.random.Generator, cost: np.ndarray, centre, radius: float, count: int, keep
+) -> tuple[np.ndarray, np.ndarray]:
     """``count`` distinct cells within ``radius`` of ``centre`` (never those in ``keep``), flipped."""
     h, w = cost.shape
     reach = int(radius)
@@ -65,7 +68,13 @@ def edit_near(rng: np.random.Generator, cost: np.ndarray, centre, radius: float,
 
 
 def repairs(size: int, maps: int, repeats: int, edits: int, radius: float, seed: int) -> dict[str, list[float]]:
-    samples: dict[str, list[float]] = {"dstar_expansions": [], "dstar_seconds": [], "astar_expansions": [], "astar_seconds": [], "no_path": []}
+    samples: dict[str, list[float]] = {
+        "dstar_expansions": [],
+        "dstar_seconds": [],
+        "astar_expansions": [],
+        "astar_seconds": [],
+        "no_path": [],
+    }
     astar = planners.make("astar")
     for m in range(maps):
         map_ = terrain.make("grid-random-v1", size=size, density=0.25, seed=seed + m)
@@ -121,7 +130,10 @@ def main() -> None:
     parser.add_argument("--sense", type=float, default=10.0, help="sensor radius of the navigating rover, in cells")
     parser.add_argument("--seed", type=int, default=0, help="seed of the first map and of the edits")
     args = parser.parse_args()
-    print(f"# {platform.machine()} {platform.processor() or ''}, python {platform.python_version()}, args {vars(args)}")
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(
+        f"# {platform.machine()}, {os.cpu_count()} cores, load average {load}, python {platform.python_version()}, {vars(args)}"
+    )
     warm_up()
 
     samples = repairs(args.size, args.maps, args.repeats, args.edits, args.radius, args.seed)
@@ -132,14 +144,18 @@ def main() -> None:
     ratio_x = medians["astar_expansions"] / max(medians["dstar_expansions"], 1)
     ratio_t = medians["astar_seconds"] / medians["dstar_seconds"]
     print(f"{'median expansions':<22}{medians['dstar_expansions']:>16.0f}{medians['astar_expansions']:>18.0f}{ratio_x:>8.1f}x")
-    print(f"{'median time (ms)':<22}{medians['dstar_seconds'] * 1e3:>16.3f}{medians['astar_seconds'] * 1e3:>18.3f}{ratio_t:>8.1f}x")
+    print(
+        f"{'median time (ms)':<22}{medians['dstar_seconds'] * 1e3:>16.3f}{medians['astar_seconds'] * 1e3:>18.3f}{ratio_t:>8.1f}x"
+    )
     print(f"repairs that ended in NO_PATH: {int(sum(samples['no_path']))} of {n}")
 
     if args.nav_size:
         map_ = terrain.make("grid-random-v1", size=args.nav_size, density=0.25, seed=args.seed)
         start, goal = corner_query(map_)
         print(f"\n## navigation: {args.nav_size}x{args.nav_size}, 25% obstacles, sensor radius {args.sense:g}, {start} -> {goal}")
-        print(f"{'replanner':<12}{'status':>9}{'steps':>7}{'cost':>10}{'replans':>9}{'expansions':>12}{'median/replan':>15}{'planning s':>12}{'drive s':>9}")
+        print(
+            f"{'replanner':<12}{'status':>9}{'steps':>7}{'cost':>10}{'replans':>9}{'expansions':>12}{'median/replan':>15}{'planning s':>12}{'drive s':>9}"
+        )
         for replanner in ("dstar_lite", "astar"):
             started = time.perf_counter()
             result = navigate(map_, start, goal, radius=args.sense, replanner=replanner)

@@ -12,6 +12,9 @@ import click
 from rich.console import Console
 from rich.table import Table
 
+from .dataset_cli import dataset
+from .train_cli import train_command
+
 
 def _version() -> str:
     try:
@@ -48,6 +51,10 @@ def list_command(show_terrain: bool) -> None:
         else:
             table.add_row(info.name, ", ".join(sorted(info.tags)), info.source, info.description)
     console.print(table)
+
+
+cli.add_command(train_command)
+cli.add_command(dataset)
 
 
 def main(prog_name: str | None = None) -> None:

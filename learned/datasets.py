@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -257,17 +259,45 @@ def _chunks(maps: int, workers: int) -> list[tuple[int, int]]:
     return [(start, min(maps, start + size)) for start in range(0, maps, size)]
 
 
-def _run(directory: Path, config: DatasetConfig, expected: tuple, workers: int, tick: Callable[[int], None]) -> None:
+class _Progress:
+    """A rich progress bar (or nothing) as a context manager that yields ``tick(n)``."""
+
+    def __init__(self, enabled: bool, total: int, label: str) -> None:
+        self.enabled, self.total, self.label = enabled, total, label
+
+    def __enter__(self) -> Callable[[int], None]:
+        if not self.enabled:
+            return lambda n: None
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+        self.bar.start()
+        task = self.bar.add_task(self.label, total=self.total)
+        return lambda n: self.bar.advance(task, n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            self.bar.stop()
+
+
+def _run(directory: Path, config: DatasetConfig, expected: tuple, workers: int, progress: _Progress) -> None:
     chunks = _chunks(config.maps, workers)
     if workers == 1:
         writer = _Writer(str(directory), config, expected)
-        for bounds in chunks:
-            tick(writer.write(range(*bounds)))
+        with progress as tick:
+            for bounds in chunks:
+                tick(writer.write(range(*bounds)))
         return
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(workers, initializer=_init_worker, initargs=(str(directory), config, expected)) as pool:
-        for done in pool.imap_unordered(_work, chunks):
-            tick(done)
+    # fork (Linux) starts workers at once; they are forked before the progress
+    # bar starts its thread.  A worker that dies breaks the executor with an
+    # error instead of hanging the build.
+    context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
+    initargs = (str(directory), config, expected)
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=initargs) as pool:
+        futures = [pool.submit(_work, bounds) for bounds in chunks]
+        with progress as tick:
+            for done in as_completed(futures):
+                tick(done.result())
 
 
 def _roverbench_version() -> str:
@@ -304,8 +334,7 @@ def build_dataset(
     arrays["split"][:] = split
     del arrays
     expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
-    with _Progress(progress, config.maps, f"{config.generator} x{config.maps}") as tick:
-        _run(directory, config, expected, workers, tick)
+    _run(directory, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -341,27 +370,6 @@ def build_dataset(
     }
     storage.finalize(directory, layout, manifest)
     return Dataset(directory)
-
-
-class _Progress:
-    """A rich progress bar (or nothing) as a context manager that yields ``tick(n)``."""
-
-    def __init__(self, enabled: bool, total: int, label: str) -> None:
-        self.enabled, self.total, self.label = enabled, total, label
-
-    def __enter__(self) -> Callable[[int], None]:
-        if not self.enabled:
-            return lambda n: None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
-        self.bar.start()
-        task = self.bar.add_task(self.label, total=self.total)
-        return lambda n: self.bar.advance(task, n)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.enabled:
-            self.bar.stop()
 
 
 # -------------------------------------------------------------- reading

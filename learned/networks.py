@@ -19,6 +19,7 @@ from torch.nn import functional as F
 from terrain.moves import N_ACTIONS
 
 from .models import NetworkConfig
+from .weights import WeightsFile, load_state
 
 
 def pool_strides(cell_px: int) -> tuple[int, int, int]:
@@ -170,5 +171,26 @@ def build_network(config: NetworkConfig) -> nn.Module:
     return LocalCNN(config, residual=config.arch == "resnet")
 
 
+def resolve_device(name: str) -> torch.device:
+    """``auto`` is CUDA when present, else the CPU; otherwise any torch device string."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(f"unknown device {name!r} ({error})") from None
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r} asked for, but torch sees no CUDA device")
+    return device
+
+
 def parameter_count(network: nn.Module) -> int:
     return sum(p.numel() for p in network.parameters())
+
+
+def network_from_weights(weights: WeightsFile) -> nn.Module:
+    """The network a weights file describes, with its tensors loaded (checked) and in eval mode."""
+    network = build_network(weights.config)
+    expected = {name: tuple(tensor.shape) for name, tensor in network.state_dict().items()}
+    network.load_state_dict(load_state(weights, expected), strict=True)
+    return network.eval()

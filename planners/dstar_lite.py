@@ -23,18 +23,11 @@ from typing import Any
 import numpy as np
 
 from terrain import Cell, Terrain, TerrainError, as_cell
-from terrain.moves import INTEGER_COST_LIMIT, edge_weight, fixed_point_scale, padded_cost, padded_offsets
+from terrain.moves import INTEGER_COST_LIMIT, edge_weight, fixed_point_scale, padded_cost, padded_offsets, path_cost
 
 from .base import Planner
 from .kernels import run_budgeted
-from .kernels.dstar import (
-    DONE,
-    apply_cell_changes,
-    compute_shortest_path,
-    greedy_path,
-    heuristic,
-    rekey,
-)
+from .kernels.dstar import DONE, apply_cell_changes, compute_shortest_path, greedy_path, heuristic, rekey
 from .kernels.search import UNREACHED
 from .plan import Budget, RoverPlan, Status
 
@@ -45,11 +38,11 @@ class DStarLite:
     The session owns a copy of the map; ``update`` changes that copy, never
     the Terrain it started from.  Every ``plan`` answer is optimal for the
     map as it stands, with the exact integer costs of :mod:`terrain.moves`.
+    ``max_cost`` is the largest cell cost later updates may bring (default:
+    the map's own); it sets the fixed-point scale, which a session keeps.
     """
 
     def __init__(self, terrain: Terrain, goal: Cell, start: Cell, *, max_cost: float | None = None) -> None:
-        """``max_cost`` is the largest cell cost later updates may bring (default: the map's own);
-        it sets the fixed-point scale, which cannot change during a session."""
         if not isinstance(terrain, Terrain):
             raise TypeError(f"terrain must be a terrain.Terrain; got {type(terrain).__name__}")
         self._shape = terrain.shape
@@ -163,10 +156,10 @@ class DStarLite:
         best = min(self._g[self._start], self._rhs[self._start])
         if best == UNREACHED:
             return RoverPlan(start, Status.NO_PATH, expansions=expansions, message="the goal is not reachable on the current map")
-        path, total, exact = greedy_path(self._padded, self._offsets, self._scale, self._g, self._start, self._goal)
+        path, total = greedy_path(self._padded, self._offsets, self._scale, self._g, self._start, self._goal)
         if total != best:
             raise RuntimeError(f"D* Lite state is inconsistent: path cost {total} != cost-to-go {best} (a bug)")
-        return RoverPlan(start, Status.SOLVED, path, float(exact), expansions=expansions)
+        return RoverPlan(start, Status.SOLVED, path, path_cost(self.cost, path), expansions=expansions)
 
     # -- internals ---------------------------------------------------------------------
     def _set_units(self) -> None:
@@ -197,13 +190,13 @@ class DStarLite:
         return cell
 
     def _check_integer_range(self, new_max: float) -> None:
-        self._max_cost = max(self._max_cost, new_max)
-        worst_path = math.sqrt(2.0) * self._max_cost * self._shape[0] * self._shape[1] * self._scale
-        if worst_path > INTEGER_COST_LIMIT:
+        largest = max(self._max_cost, new_max)
+        if math.sqrt(2.0) * largest * self._shape[0] * self._shape[1] * self._scale > INTEGER_COST_LIMIT:
             raise ValueError(
                 f"cell cost {new_max:g} is too large for this session's fixed-point scale {self._scale:g}; "
-                "start a new session on the changed map"
+                "start a new session on the changed map, or pass a larger max_cost"
             )
+        self._max_cost = largest
 
     def _validated_update(self, cells: Any, costs: Any) -> tuple[np.ndarray, np.ndarray]:
         """Padded indices and float costs of an update, or a clear error naming the bad entry."""
@@ -224,7 +217,9 @@ class DStarLite:
             raise ValueError(f"costs must be one number or {len(array)} numbers; got shape {values.shape}")
         if not (values >= 1.0).all():  # also catches NaN and -inf
             bad = ~(values >= 1.0)
-            raise TerrainError(f"new cell costs must be inf or finite >= 1; got {float(values[bad][0])!r} for cell {tuple(int(v) for v in array[bad][0])}")
+            raise TerrainError(
+                f"new cell costs must be inf or finite >= 1; got {float(values[bad][0])!r} for cell {tuple(int(v) for v in array[bad][0])}"
+            )
         index = array[:, 0] * self._width + array[:, 1] + (self._width + 1)
         ordered = np.sort(index)
         if (ordered[1:] == ordered[:-1]).any():
@@ -242,6 +237,6 @@ class DStarLitePlanner(Planner):
     def solve(self, state: Any, start: Cell, budget: Budget, seed: int | None) -> RoverPlan:
         return DStarLite(state.terrain, state.goal, start).plan(budget)
 
-    def session(self, terrain: Terrain, goal: Cell, start: Cell) -> DStarLite:
+    def session(self, terrain: Terrain, goal: Cell, start: Cell, *, max_cost: float | None = None) -> DStarLite:
         """An incremental search for one rover: move it, report changes, ask for the repaired path."""
-        return DStarLite(terrain, goal, start)
+        return DStarLite(terrain, goal, start, max_cost=max_cost)

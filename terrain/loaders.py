@@ -241,7 +241,7 @@ def load_orbital(
     cell_px: int = 4,
     max_slope_deg: float = 25.0,
     slope_cost: float = 4.0,
-    canny_thresholds: tuple[float, float] = (40.0, 100.0),
+    canny_thresholds: tuple[float, float] = (30.0, 70.0),
     canny_blur_px: float = 1.0,
     sun_azimuth_deg: float = 315.0,
     sun_elevation_deg: float = 45.0,

@@ -325,7 +325,7 @@ def synthesize(
     ambient: float = 0.2,
     albedo_contrast: float = 0.08,
     sensor_noise: float = 0.012,
-    canny_thresholds: tuple[float, float] = (40.0, 100.0),
+    canny_thresholds: tuple[float, float] = (30.0, 70.0),
     canny_blur_px: float = 1.0,
     max_slope_deg: float = 25.0,
     slope_cost: float = 4.0,

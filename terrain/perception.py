@@ -50,7 +50,7 @@ def slope_score(image: np.ndarray, cell_px: int, blur_px: float = 0.5, edge_weig
     spread = 1.4826 * float(np.median(np.abs(gray - median))) + 1e-3
     smooth = cv2.GaussianBlur(gray, (0, 0), sigmaX=blur_px) if blur_px > 0 else gray
     gradient = np.hypot(cv2.Sobel(smooth, cv2.CV_64F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_64F, 0, 1, ksize=3)) / (8.0 * spread)
-    edges = image[1] if image.shape[0] > 1 else canny_edges(np.clip(gray, 0.0, 1.0), 40.0, 100.0, 1.0)
+    edges = image[1] if image.shape[0] > 1 else canny_edges(np.clip(gray, 0.0, 1.0), 30.0, 70.0, 1.0)
     return _cell_mean(gradient, cell_px) + edge_weight * _cell_mean(edges.astype(np.float64), cell_px)
 
 

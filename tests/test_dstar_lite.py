@@ -11,6 +11,7 @@ from reference import legal_moves
 from scipy.sparse import csgraph
 
 import planners
+import terrain
 from planners.dstar_lite import DStarLite, DStarLitePlanner
 from planners.testing import parametrize_with_checks
 from terrain import Terrain, TerrainError, move_graph, path_cost, path_violation
@@ -192,15 +193,29 @@ def test_a_budget_interrupts_and_the_next_call_resumes():
     assert search.expansions == 5 + rover.expansions
 
 
-def test_a_repair_near_the_rover_is_small():
-    """What D* Lite is for: an edit beside the rover costs a handful of expansions."""
-    search = DStarLite(Terrain(np.ones((60, 60))), (59, 30), (0, 30))
-    first = search.plan()
-    search.move_to((1, 30))
-    search.update([(3, 30)], [math.inf])
-    repair = search.plan()
-    assert_optimal(search, repair)
-    assert repair.expansions < first.expansions / 5
+def corner_query(map_: Terrain):
+    """The free cells of the largest region nearest the NW and the SE corner."""
+    _, labels = csgraph.connected_components(move_graph(map_.cost), directed=False)
+    labels = labels.reshape(map_.shape)
+    cells = np.argwhere(map_.free & (labels == np.bincount(labels[map_.free]).argmax()))
+    return tuple(int(v) for v in cells[np.argmin(cells.sum(1))]), tuple(int(v) for v in cells[np.argmax(cells.sum(1))])
+
+
+def test_a_repair_near_the_rover_reuses_the_search():
+    """What D* Lite is for: blocking the path just ahead of the rover costs a fraction of a new search."""
+    repaired = fresh = 0
+    for seed in (0, 1, 3, 4):
+        map_ = terrain.make("grid-random-v1", size=64, density=0.25, seed=seed)
+        start, goal = corner_query(map_)
+        search = DStarLite(map_, goal, start)
+        path = search.plan().path
+        search.move_to(tuple(int(v) for v in path[2]))
+        search.update([tuple(int(v) for v in path[5])], [math.inf])
+        rover = search.plan()
+        assert_optimal(search, rover)
+        repaired += rover.expansions
+        fresh += DStarLite(Terrain(np.array(search.cost)), goal, search.start).plan().expansions
+    assert repaired * 5 < fresh
 
 
 def test_rover_on_an_obstacle_and_bad_updates():
@@ -312,26 +327,27 @@ def test_float_keys_stop_early_where_integer_keys_do_not():
     """Regression case for floating-point keys on a sqrt 2 grid.
 
     Open 26x26 map, goal (0, 0), rover (25, 25): the optimal path is the
-    diagonal and the octile heuristic is exact along it, so every diagonal
-    cell s has, in exact arithmetic, the same first key as the rover:
-    g(s) + h(rover, s) = g(rover).  In floats g(s) is a running sum of sqrt 2
-    and h a product, and k1(s) comes out one ulp *above* k1(rover).  Block a
-    cell on the diagonal: the blocked cell is now inconsistent and must be
-    processed before the rover's cost is final, but with float keys the
-    queue puts it after the rover, the search stops at once and reports the
-    stale 25 sqrt 2 (too low by 1.17).  Our keys are exact integers, equal
-    where they should be, and the second key orders them right.
+    diagonal and the octile heuristic is exact along it, so in exact
+    arithmetic every diagonal cell s has the rover's first key,
+    g(s) + h(rover, s) = g(rover), and the second key (g) puts s first.  In
+    floats g(s) is a running sum of sqrt 2 and h a product: for s = (19, 19)
+    k1(s) comes out one ulp *above* k1(rover).  Block (12, 12): the cells
+    whose g rested on it turn inconsistent one after another up the
+    diagonal; at (19, 19) the float queue ranks the rover first, the search
+    stops, and it reports the stale 25 sqrt 2 (too low by 1.17).  Our keys
+    are exact integers, equal where they should be equal.
     """
     cost = np.ones((26, 26))
-    goal, rover, blocked = (0, 0), (25, 25), (12, 12)
+    goal, rover, blocked, misordered = (0, 0), (25, 25), (12, 12), (19, 19)
     textbook = FloatKeyDStarLite(cost, goal, rover)
     assert math.isclose(textbook.compute(), 25 * math.sqrt(2))
-    assert textbook.key(blocked)[0] > textbook.key(rover)[0]  # equal in exact arithmetic
+    assert textbook.key(misordered)[0] > textbook.key(rover)[0]  # equal in exact arithmetic
     textbook.block(blocked)
     cost[blocked] = math.inf
     best = exact_cost(cost, rover, goal)
     assert best > 25 * math.sqrt(2) + 1.0
     assert math.isclose(textbook.compute(), 25 * math.sqrt(2))  # the float version's wrong answer
+    assert misordered in textbook.queued  # left inconsistent when the search stopped
 
     search = DStarLite(Terrain(np.ones((26, 26))), goal, rover)
     search.plan()

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from terrain.moves import ACTION_LENGTHS, array_helper, edge_weight, padded_move_allowed
+from terrain.moves import array_helper, edge_weight, padded_move_allowed
 
 from .heap import pop, push_or_update, remove
 from .search import OUT_OF_BUDGET, UNREACHED, octile
@@ -209,20 +209,18 @@ def rekey(unit_orth, unit_diag, width, start, g, rhs, key1, key2, heap, position
 def greedy_path(padded, offsets, scale, g, start, goal):
     """(row, col) cells from start to goal, each step the move minimising weight + g.
 
-    Returns (path, integer cost, float cost by the move rule); the path is
-    empty when the walk gets stuck or grows longer than the map has cells
-    (an inconsistent state).
+    Returns (path, integer cost); the path is empty when the walk gets stuck
+    or grows longer than the map has cells (an inconsistent state).
     """
     width = offsets[1]
     cells = np.empty(64, dtype=np.int64)
     cells[0] = start
     n = 1
     total = 0
-    exact = 0.0
     u = start
     while u != goal:
         if n >= len(padded):
-            return np.empty((0, 2), dtype=np.int64), UNREACHED, np.inf
+            return np.empty((0, 2), dtype=np.int64), UNREACHED
         best = UNREACHED
         best_action = -1
         for action in range(8):
@@ -232,10 +230,9 @@ def greedy_path(padded, offsets, scale, g, start, goal):
                 best = g[v] + weight
                 best_action = action
         if best_action < 0:
-            return np.empty((0, 2), dtype=np.int64), UNREACHED, np.inf
+            return np.empty((0, 2), dtype=np.int64), UNREACHED
         v = u + offsets[best_action]
         total += move_weight(padded, offsets, scale, u, best_action)
-        exact += ACTION_LENGTHS[best_action] * 0.5 * (padded[u] + padded[v])
         if n == len(cells):
             longer = np.empty(2 * n, dtype=np.int64)
             longer[:n] = cells
@@ -247,4 +244,4 @@ def greedy_path(padded, offsets, scale, g, start, goal):
     for i in range(n):
         path[i, 0] = cells[i] // width - 1
         path[i, 1] = cells[i] % width - 1
-    return path, total, exact
+    return path, total

@@ -25,6 +25,11 @@ from terrain.moves import DELTA_COL, DELTA_ROW, array_helper, edge_weight, move_
 from .heap import pop, push_or_update
 from .search import EXHAUSTED, FOUND, OUT_OF_BUDGET
 
+#: Fixed-point units by which rounding alone can make a straight segment look
+#: dearer than the two moves it replaces (three roundings of at most 1/2 each):
+#: without it a point exactly on the segment would become a needless waypoint.
+ROUNDING_SLACK = 2
+
 
 @array_helper
 def segment_cost(cost, x0, y0, x1, y1):
@@ -98,7 +103,8 @@ def theta_expand(cost, scale, goal, unit, g, f, neg_g, parent, closed, heap, pos
     Returns (outcome, heap size, expansions) with outcome FOUND, EXHAUSTED or
     OUT_OF_BUDGET.  A neighbour v of the expanded cell u takes u's parent as
     its own when that parent sees v and the straight segment is no dearer
-    than going through u (always true on a uniform map); otherwise it takes u.
+    than going through u, up to ROUNDING_SLACK (always true on a uniform
+    map); otherwise it takes u.
     Ties in f go to the larger g, then to the lower cell index.
     """
     w = cost.shape[1]
@@ -128,7 +134,7 @@ def theta_expand(cost, scale, goal, unit, g, f, neg_g, parent, closed, heap, pos
             via = u
             if p != u and _sees(cost, p, v, w):
                 straight = g[p] + np.int64(scale * _centre_cost(cost, p, v, w) + 0.5)
-                if straight <= candidate:
+                if straight <= candidate + ROUNDING_SLACK:
                     candidate = straight
                     via = p
             if candidate < g[v]:

@@ -1,0 +1,130 @@
+"""Query sampling: goals and rover starts, drawn once per map, with their exact optima.
+
+Goals are drawn uniformly, without replacement, from the largest connected
+free region of the map; starts uniformly from the other cells of that region
+(every one reaches the goal).  With distance bands (as in Neural A* and GPPN)
+rover i is drawn from band ``i % len(bands)``: the cells whose optimal cost to
+the goal lies between two quantiles of that cost over the region.
+
+Starts are prefix-stable: the first K starts of a goal are the same whatever
+larger number is drawn, so a multi-rover sweep (K = 1, 10, 100) plans nested
+query sets and K=10 results are a subset of K=100's queries.  Within a band,
+starts repeat only once every cell of the band has been drawn.
+
+The optimum of each query is the ground-truth cost (``terrain.path_cost``) of
+the path the exact backward Dijkstra (``planners.dijkstra.cost_to_go``) gives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from planners.dijkstra import cost_to_go
+from terrain import Terrain, path_cost
+
+UNIFORM = "uniform"
+BANDS = "bands"
+#: Under the move rule a diagonal step needs both orthogonal cells free, so
+#: mutual reachability is exactly 4-connectivity of free cells.
+_FOUR_CONNECTED = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
+
+
+class QuerySamplingError(ValueError):
+    """A map cannot host the queries the suite asks for."""
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """How starts are drawn: ``uniform`` over the region, or in quantile ``bands`` of the optimal cost."""
+
+    rule: str = UNIFORM
+    bands: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.rule not in (UNIFORM, BANDS):
+            raise ValueError(f"sampling rule must be {UNIFORM!r} or {BANDS!r}; got {self.rule!r}")
+        if self.rule == BANDS:
+            if not self.bands:
+                raise ValueError("band sampling needs at least one (low, high) quantile band")
+            for low, high in self.bands:
+                if not 0.0 <= low < high <= 1.0:
+                    raise ValueError(f"a band must satisfy 0 <= low < high <= 1; got {(low, high)}")
+        elif self.bands:
+            raise ValueError("uniform sampling takes no bands")
+
+    def record(self) -> dict:
+        return {"rule": self.rule, "bands": [list(b) for b in self.bands]}
+
+
+@dataclass(frozen=True, eq=False)
+class GoalQueries:
+    """One goal and its rovers: ``starts`` (n, 2) cells, their ``optimum`` costs and ``band`` indices."""
+
+    goal: tuple[int, int]
+    starts: np.ndarray
+    optimum: np.ndarray
+    band: np.ndarray
+
+    def take(self, k: int) -> GoalQueries:
+        """The first k rovers (the query set of a K = k task)."""
+        return GoalQueries(self.goal, self.starts[:k], self.optimum[:k], self.band[:k])
+
+
+def largest_region(free: np.ndarray) -> np.ndarray:
+    """Boolean mask of the largest set of mutually reachable free cells (lowest label on ties)."""
+    labels, count = ndimage.label(free, structure=_FOUR_CONNECTED)
+    if count == 0:
+        return np.zeros_like(free, dtype=bool)
+    sizes = np.bincount(labels.ravel())[1:]
+    return labels == (int(np.argmax(sizes)) + 1)
+
+
+def _stream(rng: np.random.Generator, cells: np.ndarray, count: int) -> np.ndarray:
+    """``count`` cells drawn as successive random permutations of ``cells`` (prefix-stable)."""
+    if count == 0:
+        return cells[:0]
+    rounds = -(-count // len(cells))
+    order = np.concatenate([rng.permutation(len(cells)) for _ in range(rounds)])[:count]
+    return cells[order]
+
+
+def _band_cells(cells: np.ndarray, costs: np.ndarray, sampling: Sampling) -> list[np.ndarray]:
+    if sampling.rule == UNIFORM:
+        return [cells]
+    groups = []
+    for low, high in sampling.bands:
+        lo, hi = np.quantile(costs, [low, high], method="inverted_cdf")
+        groups.append(cells[(costs >= lo) & (costs <= hi)])
+    return groups
+
+
+def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, seed: int, map_index: int) -> list[GoalQueries]:
+    """``goals`` goals on ``world``, each with ``rovers`` starts and their exact optima.
+
+    Seeds derive from ``(seed, map_index)`` only, so every map's queries are
+    independent of the number of maps and of the order they are built in.
+    """
+    region = largest_region(world.free)
+    cells = np.argwhere(region)
+    if len(cells) < 2:
+        raise QuerySamplingError(f"map {map_index} has no two connected free cells to join")
+    if goals > len(cells):
+        raise QuerySamplingError(f"map {map_index} has {len(cells)} connected free cells, fewer than the {goals} goals asked for")
+    goal_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(map_index, 1)))
+    out = []
+    for goal_index, cell in enumerate(cells[goal_rng.choice(len(cells), size=goals, replace=False)]):
+        goal = (int(cell[0]), int(cell[1]))
+        field = cost_to_go(world, goal)
+        others = cells[~np.all(cells == cell, axis=1)]
+        groups = _band_cells(others, field.cost[others[:, 0], others[:, 1]], sampling)
+        band = np.arange(rovers) % len(groups)
+        starts = np.empty((rovers, 2), dtype=np.int64)
+        for b, group in enumerate(groups):
+            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(map_index, 2, goal_index, b)))
+            starts[band == b] = _stream(rng, group, int(np.count_nonzero(band == b)))
+        optimum = np.array([path_cost(world.cost, field.path_from((int(r), int(c)))) for r, c in starts])
+        out.append(GoalQueries(goal, starts, optimum, band.astype(np.int64)))
+    return out

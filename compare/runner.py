@@ -1,0 +1,312 @@
+"""The runner: one experiment = a suite instance x planner configurations x rover counts.
+
+For each map it builds the ground truth, samples the queries once (or reads
+them back when resuming), gives every planner the same map and the same
+starts, and scores every answer on the ground truth as it arrives.  Each
+finished task is committed at once, so the run can stop at any moment and
+the same command picks up where it left off.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import platform
+import socket
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import numpy as np
+
+import terrain
+from planners import Budget
+from terrain import Terrain
+
+from .executor import Executor, LocalProcessExecutor
+from .metrics import MapContext, QueryMetrics, failed_queries, score_rover
+from .queries import GoalQueries
+from .specs import PlannerSpec
+from .store import Store
+from .suites import PERCEIVED, Suite
+from .tasks import DONE, ERROR, Task, TaskKey, TaskResult
+
+#: Maps whose first rovers' paths are stored for the report's figures.
+SAMPLE_MAPS = 3
+SAMPLE_ROVERS = 8
+#: Maps (goal 0, smallest K) on which planners with a ``value_map`` hook are asked for it.
+VALUE_MAPS = 2
+
+
+class HarnessError(ValueError):
+    """A problem with the run's inputs that the user can fix; the CLI prints it on one line."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything that defines one ``compare run``."""
+
+    suite: Suite
+    specs: tuple[PlannerSpec, ...]
+    maps: int
+    rovers: tuple[int, ...]
+    seed: int
+    budget_s: float | None
+    map_mode: str
+    workers: int
+    out: Path
+    command: str = ""
+    task_timeout: float | None = None
+
+    def key(self) -> dict:
+        """What makes two runs the same experiment (planners may be added to an experiment)."""
+        return {
+            "suite": self.suite.record(),
+            "seed": self.seed,
+            "maps": self.maps,
+            "rovers": list(self.rovers),
+            "budget_s": self.budget_s,
+            "map_mode": self.map_mode,
+        }
+
+    def time_limit(self, k: int) -> float:
+        """Seconds a task may take before its worker is killed: generous, a guard against hangs."""
+        if self.task_timeout is not None:
+            return self.task_timeout
+        return 600.0 if self.budget_s is None else 60.0 + 3.0 * self.budget_s * (k + 2)
+
+
+@dataclass
+class RunOutcome:
+    """What a run did, with the harness's own time split by phase (for the overhead benchmark)."""
+
+    store: Store
+    tasks_total: int
+    tasks_skipped: int
+    tasks_run: int = 0
+    queries_run: int = 0
+    failed: dict[str, int] = field(default_factory=dict)
+    wall_s: float = 0.0
+    planner_s: float = 0.0
+    init_s: float = 0.0
+    prepare_s: float = 0.0
+    score_s: float = 0.0
+    store_s: float = 0.0
+
+
+@dataclass(eq=False)
+class _MapWork:
+    """One map while it has tasks in flight."""
+
+    truth: Terrain
+    seen: Terrain
+    context: MapContext
+    queries: list[GoalQueries]
+    pending: int
+
+
+def versions() -> dict:
+    """Versions of roverbench and of the libraries that decide results."""
+    out = {"python": platform.python_version()}
+    for package in ("roverbench", "numpy", "numba", "scipy", "torch", "ompl"):
+        try:
+            out[package] = version(package)
+        except PackageNotFoundError:
+            out[package] = None
+    return out
+
+
+def host() -> dict:
+    """The machine a run used."""
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as handle:
+            cpu = next((line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    import os
+
+    return {"hostname": socket.gethostname(), "platform": platform.platform(), "cpu": cpu, "cpus": os.cpu_count()}
+
+
+def map_checksum(world: Terrain) -> str:
+    return hashlib.sha256(f"{world.shape}".encode() + np.ascontiguousarray(world.cost).tobytes()).hexdigest()
+
+
+def perceived_terrain(truth: Terrain) -> Terrain:
+    """The map a classical planner gets under ``--map perceived``: costs estimated from the image alone.
+
+    Uses ``terrain.perceive(image, cell_px=...)``, which returns a cost grid
+    (or a Terrain holding one) of the map's shape.
+    """
+    perceive = getattr(terrain, "perceive", None)
+    if perceive is None:
+        raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
+    estimate = perceive(truth.image, cell_px=truth.cell_px)
+    cost = np.asarray(estimate.cost if isinstance(estimate, Terrain) else estimate, dtype=np.float64)
+    if cost.shape != truth.shape:
+        raise HarnessError(f"terrain.perceive returned a {cost.shape} grid for a {truth.shape} map")
+    return Terrain(cost, truth.image, truth.cell_px, truth.meters_per_cell, {"perceived": True, "source": truth.spec})
+
+
+def task_seed(seed: int, map_index: int, goal_index: int) -> int:
+    """The planner seed of a (map, goal): the same for every planner and every K."""
+    return int(np.random.SeedSequence(seed, spawn_key=(map_index, 3, goal_index)).generate_state(1, dtype=np.uint32)[0])
+
+
+def _figure_arrays(truth: Terrain, seen: Terrain, map_index: int) -> dict[str, np.ndarray]:
+    if map_index >= SAMPLE_MAPS:
+        return {}
+    arrays = {"cost": truth.cost}
+    if truth.cell_px > 1:
+        arrays["image"] = truth.image[0]
+    if seen is not truth:
+        arrays["perceived_cost"] = seen.cost
+    return arrays
+
+
+def _sample_paths(result: TaskResult, key: TaskKey) -> dict[int, tuple[str, list]]:
+    if result.plan is None or key.map_index >= SAMPLE_MAPS:
+        return {}
+    kind = "waypoints" if result.plan.any_angle else "cells"
+    out = {}
+    for i, rover in enumerate(result.plan.rovers[:SAMPLE_ROVERS]):
+        path = np.asarray(rover.path)
+        if path.ndim == 2 and path.shape[1:] == (2,) and len(path) and np.isfinite(path).all():
+            out[i] = (kind, path.tolist())
+    return out
+
+
+def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> tuple[TaskResult, list[QueryMetrics]]:
+    """Per-rover metrics of a task on the ground truth (a task without a plan fails every rover)."""
+    queries = work.queries[key.goal_index].take(key.k)
+    plan = result.plan
+    if result.status == DONE and plan is not None and len(plan.rovers) != key.k:
+        result = TaskResult(ERROR, message=f"the planner returned {len(plan.rovers)} results for {key.k} rovers", worker_pid=result.worker_pid)
+        plan = None
+    if result.status != DONE or plan is None:
+        return result, failed_queries(result.status, result.message, key.k)
+    return result, [
+        score_rover(work.context, rover, queries.goal, float(optimum), plan.any_angle)
+        for rover, optimum in zip(plan.rovers, queries.optimum)
+    ]
+
+
+class Runner:
+    """Runs one configuration to completion (or interruption) against its store."""
+
+    def __init__(self, config: RunConfig, executor: Executor | None = None, on_task: Callable[[TaskKey, str], None] | None = None):
+        reason = config.suite.unavailable_reason()
+        if reason:
+            raise HarnessError(f"suite {config.suite.id} cannot run here: {reason}")
+        if config.map_mode == PERCEIVED and getattr(terrain, "perceive", None) is None:
+            raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
+        self.config = config
+        self.executor = executor or LocalProcessExecutor(config.workers)
+        self.on_task = on_task or (lambda key, status: None)
+        self.versions, self.host = versions(), host()
+        self.store = Store.create_or_open(config.out, config.key(), config.command, self.versions, self.host)
+        self.ids = self.store.planner_ids(config.specs)
+        self.work: dict[int, _MapWork] = {}
+
+    def pending(self) -> tuple[list[TaskKey], int]:
+        """Tasks still to run, in map order, and the total number of tasks."""
+        done = self.store.done_tasks()
+        config = self.config
+        every = [
+            TaskKey(spec.label, m, g, k)
+            for m in range(config.maps)
+            for g in range(config.suite.goals_per_map)
+            for k in config.rovers
+            for spec in config.specs
+        ]
+        return [key for key in every if key not in done], len(every)
+
+    def _prepare(self, map_index: int, tasks: int, outcome: RunOutcome) -> _MapWork:
+        started = time.perf_counter()
+        config = self.config
+        truth = config.suite.terrain(map_index, config.seed)
+        checksum = map_checksum(truth)
+        stored = self.store.map_checksum(map_index)
+        seen = perceived_terrain(truth) if config.map_mode == PERCEIVED else truth
+        if stored is None:
+            queries = config.suite.queries(map_index, truth, config.seed, max(config.rovers))
+            self.store.record_map(
+                map_index, config.suite.family_of(map_index), truth.spec, truth.shape, truth.cell_px, truth.meters_per_cell,
+                float(np.mean(~truth.free)), checksum, _figure_arrays(truth, seen, map_index), queries,
+            )  # fmt: skip
+        elif stored != checksum:
+            raise HarnessError(
+                f"map {map_index} of {config.suite.id} differs from the one stored in {config.out}: the generator's output "
+                "changed without a version bump, so the stored results are not comparable; use a new --out"
+            )
+        else:
+            queries = self.store.queries(map_index)
+        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks)
+        outcome.prepare_s += time.perf_counter() - started
+        return work
+
+    def _tasks(self, todo: list[TaskKey], outcome: RunOutcome) -> Iterator[Task]:
+        config = self.config
+        specs = {spec.label: spec for spec in config.specs}
+        budget = Budget(seconds=config.budget_s) if config.budget_s is not None else Budget()
+        per_map: dict[int, int] = {}
+        for key in todo:
+            per_map[key.map_index] = per_map.get(key.map_index, 0) + 1
+        for key in todo:
+            if key.map_index not in self.work:
+                self.work[key.map_index] = self._prepare(key.map_index, per_map[key.map_index], outcome)
+            work = self.work[key.map_index]
+            queries = work.queries[key.goal_index]
+            yield Task(
+                key, specs[key.planner], work.seen, queries.goal, queries.starts[: key.k], budget,
+                task_seed(config.seed, key.map_index, key.goal_index), config.time_limit(key.k),
+                want_value_map=key.map_index < VALUE_MAPS and key.goal_index == 0 and key.k == min(config.rovers),
+            )  # fmt: skip
+
+    def _record(self, task: Task, result: TaskResult, outcome: RunOutcome, invocation: int) -> None:
+        key = task.key
+        work = self.work[key.map_index]
+        started = time.perf_counter()
+        result, metrics = score_task(work, key, result)
+        outcome.score_s += time.perf_counter() - started
+        started = time.perf_counter()
+        self.store.record_task(key, self.ids[key.planner], task.seed, result, metrics, _sample_paths(result, key), invocation)
+        outcome.store_s += time.perf_counter() - started
+        outcome.tasks_run += 1
+        outcome.queries_run += key.k
+        outcome.init_s += result.init_seconds
+        if result.plan is not None:
+            outcome.planner_s += result.plan.setup_seconds + result.plan.planning_seconds
+        if result.status != DONE:
+            outcome.failed[key.planner] = outcome.failed.get(key.planner, 0) + 1
+        work.pending -= 1
+        if work.pending == 0:
+            del self.work[key.map_index]
+        self.on_task(key, result.status)
+
+    def run(self) -> RunOutcome:
+        """Run every pending task; always records how the invocation ended."""
+        started = time.perf_counter()
+        todo, total = self.pending()
+        outcome = RunOutcome(self.store, total, total - len(todo))
+        invocation = self.store.begin_invocation(self.config.command, self.config.workers, self.versions, self.host)
+        status = "interrupted"
+        try:
+            for task, result in self.executor.run(self._tasks(todo, outcome)):
+                self._record(task, result, outcome, invocation)
+            status = "finished"
+        finally:
+            self.executor.close()
+            outcome.wall_s = time.perf_counter() - started
+            self.store.finish_invocation(invocation, status, outcome.tasks_run)
+        return outcome
+
+
+def default_workers() -> int:
+    """Half the CPUs (at least one): leaves room so that timings are not skewed by contention."""
+    import os
+
+    return max(1, math.floor((os.cpu_count() or 2) / 2))

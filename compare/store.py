@@ -1,0 +1,435 @@
+"""The results store: one SQLite file per experiment, written as work completes.
+
+Every finished task is committed in one transaction (its run row, one row
+per rover, sample paths, a value map), in WAL mode, so an interrupted run
+(Ctrl-C, a crash, a killed process) loses at most the tasks in flight, and
+re-running the same command skips every task already stored.  The tables are
+documented in docs/results-schema.md; arrays are stored as raw little-endian
+bytes next to their dtype and shape, so nothing needs pickle to read back.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Iterable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import QueryMetrics
+from .queries import GoalQueries
+from .specs import PlannerSpec
+from .tasks import TaskKey, TaskResult
+
+FORMAT = "roverbench-results"
+SCHEMA_VERSION = 1
+DB_NAME = "results.sqlite"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS experiment (
+    id INTEGER PRIMARY KEY CHECK (id = 1),
+    created_at TEXT NOT NULL, command TEXT NOT NULL, suite_id TEXT NOT NULL, suite_json TEXT NOT NULL,
+    seed INTEGER NOT NULL, maps INTEGER NOT NULL, rovers_json TEXT NOT NULL, budget_s REAL,
+    map_mode TEXT NOT NULL, key_json TEXT NOT NULL, versions_json TEXT NOT NULL, host_json TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS invocations (
+    id INTEGER PRIMARY KEY, command TEXT NOT NULL, started_at TEXT NOT NULL, finished_at TEXT,
+    outcome TEXT NOT NULL, workers INTEGER NOT NULL, tasks_run INTEGER NOT NULL DEFAULT 0,
+    versions_json TEXT NOT NULL, host_json TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS planners (
+    id INTEGER PRIMARY KEY, label TEXT NOT NULL UNIQUE, name TEXT NOT NULL, params_json TEXT NOT NULL,
+    target TEXT NOT NULL, tags TEXT NOT NULL, description TEXT NOT NULL, position INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS maps (
+    map_index INTEGER PRIMARY KEY, family TEXT NOT NULL, spec_json TEXT NOT NULL, rows INTEGER NOT NULL,
+    cols INTEGER NOT NULL, cell_px INTEGER NOT NULL, meters_per_cell REAL, obstacle_fraction REAL NOT NULL,
+    checksum TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS map_arrays (
+    map_index INTEGER NOT NULL, name TEXT NOT NULL, dtype TEXT NOT NULL, shape_json TEXT NOT NULL, data BLOB NOT NULL,
+    PRIMARY KEY (map_index, name));
+CREATE TABLE IF NOT EXISTS queries (
+    map_index INTEGER NOT NULL, goal_index INTEGER NOT NULL, rover_index INTEGER NOT NULL,
+    goal_row INTEGER NOT NULL, goal_col INTEGER NOT NULL, start_row INTEGER NOT NULL, start_col INTEGER NOT NULL,
+    band INTEGER NOT NULL, optimum REAL NOT NULL, PRIMARY KEY (map_index, goal_index, rover_index));
+CREATE TABLE IF NOT EXISTS runs (
+    id INTEGER PRIMARY KEY, planner_id INTEGER NOT NULL REFERENCES planners(id), map_index INTEGER NOT NULL,
+    goal_index INTEGER NOT NULL, k INTEGER NOT NULL, status TEXT NOT NULL, message TEXT NOT NULL, detail TEXT NOT NULL,
+    seed INTEGER NOT NULL, setup_s REAL, planning_s REAL, init_s REAL NOT NULL, setup_expansions INTEGER,
+    expansions INTEGER, samples INTEGER, peak_rss_bytes INTEGER, rss_method TEXT NOT NULL, cuda_peak_bytes INTEGER,
+    device TEXT, worker_pid INTEGER NOT NULL, worker_s REAL NOT NULL, invocation_id INTEGER NOT NULL,
+    finished_at TEXT NOT NULL, UNIQUE (planner_id, map_index, goal_index, k));
+CREATE TABLE IF NOT EXISTS results (
+    run_id INTEGER NOT NULL REFERENCES runs(id), rover_index INTEGER NOT NULL, status TEXT NOT NULL,
+    success INTEGER NOT NULL, valid INTEGER NOT NULL, cost REAL, ratio REAL, optimal INTEGER NOT NULL,
+    collisions INTEGER NOT NULL, length_cells REAL, length_m REAL, smoothness REAL, clearance REAL,
+    expansions INTEGER NOT NULL, samples INTEGER NOT NULL, message TEXT NOT NULL, PRIMARY KEY (run_id, rover_index));
+CREATE TABLE IF NOT EXISTS paths (
+    run_id INTEGER NOT NULL REFERENCES runs(id), rover_index INTEGER NOT NULL, kind TEXT NOT NULL,
+    points_json TEXT NOT NULL, PRIMARY KEY (run_id, rover_index));
+CREATE TABLE IF NOT EXISTS value_maps (
+    run_id INTEGER PRIMARY KEY REFERENCES runs(id), dtype TEXT NOT NULL, shape_json TEXT NOT NULL, data BLOB NOT NULL);
+CREATE TABLE IF NOT EXISTS aggregates (
+    planner TEXT NOT NULL, k INTEGER NOT NULL, family TEXT NOT NULL, metric TEXT NOT NULL, value REAL,
+    ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, k, family, metric));
+CREATE TABLE IF NOT EXISTS paired (
+    planner TEXT NOT NULL, baseline TEXT NOT NULL, k INTEGER NOT NULL, family TEXT NOT NULL, metric TEXT NOT NULL,
+    value REAL, ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, baseline, k, family, metric));
+"""
+
+
+class StoreError(ValueError):
+    """The results file cannot be used for this command (another experiment, another format)."""
+
+
+def now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def _finite(value: float | None) -> float | None:
+    return None if value is None or not np.isfinite(value) else float(value)
+
+
+def encode_array(array: np.ndarray) -> tuple[str, str, bytes]:
+    """(dtype, shape JSON, little-endian bytes) of an array."""
+    little = np.ascontiguousarray(array).astype(np.asarray(array).dtype.newbyteorder("<"), copy=False)
+    return little.dtype.str, json.dumps(list(little.shape)), little.tobytes()
+
+
+def decode_array(dtype: str, shape_json: str, data: bytes) -> np.ndarray:
+    return np.frombuffer(data, dtype=np.dtype(dtype)).reshape(json.loads(shape_json)).copy()
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """The experiment row, decoded."""
+
+    command: str
+    suite_id: str
+    suite: dict
+    seed: int
+    maps: int
+    rovers: list[int]
+    budget_s: float | None
+    map_mode: str
+    created_at: str
+    versions: dict
+    host: dict
+
+
+class Store:
+    """One experiment's SQLite file."""
+
+    def __init__(self, path: Path, connection: sqlite3.Connection) -> None:
+        self.path = path
+        self.db = connection
+
+    # -- opening -------------------------------------------------------------------------
+    @classmethod
+    def _connect(cls, path: Path) -> sqlite3.Connection:
+        connection = sqlite3.connect(path, isolation_level=None)
+        connection.execute("PRAGMA journal_mode=WAL")
+        connection.execute("PRAGMA synchronous=NORMAL")
+        connection.execute("PRAGMA foreign_keys=ON")
+        return connection
+
+    @classmethod
+    def create_or_open(cls, directory: Path, key: dict, command: str, versions: dict, host: dict) -> Store:
+        """Open the experiment in ``directory``, creating it; another experiment there is an error."""
+        directory.mkdir(parents=True, exist_ok=True)
+        path = directory / DB_NAME
+        existed = path.exists()
+        store = cls(path, cls._connect(path))
+        if existed:
+            store._check_format()
+            store._check_key(key)
+            return store
+        store.db.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
+        with store.transaction():
+            store.db.executemany(
+                "INSERT INTO meta VALUES (?, ?)", [("format", FORMAT), ("schema_version", str(SCHEMA_VERSION))]
+            )
+            store.db.execute(
+                "INSERT INTO experiment VALUES (1, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    now(), command, key["suite"]["id"], json.dumps(key["suite"]), key["seed"], key["maps"],
+                    json.dumps(key["rovers"]), key["budget_s"], key["map_mode"], json.dumps(key, sort_keys=True),
+                    json.dumps(versions), json.dumps(host),
+                ),
+            )  # fmt: skip
+        return store
+
+    @classmethod
+    def open_existing(cls, directory: Path) -> Store:
+        """Open a stored experiment for reading (report, export)."""
+        path = directory / DB_NAME if directory.is_dir() else directory
+        if not path.exists():
+            raise StoreError(f"no results in {directory}: {path.name} not found (run `compare run --out {directory}` first)")
+        store = cls(path, cls._connect(path))
+        store._check_format()
+        return store
+
+    def _check_format(self) -> None:
+        try:
+            meta = dict(self.db.execute("SELECT key, value FROM meta").fetchall())
+        except sqlite3.DatabaseError as error:
+            raise StoreError(f"{self.path} is not a roverbench results file ({error})") from None
+        if meta.get("format") != FORMAT:
+            raise StoreError(f"{self.path} is not a roverbench results file")
+        if int(meta.get("schema_version", -1)) != SCHEMA_VERSION:
+            raise StoreError(f"{self.path} has results schema {meta.get('schema_version')}; this roverbench reads {SCHEMA_VERSION}")
+
+    def _check_key(self, key: dict) -> None:
+        stored = json.loads(self.db.execute("SELECT key_json FROM experiment").fetchone()[0])
+        key = json.loads(json.dumps(key, sort_keys=True))
+        if stored == key:
+            return
+        differences = [
+            f"{name} {json.dumps(stored.get(name))} there, {json.dumps(key.get(name))} now"
+            for name in sorted(set(stored) | set(key))
+            if stored.get(name) != key.get(name)
+        ]
+        raise StoreError(
+            f"{self.path.parent} holds another experiment ({'; '.join(differences)}); pass --out with a new directory"
+        )
+
+    def transaction(self) -> _Transaction:
+        return _Transaction(self.db)
+
+    def close(self) -> None:
+        self.db.close()
+
+    # -- experiment and invocations --------------------------------------------------------
+    def experiment(self) -> Experiment:
+        row = self.db.execute(
+            "SELECT command, suite_id, suite_json, seed, maps, rovers_json, budget_s, map_mode, created_at, versions_json,"
+            " host_json FROM experiment"
+        ).fetchone()
+        return Experiment(
+            row[0], row[1], json.loads(row[2]), row[3], row[4], json.loads(row[5]), row[6], row[7], row[8],
+            json.loads(row[9]), json.loads(row[10]),
+        )  # fmt: skip
+
+    def begin_invocation(self, command: str, workers: int, versions: dict, host: dict) -> int:
+        with self.transaction():
+            cursor = self.db.execute(
+                "INSERT INTO invocations (command, started_at, outcome, workers, versions_json, host_json)"
+                " VALUES (?, ?, 'running', ?, ?, ?)",
+                (command, now(), workers, json.dumps(versions), json.dumps(host)),
+            )
+        return int(cursor.lastrowid)
+
+    def finish_invocation(self, invocation: int, outcome: str, tasks_run: int) -> None:
+        with self.transaction():
+            self.db.execute(
+                "UPDATE invocations SET finished_at = ?, outcome = ?, tasks_run = ? WHERE id = ?",
+                (now(), outcome, tasks_run, invocation),
+            )
+
+    def invocations(self) -> list[dict]:
+        rows = self.db.execute("SELECT id, command, started_at, finished_at, outcome, workers, tasks_run FROM invocations ORDER BY id")
+        names = ("id", "command", "started_at", "finished_at", "outcome", "workers", "tasks_run")
+        return [dict(zip(names, row)) for row in rows]
+
+    # -- planners, maps, queries -----------------------------------------------------------
+    def planner_ids(self, specs: Iterable[PlannerSpec]) -> dict[str, int]:
+        """Ids of the planner configurations, registering new ones."""
+        ids = {}
+        with self.transaction():
+            for spec in specs:
+                row = self.db.execute("SELECT id FROM planners WHERE label = ?", (spec.label,)).fetchone()
+                if row is None:
+                    position = self.db.execute("SELECT COUNT(*) FROM planners").fetchone()[0]
+                    row = self.db.execute(
+                        "INSERT INTO planners (label, name, params_json, target, tags, description, position)"
+                        " VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                        (spec.label, spec.name, spec.params_json, spec.target, ",".join(sorted(spec.tags)), spec.description, position),
+                    ).fetchone()
+                ids[spec.label] = int(row[0])
+        return ids
+
+    def planners(self) -> list[dict]:
+        rows = self.db.execute("SELECT id, label, name, params_json, target, tags, description FROM planners ORDER BY position")
+        return [
+            {"id": r[0], "label": r[1], "name": r[2], "params": json.loads(r[3]), "target": r[4], "tags": r[5], "description": r[6]}
+            for r in rows
+        ]
+
+    def map_checksum(self, map_index: int) -> str | None:
+        row = self.db.execute("SELECT checksum FROM maps WHERE map_index = ?", (map_index,)).fetchone()
+        return None if row is None else row[0]
+
+    def record_map(self, map_index: int, family: str, spec: dict, shape: tuple[int, int], cell_px: int,
+                   meters_per_cell: float | None, obstacle_fraction: float, checksum: str,
+                   arrays: dict[str, np.ndarray], queries: list[GoalQueries]) -> None:  # fmt: skip
+        """Store a map's description, its figure arrays and its queries, in one transaction."""
+        with self.transaction():
+            self.db.execute(
+                "INSERT INTO maps VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (map_index, family, json.dumps(spec), shape[0], shape[1], cell_px, meters_per_cell, obstacle_fraction, checksum),
+            )
+            self.db.executemany(
+                "INSERT INTO map_arrays VALUES (?, ?, ?, ?, ?)",
+                [(map_index, name, *encode_array(array)) for name, array in arrays.items()],
+            )
+            self.db.executemany(
+                "INSERT INTO queries VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [
+                    (map_index, g, i, gq.goal[0], gq.goal[1], int(s[0]), int(s[1]), int(b), float(o))
+                    for g, gq in enumerate(queries)
+                    for i, (s, b, o) in enumerate(zip(gq.starts, gq.band, gq.optimum))
+                ],
+            )
+
+    def queries(self, map_index: int) -> list[GoalQueries]:
+        rows = np.array(
+            self.db.execute(
+                "SELECT goal_index, goal_row, goal_col, start_row, start_col, band, optimum FROM queries"
+                " WHERE map_index = ? ORDER BY goal_index, rover_index",
+                (map_index,),
+            ).fetchall(),
+            dtype=np.float64,
+        ).reshape(-1, 7)
+        out = []
+        for g in np.unique(rows[:, 0]).astype(int):
+            part = rows[rows[:, 0] == g]
+            goal = (int(part[0, 1]), int(part[0, 2]))
+            out.append(GoalQueries(goal, part[:, 3:5].astype(np.int64), part[:, 6].copy(), part[:, 5].astype(np.int64)))
+        return out
+
+    def map_arrays(self, map_index: int) -> dict[str, np.ndarray]:
+        rows = self.db.execute("SELECT name, dtype, shape_json, data FROM map_arrays WHERE map_index = ?", (map_index,))
+        return {name: decode_array(dtype, shape, data) for name, dtype, shape, data in rows}
+
+    def maps(self) -> list[dict]:
+        rows = self.db.execute("SELECT map_index, family, spec_json, rows, cols, cell_px, meters_per_cell, obstacle_fraction FROM maps ORDER BY map_index")
+        names = ("map_index", "family", "spec", "rows", "cols", "cell_px", "meters_per_cell", "obstacle_fraction")
+        return [dict(zip(names, (r[0], r[1], json.loads(r[2]), *r[3:]))) for r in rows]
+
+    # -- tasks -----------------------------------------------------------------------------
+    def done_tasks(self) -> set[TaskKey]:
+        rows = self.db.execute("SELECT p.label, r.map_index, r.goal_index, r.k FROM runs r JOIN planners p ON p.id = r.planner_id")
+        return {TaskKey(*row) for row in rows}
+
+    def record_task(self, key: TaskKey, planner_id: int, seed: int, result: TaskResult, metrics: list[QueryMetrics],
+                    paths: dict[int, tuple[str, list]], invocation: int) -> None:  # fmt: skip
+        """Store one finished task with its per-rover metrics, in one transaction."""
+        plan = result.plan
+        with self.transaction():
+            run_id = self.db.execute(
+                "INSERT INTO runs (planner_id, map_index, goal_index, k, status, message, detail, seed, setup_s, planning_s,"
+                " init_s, setup_expansions, expansions, samples, peak_rss_bytes, rss_method, cuda_peak_bytes, device,"
+                " worker_pid, worker_s, invocation_id, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?,"
+                " ?, ?, ?, ?, ?) RETURNING id",
+                (
+                    planner_id, key.map_index, key.goal_index, key.k, result.status, result.message, result.detail, seed,
+                    plan.setup_seconds if plan else None, plan.planning_seconds if plan else None, result.init_seconds,
+                    plan.setup_expansions if plan else None,
+                    (plan.setup_expansions + sum(m.expansions for m in metrics)) if plan else None,
+                    sum(m.samples for m in metrics) if plan else None,
+                    result.peak_rss_bytes, result.rss_method, result.cuda_peak_bytes, plan.device if plan else None,
+                    result.worker_pid, result.worker_seconds, invocation, now(),
+                ),
+            ).fetchone()[0]  # fmt: skip
+            self.db.executemany(
+                "INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                [
+                    (
+                        run_id, i, m.status, int(m.success), int(m.valid), _finite(m.cost), _finite(m.ratio), int(m.optimal),
+                        m.collisions, m.length_cells, m.length_m, m.smoothness, m.clearance, m.expansions, m.samples, m.message,
+                    )
+                    for i, m in enumerate(metrics)
+                ],
+            )  # fmt: skip
+            self.db.executemany(
+                "INSERT INTO paths VALUES (?, ?, ?, ?)",
+                [(run_id, i, kind, json.dumps(points)) for i, (kind, points) in paths.items()],
+            )
+            if result.value_map is not None:
+                self.db.execute("INSERT INTO value_maps VALUES (?, ?, ?, ?)", (run_id, *encode_array(result.value_map.astype(np.float32))))
+
+    # -- reading back ----------------------------------------------------------------------
+    def query_rows(self) -> dict[str, np.ndarray]:
+        """Every scored query, one entry per column (cost and ratio are nan where the query failed)."""
+        columns = (
+            "p.label", "r.k", "r.map_index", "r.goal_index", "q.rover_index", "m.family", "q.band", "q.optimum",
+            "q.start_row", "q.start_col", "x.status", "x.success", "x.valid", "x.cost", "x.ratio", "x.optimal",
+            "x.collisions", "x.length_cells", "x.length_m", "x.smoothness", "x.clearance", "x.expansions", "x.samples",
+        )  # fmt: skip
+        sql = (
+            f"SELECT {', '.join(columns)} FROM results x JOIN runs r ON r.id = x.run_id JOIN planners p ON p.id = r.planner_id"
+            " JOIN maps m ON m.map_index = r.map_index JOIN queries q ON q.map_index = r.map_index"
+            " AND q.goal_index = r.goal_index AND q.rover_index = x.rover_index ORDER BY p.position, r.k, r.map_index,"
+            " r.goal_index, q.rover_index"
+        )
+        return _columns(self.db.execute(sql).fetchall(), [c.split(".")[1] for c in columns], text={"label", "family", "status"})
+
+    def run_rows(self) -> dict[str, np.ndarray]:
+        """Every task, one entry per column."""
+        columns = (
+            "p.label", "r.k", "r.map_index", "r.goal_index", "m.family", "r.status", "r.setup_s", "r.planning_s", "r.init_s",
+            "r.expansions", "r.samples", "r.peak_rss_bytes", "r.cuda_peak_bytes", "r.device", "r.message",
+        )  # fmt: skip
+        sql = (
+            f"SELECT {', '.join(columns)} FROM runs r JOIN planners p ON p.id = r.planner_id JOIN maps m ON"
+            " m.map_index = r.map_index ORDER BY p.position, r.k, r.map_index, r.goal_index"
+        )
+        return _columns(self.db.execute(sql).fetchall(), [c.split(".")[1] for c in columns], text={"label", "family", "status", "device", "message"})
+
+    def sample_paths(self, map_index: int, goal_index: int) -> dict[tuple[str, int], dict[int, tuple[str, np.ndarray]]]:
+        """Stored paths of one (map, goal): (planner, k) -> rover -> (kind, points)."""
+        rows = self.db.execute(
+            "SELECT p.label, r.k, s.rover_index, s.kind, s.points_json FROM paths s JOIN runs r ON r.id = s.run_id"
+            " JOIN planners p ON p.id = r.planner_id WHERE r.map_index = ? AND r.goal_index = ?",
+            (map_index, goal_index),
+        )
+        out: dict[tuple[str, int], dict[int, tuple[str, np.ndarray]]] = {}
+        for label, k, rover, kind, points in rows:
+            out.setdefault((label, k), {})[rover] = (kind, np.array(json.loads(points), dtype=np.float64).reshape(-1, 2))
+        return out
+
+    def value_maps(self) -> list[tuple[str, int, int, np.ndarray]]:
+        """(planner, map, goal, values) of every stored value map."""
+        rows = self.db.execute(
+            "SELECT p.label, r.map_index, r.goal_index, v.dtype, v.shape_json, v.data FROM value_maps v JOIN runs r"
+            " ON r.id = v.run_id JOIN planners p ON p.id = r.planner_id ORDER BY r.map_index, r.goal_index, p.position"
+        )
+        return [(label, m, g, decode_array(d, s, b)) for label, m, g, d, s, b in rows]
+
+    def write_summary(self, aggregates: list[tuple], paired: list[tuple]) -> None:
+        """Replace the aggregates and paired differences (recomputed from all stored results)."""
+        with self.transaction():
+            self.db.execute("DELETE FROM aggregates")
+            self.db.execute("DELETE FROM paired")
+            self.db.executemany("INSERT INTO aggregates VALUES (?, ?, ?, ?, ?, ?, ?, ?)", aggregates)
+            self.db.executemany("INSERT INTO paired VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", paired)
+
+    def table(self, name: str) -> tuple[list[str], list[tuple]]:
+        """Column names and rows of one table (for export)."""
+        cursor = self.db.execute(f"SELECT * FROM {name}")  # noqa: S608 (name comes from our own list)
+        return [d[0] for d in cursor.description], cursor.fetchall()
+
+
+def _columns(rows: list[tuple], names: list[str], text: set[str]) -> dict[str, np.ndarray]:
+    out = {}
+    for i, name in enumerate(names):
+        values = [row[i] for row in rows]
+        if name in text:
+            out[name] = np.array(values, dtype=object)
+        else:
+            out[name] = np.array([np.nan if v is None else v for v in values], dtype=np.float64)
+    return out
+
+
+class _Transaction:
+    """``with store.transaction():`` -- BEGIN IMMEDIATE, COMMIT on success, ROLLBACK on error."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+
+    def __enter__(self) -> None:
+        self.db.execute("BEGIN IMMEDIATE")
+
+    def __exit__(self, kind: object, error: object, trace: object) -> None:
+        self.db.execute("COMMIT" if kind is None else "ROLLBACK")

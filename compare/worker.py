@@ -1,0 +1,175 @@
+"""What runs inside a worker process: build a planner, warm it up, run one task, measure it.
+
+A worker builds each planner configuration once, from the class's import
+path, and warms it up with one untimed call on its first task's map (one
+rover).  That first call absorbs importing, weight loading, JIT cache loading
+and CUDA context creation; it is reported as the task's ``init_seconds`` and
+kept out of setup and planning times.
+
+Peak memory is the process's resident set high-water mark, reset at the
+start of each task where Linux allows it (``/proc/self/clear_refs``), else the
+lifetime peak; the CUDA peak comes from torch when the planner used CUDA.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import resource
+import signal
+import sys
+import threading
+import time
+import traceback
+from multiprocessing.connection import Connection
+
+import numpy as np
+
+from planners import Planner
+from terrain import Terrain
+
+from .specs import PlannerSpec
+from .tasks import DONE, ERROR, Task, TaskResult
+
+#: rss_method values: the peak since this task started, or the process's lifetime peak.
+RSS_TASK = "task"
+RSS_PROCESS = "process"
+
+
+def build_planner(spec: PlannerSpec) -> Planner:
+    """The planner class at ``spec.target``, constructed with ``spec.params``."""
+    module_name, _, attribute = spec.target.partition(":")
+    cls = importlib.import_module(module_name)
+    for part in attribute.split("."):
+        cls = getattr(cls, part)
+    return cls(**spec.params)
+
+
+def _reset_peak_rss() -> str:
+    try:
+        with open("/proc/self/clear_refs", "w") as handle:
+            handle.write("5")
+        return RSS_TASK
+    except OSError:
+        return RSS_PROCESS
+
+
+def _peak_rss(method: str) -> int | None:
+    if method == RSS_TASK:
+        with open("/proc/self/status") as handle:
+            for line in handle:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak if sys.platform == "darwin" else peak * 1024
+
+
+def _cuda() -> object | None:
+    """torch's CUDA module when this process has initialised CUDA, else None."""
+    torch = sys.modules.get("torch")
+    if torch is None or not torch.cuda.is_available() or not torch.cuda.is_initialized():
+        return None
+    return torch.cuda
+
+
+def _value_map(planner: Planner, world: Terrain, goal: tuple[int, int]) -> tuple[np.ndarray | None, str]:
+    hook = getattr(planner, "value_map", None)
+    if not callable(hook):
+        return None, ""
+    try:
+        values = np.asarray(hook(world, goal), dtype=np.float32)
+    except Exception as error:
+        return None, f"value_map failed: {type(error).__name__}: {error}"
+    if values.shape != world.shape:
+        return None, f"value_map returned shape {values.shape}, not the map's {world.shape}"
+    return values, ""
+
+
+def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
+    """Run one task; an exception from the planner becomes an ERROR result with its traceback."""
+    started = time.perf_counter()
+    source = task.terrain
+    world = Terrain(source.cost, source.image, source.cell_px, source.meters_per_cell, source.spec)  # read-only again
+    init_seconds = 0.0
+    try:
+        planner = planners_built.get(task.spec.label)
+        if planner is None:
+            began = time.perf_counter()
+            planner = build_planner(task.spec)
+            planner.plan(world, task.goal, task.starts[:1], task.budget, task.seed)
+            init_seconds = time.perf_counter() - began
+            planners_built[task.spec.label] = planner
+        method = _reset_peak_rss()
+        cuda = _cuda()
+        if cuda is not None:
+            cuda.reset_peak_memory_stats()
+        plan = planner.plan(world, task.goal, task.starts, task.budget, task.seed)
+        peak = _peak_rss(method)
+        cuda = _cuda()
+        cuda_peak = int(cuda.max_memory_allocated()) if cuda is not None else None
+    except Exception as error:
+        return TaskResult(
+            ERROR,
+            message=f"{type(error).__name__}: {error}",
+            detail=traceback.format_exc(),
+            init_seconds=init_seconds,
+            worker_pid=os.getpid(),
+            worker_seconds=time.perf_counter() - started,
+        )
+    values, note = _value_map(planner, world, task.goal) if task.want_value_map else (None, "")
+    return TaskResult(
+        DONE,
+        plan,
+        detail=note,
+        init_seconds=init_seconds,
+        peak_rss_bytes=peak,
+        rss_method=method,
+        cuda_peak_bytes=cuda_peak,
+        worker_pid=os.getpid(),
+        worker_seconds=time.perf_counter() - started,
+        value_map=values,
+    )
+
+
+def _die_with_parent() -> None:
+    """Exit when the process that started this worker dies, even mid-task."""
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGKILL)
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+        return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def serve(connection: Connection) -> None:
+    """Worker main loop: receive tasks, send results, stop on None or a closed pipe.
+
+    The worker leads its own process group (so the executor can kill it with
+    any processes it started) and ignores Ctrl-C, which the main process handles.
+    """
+    os.setpgrp()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
+    planners_built: dict[str, Planner] = {}
+    while True:
+        try:
+            task = connection.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        result = run_task(task, planners_built)
+        try:
+            connection.send(result)
+        except Exception as error:  # e.g. a plan that cannot be pickled
+            connection.send(TaskResult(ERROR, message=f"the result could not be sent back: {type(error).__name__}: {error}"))

@@ -1,0 +1,94 @@
+"""Training checkpoints without pickle: tensors in ``checkpoint.safetensors``, the rest in ``checkpoint.json``.
+
+The tensor file holds the model (``model.*``), the optimizer's per-parameter
+state (``optimizer.<index>.<key>``) and torch's RNG state (``rng.*``); the
+JSON holds the epoch reached, the run configuration, the metrics history,
+the optimizer's hyperparameters, numpy's RNG state and the sha256 of the
+tensor file.  Both are written to temporary names and renamed, tensors
+first, so an interruption leaves the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load, save
+
+FORMAT = "roverbench-checkpoint"
+FORMAT_VERSION = 1
+TENSORS, STATE = "checkpoint.safetensors", "checkpoint.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, damaged or from another run."""
+
+
+def _replace(path: Path, data: bytes) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_bytes(data)
+    os.replace(temporary, path)
+
+
+def save_checkpoint(directory: Path, network: torch.nn.Module, optimizer: torch.optim.Optimizer, state: dict[str, Any]) -> None:
+    """Write the model, optimizer and RNG state plus the JSON ``state`` (epoch, run, history, numpy RNG)."""
+    tensors = {f"model.{name}": tensor.detach().cpu().contiguous() for name, tensor in network.state_dict().items()}
+    optimizer_state = optimizer.state_dict()
+    for index, per_param in optimizer_state["state"].items():
+        for key, value in per_param.items():
+            tensors[f"optimizer.{index}.{key}"] = torch.as_tensor(value).detach().cpu().contiguous()
+    tensors["rng.torch"] = torch.get_rng_state()
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        tensors["rng.cuda"] = torch.cuda.get_rng_state()
+    data = save(tensors, metadata={"format": FORMAT})
+    groups = [{k: v for k, v in group.items() if k != "params"} for group in optimizer_state["param_groups"]]
+    document = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        **state,
+        "optimizer": {"param_groups": groups, "params": [len(g["params"]) for g in optimizer_state["param_groups"]]},
+        "sha256": hashlib.sha256(data).hexdigest(),
+    }
+    directory.mkdir(parents=True, exist_ok=True)
+    _replace(directory / TENSORS, data)
+    _replace(directory / STATE, (json.dumps(document, indent=1) + "\n").encode())
+
+
+def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """(tensors, JSON state) of the checkpoint in ``directory``, after checking format and hash."""
+    state_path, tensors_path = directory / STATE, directory / TENSORS
+    if not state_path.is_file() or not tensors_path.is_file():
+        raise CheckpointError(f"{directory}: no checkpoint to resume ({STATE} and {TENSORS} are needed)")
+    try:
+        document = json.loads(state_path.read_text())
+    except ValueError as error:
+        raise CheckpointError(f"{state_path}: not valid JSON ({error})") from None
+    if document.get("format") != FORMAT or document.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{state_path}: not a roverbench checkpoint of format version {FORMAT_VERSION}")
+    data = tensors_path.read_bytes()
+    if hashlib.sha256(data).hexdigest() != document.get("sha256"):
+        raise CheckpointError(f"{tensors_path}: sha256 does not match {STATE} (damaged, or from another save)")
+    return load(data), document
+
+
+def restore(network: torch.nn.Module, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], document: dict) -> None:
+    """Load model, optimizer and torch RNG state from a checkpoint read with :func:`read_checkpoint`."""
+    model_state = {name[len("model.") :]: t for name, t in tensors.items() if name.startswith("model.")}
+    network.load_state_dict(model_state, strict=True)
+    per_param: dict[int, dict[str, torch.Tensor]] = {}
+    for name, tensor in tensors.items():
+        if name.startswith("optimizer."):
+            _, index, key = name.split(".", 2)
+            per_param.setdefault(int(index), {})[key] = tensor
+    groups, start = [], 0
+    for group, count in zip(document["optimizer"]["param_groups"], document["optimizer"]["params"]):
+        groups.append({**group, "params": list(range(start, start + count))})
+        start += count
+    optimizer.load_state_dict({"state": per_param, "param_groups": groups})
+    torch.set_rng_state(tensors["rng.torch"])
+    if "rng.cuda" in tensors and torch.cuda.is_available():
+        torch.cuda.set_rng_state(tensors["rng.cuda"])

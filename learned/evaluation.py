@@ -1,0 +1,58 @@
+"""Score a network on a TrainingSet: accuracy (ties), strict accuracy, success rate and %Opt of greedy rollouts."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from . import metrics
+from .inputs import batch_inputs
+from .models import NetworkConfig
+from .rollout import SOLVED, rollout
+from .trainset import TrainingSet
+
+
+def to_device(array: np.ndarray, device: torch.device) -> torch.Tensor:
+    """A float32 input batch on ``device``, channels-last (faster convolutions on CPU and GPU)."""
+    return torch.from_numpy(array).to(device).contiguous(memory_format=torch.channels_last)
+
+
+@torch.inference_mode()
+def greedy_action_maps(network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device, batch_size: int = 32) -> np.ndarray:
+    """(N, h, w) argmax-Q action of every cell of every sample."""
+    out = np.empty(data.label.shape, dtype=np.int64)
+    for begin in range(0, len(data), batch_size):
+        end = min(begin + batch_size, len(data))
+        x = to_device(batch_inputs(data.images[begin:end], data.goals[begin:end], data.cell_px, config.coords), device)
+        out[begin:end] = network(x).argmax(dim=1).cpu().numpy()
+    return out
+
+
+def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
+    """Accuracy, strict accuracy, success rate and %Opt of given action maps on ``data``."""
+    hit, labelled = metrics.accuracy_counts(actions, data.action_mask)
+    strict_hit, strict_labelled = metrics.strict_counts(actions, data.label)
+    solved = optimal = rollouts = 0
+    for i in range(len(data)):
+        result = rollout(data.cost[i], actions[i], tuple(data.goals[i]), data.starts[i], paths=False)
+        solved += int(np.sum(result.codes == SOLVED))
+        optimal += metrics.optimal_counts(result.costs, data.optimal[i])[0]
+        rollouts += len(result.codes)
+    return {
+        "accuracy": hit / max(labelled, 1),
+        "strict_accuracy": strict_hit / max(strict_labelled, 1),
+        "success": solved / max(rollouts, 1),
+        "optimal": optimal / max(rollouts, 1),
+        "rollouts": rollouts,
+        "samples": len(data),
+    }
+
+
+def evaluate(network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device, batch_size: int = 32) -> dict[str, float]:
+    """Every metric of ``network`` on ``data`` (eval mode, no gradients)."""
+    was_training = network.training
+    network.eval()
+    try:
+        return score_actions(greedy_action_maps(network, config, data, device, batch_size), data)
+    finally:
+        network.train(was_training)

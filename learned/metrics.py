@@ -1,0 +1,79 @@
+"""Scores of a learned policy, shared by training and the comparison harness.
+
+* accuracy: fraction of labelled cells whose argmax action is *an* optimal
+  action (every tie counts; labelled = reachable, free, not the goal);
+* strict accuracy: fraction whose argmax equals the canonical label (the
+  lowest-index optimal action), the single-label definition the paper uses;
+* success rate: fraction of rollouts that reach the goal;
+* %Opt: fraction of rollouts whose cost equals the optimum (a failed rollout
+  is not optimal).
+
+All functions take plain arrays, so they serve any planner's output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from planners.plan import Status
+
+#: Relative tolerance when comparing a rollout's float cost with the optimum.
+COST_RTOL = 1e-6
+
+
+def _fraction(hits: int, total: int) -> float:
+    return float(hits) / total if total else float("nan")
+
+
+def accuracy_counts(actions: np.ndarray, action_mask: np.ndarray) -> tuple[int, int]:
+    """(correct, labelled): cells whose action's bit is set in the optimal-action mask, out of cells with any bit."""
+    actions = np.asarray(actions, dtype=np.int64)
+    mask = np.asarray(action_mask, dtype=np.uint8)
+    if actions.shape != mask.shape:
+        raise ValueError(f"actions {actions.shape} and action masks {mask.shape} differ in shape")
+    labelled = mask != 0
+    hit = (mask.astype(np.int64) >> actions) & 1
+    return int(hit[labelled].sum()), int(labelled.sum())
+
+
+def strict_counts(actions: np.ndarray, label: np.ndarray) -> tuple[int, int]:
+    """(correct, labelled): cells whose action equals the canonical label, out of cells with a label (>= 0)."""
+    actions = np.asarray(actions, dtype=np.int64)
+    label = np.asarray(label, dtype=np.int64)
+    if actions.shape != label.shape:
+        raise ValueError(f"actions {actions.shape} and labels {label.shape} differ in shape")
+    labelled = label >= 0
+    return int((actions == label)[labelled].sum()), int(labelled.sum())
+
+
+def accuracy(actions: np.ndarray, action_mask: np.ndarray) -> float:
+    """Fraction of labelled cells where the chosen action is optimal (ties allowed)."""
+    return _fraction(*accuracy_counts(actions, action_mask))
+
+
+def strict_accuracy(actions: np.ndarray, label: np.ndarray) -> float:
+    """Fraction of labelled cells where the chosen action equals the canonical label."""
+    return _fraction(*strict_counts(actions, label))
+
+
+def success_rate(statuses: Iterable[Status | str]) -> float:
+    """Fraction of rollouts that reached the goal."""
+    statuses = [Status(s) for s in statuses]
+    return _fraction(sum(s is Status.SOLVED for s in statuses), len(statuses))
+
+
+def optimal_counts(costs: np.ndarray, optimal: np.ndarray, rtol: float = COST_RTOL) -> tuple[int, int]:
+    """(optimal, rollouts): rollouts whose finite cost equals the optimum within ``rtol``."""
+    costs = np.asarray(costs, dtype=np.float64)
+    optimal = np.asarray(optimal, dtype=np.float64)
+    if costs.shape != optimal.shape:
+        raise ValueError(f"costs {costs.shape} and optimal costs {optimal.shape} differ in shape")
+    hit = np.isfinite(costs) & np.isfinite(optimal) & (np.abs(costs - optimal) <= rtol * np.maximum(optimal, 1.0))
+    return int(hit.sum()), int(costs.size)
+
+
+def optimal_rate(costs: np.ndarray, optimal: np.ndarray, rtol: float = COST_RTOL) -> float:
+    """%Opt as a fraction: rollouts whose cost equals the optimum."""
+    return _fraction(*optimal_counts(costs, optimal, rtol))

@@ -1,0 +1,53 @@
+"""Training curves (the analogue of the paper's Fig. 4.1) and value maps (Fig. 5.2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def plot_history(history: list[dict], path: str | Path) -> None:
+    """Loss, accuracy, success rate and epoch time per epoch, train and test, as one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    epochs = [row["epoch"] for row in history]
+    figure, axes = plt.subplots(2, 2, figsize=(9, 6.5), constrained_layout=True)
+    panels = [
+        (axes[0, 0], "loss", [("loss", "train loss")]),
+        (axes[0, 1], "accuracy (ties count)", [("train_accuracy", "train"), ("test_accuracy", "test")]),
+        (axes[1, 0], "success rate", [("train_success", "train"), ("test_success", "test")]),
+        (axes[1, 1], "epoch time (s)", [("epoch_seconds", "training pass")]),
+    ]
+    for axis, title, series in panels:
+        for key, label in series:
+            axis.plot(epochs, [row[key] for row in history], marker="o", markersize=3, label=label)
+        axis.set_title(title)
+        axis.set_xlabel("epoch")
+        axis.grid(alpha=0.3)
+        axis.legend()
+    for axis in (axes[0, 1], axes[1, 0]):
+        axis.set_ylim(0.0, 1.02)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_value_map(value: np.ndarray, obstacles: np.ndarray, goal: tuple[int, int], path: str | Path, title: str = "") -> None:
+    """A planner's estimated value map (max over actions of Q), obstacles hatched in black, goal marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(5, 5), constrained_layout=True)
+    shown = np.ma.masked_where(obstacles, value)
+    image = axis.imshow(shown, cmap="viridis")
+    axis.imshow(np.ma.masked_where(~obstacles, obstacles), cmap="gray_r", vmin=0, vmax=1)
+    axis.plot(goal[1], goal[0], marker="*", color="red", markersize=12)
+    axis.set_title(title)
+    figure.colorbar(image, ax=axis, shrink=0.8)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

@@ -1,0 +1,293 @@
+"""Imitation training of the planners' networks on expert datasets.
+
+Loss (the paper's Eq. 7, with ties): at every labelled cell the network's
+softmax over the 8 actions should put its mass on the *set* of optimal
+actions, so the per-cell loss is ``-log sum_{a optimal} softmax(Q)_a``; with
+one optimal action this is the paper's cross-entropy against the one-hot
+label.  The loss is the mean over the labelled cells of the batch (all
+reachable free cells but the goal, or with ``cells="path"`` only those on the
+expert paths from the stored starts), plus ``l2 * sum(w**2)`` over the
+weight tensors (biases excluded): the L2 term of Eq. 7, squared as usual.
+Optimiser: Adam.
+
+A run directory holds ``checkpoint.safetensors`` + ``checkpoint.json``
+(written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
+(one row per epoch: epoch time, loss, train/test accuracy, strict accuracy,
+success rate, %Opt) and, at the end, ``weights.safetensors`` + ``weights.json``.
+``resume=True`` continues from the last checkpoint; on the CPU with the same
+seed the resumed run is bit-for-bit the uninterrupted one (data order comes
+from a numpy generator whose state is checkpointed; nothing else is random
+after initialisation).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import checkpoint
+from .datasets import open_dataset
+from .evaluation import evaluate, to_device
+from .inputs import batch_inputs
+from .models import MODELS, model_config
+from .networks import build_network, parameter_count, resolve_device
+from .trainset import TrainingSet, from_dataset
+from .weights import save_weights
+
+CELL_CHOICES = ("all", "path")
+HISTORY_FIELDS = (
+    "epoch",
+    "epoch_seconds",
+    "eval_seconds",
+    "loss",
+    "train_accuracy",
+    "test_accuracy",
+    "train_strict_accuracy",
+    "test_strict_accuracy",
+    "train_success",
+    "test_success",
+    "train_optimal",
+    "test_optimal",
+)
+
+
+class TrainingError(ValueError):
+    """A training run that cannot start or resume as asked."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyperparameters of one run; all but ``epochs``, ``device`` and ``threads`` must match on resume."""
+
+    model: str
+    epochs: int = 10
+    batch_size: int = 16
+    lr: float = 1e-3
+    l2: float = 1e-5
+    seed: int = 0
+    cells: str = "all"
+    max_maps: int | None = None
+    eval_maps: int = 128
+    vin_iterations: int = 80
+    device: str = "auto"
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise TrainingError(f"unknown model {self.model!r}; known: {', '.join(MODELS)}")
+        if self.cells not in CELL_CHOICES:
+            raise TrainingError(f"cells must be one of {CELL_CHOICES}; got {self.cells!r}")
+        for name in ("epochs", "batch_size", "eval_maps", "vin_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise TrainingError(f"{name} must be a positive integer; got {value!r}")
+        for name in ("max_maps", "threads"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise TrainingError(f"{name} must be a positive integer or None; got {value!r}")
+        if not self.lr > 0 or not self.l2 >= 0:
+            raise TrainingError(f"lr must be > 0 and l2 >= 0; got lr={self.lr!r}, l2={self.l2!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise TrainingError(f"seed must be a non-negative integer; got {self.seed!r}")
+
+    def run_key(self) -> dict:
+        """The fields that define the run (a resume must not change them)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("epochs", "device", "threads")}
+
+
+def tie_loss(q: torch.Tensor, optimal: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+    """Mean over ``cells`` of -log(total softmax probability of the optimal actions).
+
+    ``q`` (B, 8, h, w); ``optimal`` (B, 8, h, w) bool; ``cells`` (B, h, w) bool.
+    Cells outside ``cells`` get every action marked optimal, so their term is
+    exactly 0 and no -inf reaches the gradient.
+    """
+    optimal = optimal | ~cells[:, None]
+    log_all = torch.logsumexp(q, dim=1)
+    log_optimal = torch.logsumexp(q.masked_fill(~optimal, float("-inf")), dim=1)
+    return (log_all - log_optimal)[cells].mean()
+
+
+def optimal_bits(action_mask: np.ndarray) -> np.ndarray:
+    """(B, 8, h, w) bool from (B, h, w) 8-bit optimal-action masks (bit a = action a)."""
+    bits = np.unpackbits(action_mask[..., None], axis=-1, bitorder="little")
+    return np.moveaxis(bits, -1, 1).astype(bool)
+
+
+def l2_penalty(network: torch.nn.Module) -> torch.Tensor:
+    return sum(p.pow(2).sum() for name, p in network.named_parameters() if p.ndim > 1)
+
+
+def _roverbench_version() -> str:
+    try:
+        return version("roverbench")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _write_history(out: Path, history: list[dict]) -> None:
+    from .plots import plot_history
+
+    with (out / "metrics.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=HISTORY_FIELDS)
+        writer.writeheader()
+        writer.writerows(history)
+    (out / "metrics.json").write_text(json.dumps(history, indent=1) + "\n")
+    plot_history(history, out / "metrics.png")
+
+
+class _Bar:
+    """A rich progress bar over the batches of each epoch, or nothing."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+
+    def __enter__(self) -> _Bar:
+        if self.enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.progress = Progress(
+                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("{task.fields[info]}")
+            )
+            self.progress.start()
+        return self
+
+    def epoch(self, label: str, total: int) -> None:
+        if self.enabled:
+            self.task = self.progress.add_task(label, total=total, info="")
+
+    def advance(self, info: str) -> None:
+        if self.enabled:
+            self.progress.update(self.task, advance=1, info=info)
+
+    def note(self, info: str) -> None:
+        if self.enabled:
+            self.progress.update(self.task, info=info)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.enabled:
+            self.progress.stop()
+
+
+def fit(
+    config: TrainConfig,
+    train_set: TrainingSet,
+    test_set: TrainingSet,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    callback: Callable[[int, int, int], None] | None = None,
+    command: str | None = None,
+) -> dict:
+    """Train ``config.model`` on ``train_set``, scoring on both sets every epoch; returns the weights sidecar.
+
+    ``callback(epoch, batch, batches)`` runs after every optimiser step.
+    """
+    out = Path(out)
+    if not resume and (out / checkpoint.STATE).exists():
+        raise TrainingError(f"{out}: already holds a run; pass resume=True (--resume) to continue it or choose another output directory")
+    if (train_set.image_channels, train_set.cell_px) != (test_set.image_channels, test_set.cell_px):
+        raise TrainingError("train and test samples differ in image channels or cell_px")
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    try:
+        device = resolve_device(config.device)
+    except ValueError as error:
+        raise TrainingError(str(error)) from None
+    net_config = model_config(config.model, train_set.image_channels, train_set.cell_px, config.vin_iterations)
+    torch.manual_seed(config.seed)
+    network = build_network(net_config).to(device, memory_format=torch.channels_last)
+    optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
+    rng = np.random.default_rng(config.seed)
+    data_key = {"train": train_set.source, "test": test_set.source}
+    history: list[dict] = []
+    first_epoch = 0
+    if resume:
+        tensors, document = checkpoint.read_checkpoint(out)
+        if document.get("run") != config.run_key() or document.get("data") != data_key:
+            raise TrainingError(f"{out}: the checkpoint is of another run (different hyperparameters or dataset); use a new --out")
+        checkpoint.restore(network, optimizer, tensors, document)
+        rng.bit_generator.state = document["numpy_rng"]
+        history, first_epoch = document["history"], int(document["epoch"])
+    cells = train_set.action_mask != 0 if config.cells == "all" else train_set.expert_path_cells()
+    train_eval = train_set.subset(slice(0, config.eval_maps))
+    test_eval = test_set.subset(slice(0, config.eval_maps))
+    batches = -(-len(train_set) // config.batch_size)
+    with _Bar(progress) as bar:
+        for epoch in range(first_epoch, config.epochs):
+            order = rng.permutation(len(train_set))
+            bar.epoch(f"{config.model} epoch {epoch + 1}/{config.epochs}", batches)
+            network.train()
+            started, total_loss = time.perf_counter(), 0.0
+            for batch in range(batches):
+                rows = order[batch * config.batch_size : (batch + 1) * config.batch_size]
+                x = to_device(batch_inputs(train_set.images[rows], train_set.goals[rows], train_set.cell_px, net_config.coords), device)
+                optimal = torch.from_numpy(optimal_bits(train_set.action_mask[rows])).to(device)
+                labelled = torch.from_numpy(cells[rows]).to(device)
+                loss = tie_loss(network(x), optimal, labelled)
+                if config.l2:
+                    loss = loss + config.l2 * l2_penalty(network)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                total_loss += float(loss.detach())
+                bar.advance(f"loss {total_loss / (batch + 1):.4f}")
+                if callback is not None:
+                    callback(epoch, batch, batches)
+            epoch_seconds = time.perf_counter() - started
+            bar.note(f"loss {total_loss / batches:.4f}, evaluating")
+            started = time.perf_counter()
+            scores = {"train": evaluate(network, net_config, train_eval, device), "test": evaluate(network, net_config, test_eval, device)}
+            row = {"epoch": epoch + 1, "epoch_seconds": round(epoch_seconds, 3), "eval_seconds": round(time.perf_counter() - started, 3)}
+            row["loss"] = total_loss / batches
+            for split in ("train", "test"):
+                for metric in ("accuracy", "strict_accuracy", "success", "optimal"):
+                    row[f"{split}_{metric}"] = scores[split][metric]
+            history.append(row)
+            bar.note(f"loss {row['loss']:.4f}, test acc {row['test_accuracy']:.3f}, test success {row['test_success']:.3f}")
+            state = {
+                "epoch": epoch + 1,
+                "model": config.model,
+                "network": net_config.to_json(),
+                "run": config.run_key(),
+                "data": data_key,
+                "history": history,
+                "numpy_rng": rng.bit_generator.state,
+            }
+            checkpoint.save_checkpoint(out, network, optimizer, state)
+            _write_history(out, history)
+    info = {
+        "dataset": train_set.source,
+        "test_dataset": test_set.source,
+        "training": {
+            **asdict(config),
+            "epochs_done": len(history),
+            "train_seconds": round(sum(r["epoch_seconds"] for r in history), 3),
+            "eval_seconds": round(sum(r["eval_seconds"] for r in history), 3),
+            "device": str(device),
+            "threads": torch.get_num_threads(),
+            "command": command,
+            "loss": "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)",
+            "optimizer": "Adam",
+        },
+        "metrics": history[-1] if history else {},
+        "parameters_total": parameter_count(network),
+        "roverbench_version": _roverbench_version(),
+        "torch_version": torch.__version__,
+    }
+    return save_weights(out / "weights", network.state_dict(), config.model, net_config, info).sidecar
+
+
+def train(config: TrainConfig, dataset: str | Path, out: str | Path, **kwargs) -> dict:
+    """:func:`fit` on the train and test splits of the expert dataset in directory ``dataset``."""
+    data = open_dataset(dataset)
+    return fit(config, from_dataset(data, "train", config.max_maps), from_dataset(data, "test"), out, **kwargs)
