@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .dataset_cli import dataset
+from .run_cli import run_command
 from .train_cli import train_command
 
 
@@ -31,9 +32,15 @@ def cli() -> None:
 
 @cli.command("list")
 @click.option("--terrain", "show_terrain", is_flag=True, help="List terrain generators instead of planners.")
-def list_command(show_terrain: bool) -> None:
-    """List the registered planners with their tags (or the terrain generators)."""
+@click.option("--suites", "show_suites", is_flag=True, help="List benchmark suites instead of planners.")
+def list_command(show_terrain: bool, show_suites: bool) -> None:
+    """List the registered planners with their tags (or the terrain generators, or the suites)."""
     console = Console()
+    if show_suites:
+        from .console import suites_table
+
+        console.print(suites_table())
+        return
     if show_terrain:
         import terrain
 
@@ -55,6 +62,7 @@ def list_command(show_terrain: bool) -> None:
 
 cli.add_command(train_command)
 cli.add_command(dataset)
+cli.add_command(run_command)
 
 
 def main(prog_name: str | None = None) -> None:

@@ -125,9 +125,13 @@ def _estimate(statistic: str, values: np.ndarray, cluster: np.ndarray, weights: 
 
 
 def _pair_index(a: dict[str, np.ndarray], b: dict[str, np.ndarray], fields: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Positions in a and b of the rows with equal ``fields``."""
+    """Positions in a and b of the rows with equal ``fields`` (small non-negative integers)."""
+
     def keys(rows: dict[str, np.ndarray]) -> np.ndarray:
-        return np.array([hash(t) for t in zip(*(rows[f].astype(np.int64).tolist() for f in fields))], dtype=np.int64)
+        key = np.zeros(len(rows[fields[0]]), dtype=np.int64)
+        for name in fields:
+            key = key * (1 << 20) + rows[name].astype(np.int64)
+        return key
 
     _, ia, ib = np.intersect1d(keys(a), keys(b), assume_unique=True, return_indices=True)
     return ia, ib

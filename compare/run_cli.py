@@ -1,0 +1,157 @@
+"""``compare run``, ``compare report`` and ``compare export``: the harness's command line.
+
+Every input error a user can fix ends with one line on stderr and exit code 2,
+never a traceback: unknown planners or suites (with close matches), bad
+planner parameters (naming the parameter), option values out of range, a
+results directory that holds another experiment.
+"""
+
+from __future__ import annotations
+
+import shlex
+import signal
+import sys
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+import planners
+
+from .runner import HarnessError, RunConfig, Runner, default_workers
+from .specs import PlannerSpecError, resolve_all
+from .store import StoreError
+from .suites import DEFAULT_SUITE, MAP_MODES, SuiteUnavailableError, UnknownSuiteError, get_suite
+
+DEFAULT_PLANNERS = "astar,dijkstra"
+DEFAULT_BUDGET_S = 5.0
+INTERRUPTED = 130
+
+
+class OneLineUsageError(click.UsageError):
+    """A usage error shown as a single ``error: ...`` line (exit code 2)."""
+
+    def show(self, file: object = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+class OneLineCommand(click.Command):
+    """A command whose bad option values are reported on one line, without the usage text."""
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        try:
+            return super().parse_args(ctx, args)
+        except click.UsageError as error:
+            raise OneLineUsageError(error.format_message(), ctx) from None
+
+
+def fail(message: str) -> None:
+    """Stop with a one-line error and exit code 2."""
+    raise OneLineUsageError(message)
+
+
+def _rovers(_ctx: click.Context, _param: click.Parameter, text: str | None) -> tuple[int, ...] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"{text!r} must be a comma-separated list of positive integers, e.g. 1,10,100") from None
+    if not values or min(values) < 1:
+        raise click.BadParameter(f"{text!r}: every rover count must be >= 1")
+    if len(set(values)) != len(values):
+        raise click.BadParameter(f"{text!r} repeats a rover count")
+    return tuple(sorted(values))
+
+
+def _default_out(suite: str, seed: int, maps: int, rovers: tuple[int, ...], budget: float, mode: str) -> Path:
+    return Path("results") / f"{suite}_s{seed}_m{maps}_k{'-'.join(map(str, rovers))}_b{budget:g}_{mode}"
+
+
+def _check_device(device: str | None) -> None:
+    if device is None or device == "cpu":
+        return
+    if not device.startswith("cuda"):
+        fail(f"--device {device!r}: expected cpu, cuda or cuda:N")
+    import torch
+
+    if not torch.cuda.is_available():
+        fail(f"--device {device}: CUDA is not available on this machine")
+
+
+def _stop_on_sigterm() -> None:
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+@click.command("run", cls=OneLineCommand)
+@click.option("--planners", "planner_list", default=DEFAULT_PLANNERS, show_default=True,
+              help="Comma-separated planners, each with optional parameters: astar,rrtstar:budget=1.0,range=2.")  # fmt: skip
+@click.option("--suite", "suite_name", default=DEFAULT_SUITE, show_default=True, help="Suite id (see `compare list --suites`).")
+@click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps [default: the suite's].")
+@click.option("--rovers", callback=_rovers, default=None,
+              help="Rovers per goal; a list (1,10,100,1000) runs the multi-rover sweep [default: the suite's].")  # fmt: skip
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Suite instance: maps, queries and planner seeds [default: the suite's].")
+@click.option("--budget", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_BUDGET_S, show_default=True,
+              help="Seconds per rover query (planners.Budget).")  # fmt: skip
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes [default: half the CPUs].")
+@click.option("--device", default=None, help="Device for planners that take one (cpu, cuda, cuda:N).")
+@click.option("--map", "map_mode", type=click.Choice(MAP_MODES), default=None,
+              help="What classical planners see: the true cost grid (oracle) or one estimated from the image (perceived) [default: the suite's].")  # fmt: skip
+@click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first listed].")
+@click.option("--task-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Seconds before a task's worker is killed [default: 60 + 3 x budget x (K + 2)].")  # fmt: skip
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
+def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
+                budget: float, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
+                task_timeout: float | None, out: Path | None) -> None:  # fmt: skip
+    """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
+    from .console import print_summary, progress_bar
+    from .summary import summarize
+
+    try:
+        suite = get_suite(suite_name)
+        specs = resolve_all(planner_list, device)
+    except (UnknownSuiteError, planners.UnknownPlannerError, PlannerSpecError) as error:
+        fail(str(error))
+    _check_device(device)
+    labels = [spec.label for spec in specs]
+    if baseline is not None and baseline not in labels:
+        fail(f"--baseline {baseline!r} is not among the planners of this run ({', '.join(labels)})")
+    maps = maps or suite.default_maps
+    rovers = rovers or (suite.rovers_per_goal,)
+    seed = suite.default_seed if seed is None else seed
+    map_mode = map_mode or suite.default_map_mode
+    out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode)
+    command = shlex.join(["compare", *sys.argv[1:]]) if sys.argv[0].endswith("compare") else shlex.join(sys.argv)
+    config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
+    console, errors = Console(), Console(stderr=True)
+    if not console.is_terminal:
+        console = Console(width=160)  # a log or a pipe: keep table rows on one line
+    try:
+        with progress_bar(errors) as bar:
+            progress = bar.add_task("compare", total=None, note="")
+
+            def advance(key: object, status: str) -> None:
+                bar.advance(progress)
+                bar.update(progress, note=f"{key.planner} map {key.map_index}")
+
+            runner = Runner(config, on_task=advance)
+            todo, total = runner.pending()
+            bar.update(progress, total=total, completed=total - len(todo))
+            if len(todo) < total:
+                errors.print(f"resuming {out}: {total - len(todo)} of {total} tasks already done", highlight=False)
+            _stop_on_sigterm()
+            outcome = runner.run()
+    except (HarnessError, StoreError, SuiteUnavailableError) as error:
+        fail(str(error))
+    except KeyboardInterrupt:
+        errors.print(f"interrupted: finished tasks are saved in {out}; run the same command again to resume", highlight=False)
+        sys.exit(INTERRUPTED)
+    summary = summarize(outcome.store, baseline)
+    print_summary(console, summary)
+    console.print(f"{outcome.tasks_run} tasks run, {outcome.tasks_skipped} resumed, in {outcome.wall_s:.1f} s; results in {out}", highlight=False)
+    console.print(f"report: compare report {shlex.quote(str(out))}", highlight=False)
