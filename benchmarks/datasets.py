@@ -21,8 +21,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 import terrain
 from learned.datasets import build_dataset, label_map, open_dataset, preset
 from planners.dijkstra import cost_to_go
@@ -41,7 +39,14 @@ def _build(name: str, maps: int, workers: int, keep: str | None) -> dict:
     data = build_dataset(config, root, workers=workers, progress=False, preset_name=name)
     seconds = time.perf_counter() - started
     size = sum(p.stat().st_size for p in root.iterdir())
-    result = {"preset": name, "maps": maps, "workers": workers, "seconds": round(seconds, 2), "maps_per_s": round(maps / seconds, 1), "bytes": size}
+    result = {
+        "preset": name,
+        "maps": maps,
+        "workers": workers,
+        "seconds": round(seconds, 2),
+        "maps_per_s": round(maps / seconds, 1),
+        "bytes": size,
+    }
     result["dir"] = str(root) if keep else None
     del data
     if not keep:

@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .dataset_cli import dataset
-from .run_cli import run_command
+from .run_cli import export_command, report_command, run_command
 from .train_cli import train_command
 
 
@@ -54,7 +54,7 @@ def list_command(show_terrain: bool, show_suites: bool) -> None:
     table = Table("planner", "tags", "source", "description", title="planners")
     for info in planners.available().values():
         if info.error:
-            table.add_row(info.name, "", info.source, f"[red]unavailable: {info.error}[/red]")
+            table.add_row(info.name, ", ".join(sorted(info.tags)), info.source, f"[red]unavailable: {info.error}[/red]")
         else:
             table.add_row(info.name, ", ".join(sorted(info.tags)), info.source, info.description)
     console.print(table)
@@ -63,6 +63,8 @@ def list_command(show_terrain: bool, show_suites: bool) -> None:
 cli.add_command(train_command)
 cli.add_command(dataset)
 cli.add_command(run_command)
+cli.add_command(report_command)
+cli.add_command(export_command)
 
 
 def main(prog_name: str | None = None) -> None:

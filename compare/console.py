@@ -95,7 +95,7 @@ def print_summary(console: Console, summary: Summary) -> None:
     console.print(timing_table(summary))
     for label, reasons in summary.failures.items():
         for status, message, count in reasons[:3]:
-            console.print(f"[red]{label}[/red]: {count} task(s) {status}: {message}", highlight=False)
+            console.print(f"[red]{label}[/red]: {count} task(s) {status}: {message}", highlight=False, soft_wrap=True)
 
 
 def suites_table() -> Table:

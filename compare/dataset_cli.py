@@ -52,12 +52,21 @@ def dataset() -> None:
 @click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps.")
 @click.option("--goals-per-map", type=click.IntRange(min=1), default=None, help="Goals per map [1].")
 @click.option("--starts-per-goal", type=click.IntRange(min=0), default=None, help="Rover starts per goal [8].")
-@click.option("--start-band", nargs=2, type=float, default=None, metavar="LOW HIGH", help="Keep starts whose optimal cost to the goal is in [LOW, HIGH].")
+@click.option(
+    "--start-band",
+    nargs=2,
+    type=float,
+    default=None,
+    metavar="LOW HIGH",
+    help="Keep starts whose optimal cost to the goal is in [LOW, HIGH].",
+)
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Dataset seed [0].")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes [all CPUs].")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="New directory to write.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
-def build_command(preset_name, generator, size, params, maps, goals_per_map, starts_per_goal, start_band, seed, workers, out, progress) -> None:
+def build_command(
+    preset_name, generator, size, params, maps, goals_per_map, starts_per_goal, start_band, seed, workers, out, progress
+) -> None:
     """Generate maps, label every cell of every goal with the exact Dijkstra, and store them in OUT."""
     from learned.datasets import DatasetConfig, DatasetError, build_dataset, preset
     from terrain import TerrainError
@@ -118,11 +127,16 @@ def info_command(directory: str, verify: bool, as_json: bool) -> None:
     table.add_row("generator", f"{generator['id']}  {json.dumps(generator['params'])}")
     table.add_row("preset / seed", f"{summary['preset']} / {summary['seed']}")
     table.add_row("counts", ", ".join(f"{k} {v}" for k, v in summary["counts"].items()))
-    table.add_row("grid", f"{summary['grid']['shape']} cells, cell_px {summary['grid']['cell_px']}, m/cell {summary['grid']['meters_per_cell']}")
+    table.add_row(
+        "grid",
+        f"{summary['grid']['shape']} cells, cell_px {summary['grid']['cell_px']}, m/cell {summary['grid']['meters_per_cell']}",
+    )
     table.add_row("image", f"{summary['image']['shape']} channels {', '.join(summary['image']['channels'])}")
     table.add_row("split", f"{summary['split']['train']} train / {summary['split']['test']} test")
     table.add_row("version", f"format {summary['format_version']}, roverbench {summary['roverbench_version']}")
-    table.add_row("checksums", "verified (sha256 of every array)" if verify else "headers and sizes checked; --verify hashes all arrays")
+    table.add_row(
+        "checksums", "verified (sha256 of every array)" if verify else "headers and sizes checked; --verify hashes all arrays"
+    )
     console.print(table)
     arrays = Table("array", "dtype", "shape", "MiB", title="arrays")
     for name, entry in summary["arrays"].items():

@@ -32,93 +32,34 @@ from .worker import serve
 class Executor(Protocol):
     """Runs tasks; yields a result for every task it takes from ``tasks``."""
 
-    def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, TaskResult]]: ...
-
-    def close(self) -> None: ...
-
-
-def _context() -> multiprocessing.context.BaseContext:
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["compare.worker"])
-        return context
-    return multiprocessing.get_context("spawn")
-
-
-@dataclass(eq=False)
-class _Worker:
-    process: multiprocessing.process.BaseProcess
-    connection: Connection
-    task: Task | None = None
-    deadline: float = 0.0
-
-
-def _exit_reason(code: int | None) -> str:
-    if code is None:
-        return "the worker process stopped answering"
-    if code < 0:
-        try:
-            name = signal.Signals(-code).name
-        except ValueError:
-            name = f"signal {-code}"
-        return f"the worker process was killed by {name}"
-    return f"the worker process exited with code {code}"
-
-
-class LocalProcessExecutor:
-    """A pool of ``workers`` local processes with per-task time limits."""
-
-    def __init__(self, workers: int) -> None:
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1; got {workers}")
-        self.workers = workers
-        self._context = _context()
-        self._pool: list[_Worker] = []
-
-    def _start(self) -> _Worker:
-        parent, child = self._context.Pipe()
-        process = self._context.Process(target=serve, args=(child,), name="roverbench-worker")
-        process.start()
-        child.close()
-        return _Worker(process, parent)
-
-    def _kill(self, worker: _Worker) -> None:
-        pid = worker.process.pid
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            if pid is not None and os.getpgid(pid) == pid:  # the worker leads its own group
-                os.killpg(pid, signal.SIGKILL)
-            else:
-                worker.process.kill()
-        worker.process.join()
-        worker.connection.close()
-
-    def _replace(self, worker: _Worker) -> None:
-        self._kill(worker)
-        self._pool[self._pool.index(worker)] = self._start()
-
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, TaskResult]]:
         pending = iter(tasks)
-        exhausted = False
         if not self._pool:
             self._pool = [self._start() for _ in range(self.workers)]
         while True:
-            for index in range(len(self._pool)):
-                if self._pool[index].task is None and not exhausted:
-                    task = next(pending, None)
-                    if task is None:
-                        exhausted = True
-                        break
-                    self._dispatch(index, task)
+            self._fill(pending)
             busy = [w for w in self._pool if w.task is not None]
             if not busy:
                 return
             timeout = max(0.0, min(w.deadline for w in busy) - time.monotonic())
             wait([w.connection for w in busy] + [w.process.sentinel for w in busy], timeout)
+            finished = []
             for worker in busy:
                 outcome = self._collect(worker)
                 if outcome is not None:
-                    task, worker.task = worker.task, None
-                    yield task, outcome
+                    finished.append((worker.task, outcome))
+                    worker.task = None
+            self._fill(pending)  # workers start their next task while the caller handles these results
+            yield from finished
+
+    def _fill(self, pending: Iterator[Task]) -> None:
+        """Give every idle worker the next task, while there are tasks."""
+        for index in range(len(self._pool)):
+            if self._pool[index].task is None:
+                task = next(pending, None)
+                if task is None:
+                    return
+                self._dispatch(index, task)
 
     def _dispatch(self, index: int, task: Task) -> None:
         """Send a task to an idle worker, replacing the worker first if it has died."""

@@ -8,20 +8,19 @@ results directory that holds another experiment.
 
 from __future__ import annotations
 
+import contextlib
 import shlex
 import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import click
 from rich.console import Console
 
-import planners
-
-from .runner import HarnessError, RunConfig, Runner, default_workers
-from .specs import PlannerSpecError, resolve_all
-from .store import StoreError
-from .suites import DEFAULT_SUITE, MAP_MODES, SuiteUnavailableError, UnknownSuiteError, get_suite
+#: Kept here (not imported from .suites) so that loading the CLI stays fast; checked by the tests.
+DEFAULT_SUITE = "grid64-v1"
+MAP_MODES = ("oracle", "perceived")
 
 DEFAULT_PLANNERS = "astar,dijkstra"
 DEFAULT_BUDGET_S = 5.0
@@ -79,11 +78,18 @@ def _check_device(device: str | None) -> None:
         fail(f"--device {device}: CUDA is not available on this machine")
 
 
-def _stop_on_sigterm() -> None:
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """While running, treat SIGTERM like Ctrl-C, so the invocation is recorded as interrupted."""
+
     def handler(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, handler)
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @click.command("run", cls=OneLineCommand)
@@ -109,7 +115,13 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
                 budget: float, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
                 task_timeout: float | None, out: Path | None) -> None:  # fmt: skip
     """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
+    import planners
+
     from .console import print_summary, progress_bar
+    from .runner import HarnessError, RunConfig, Runner, default_workers
+    from .specs import PlannerSpecError, resolve_all
+    from .store import StoreError
+    from .suites import SuiteUnavailableError, UnknownSuiteError, get_suite
     from .summary import summarize
 
     try:
@@ -126,7 +138,10 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
     seed = suite.default_seed if seed is None else seed
     map_mode = map_mode or suite.default_map_mode
     out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode)
-    command = shlex.join(["compare", *sys.argv[1:]]) if sys.argv[0].endswith("compare") else shlex.join(sys.argv)
+    command = shlex.join([
+        "compare", "run", "--planners", planner_list, "--suite", suite.id, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
+        "--seed", str(seed), "--budget", f"{budget:g}", "--map", map_mode, "--out", str(out),
+    ])  # fmt: skip
     config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
     console, errors = Console(), Console(stderr=True)
     if not console.is_terminal:
@@ -143,15 +158,74 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
             todo, total = runner.pending()
             bar.update(progress, total=total, completed=total - len(todo))
             if len(todo) < total:
-                errors.print(f"resuming {out}: {total - len(todo)} of {total} tasks already done", highlight=False)
-            _stop_on_sigterm()
-            outcome = runner.run()
+                errors.print(f"resuming {out}: {total - len(todo)} of {total} tasks already done", highlight=False, soft_wrap=True)
+            with _sigterm_interrupts():
+                outcome = runner.run()
     except (HarnessError, StoreError, SuiteUnavailableError) as error:
         fail(str(error))
     except KeyboardInterrupt:
-        errors.print(f"interrupted: finished tasks are saved in {out}; run the same command again to resume", highlight=False)
+        errors.print(f"interrupted: finished tasks are saved in {out}; run the same command again to resume", highlight=False, soft_wrap=True)
         sys.exit(INTERRUPTED)
     summary = summarize(outcome.store, baseline)
+    outcome.store.close()
     print_summary(console, summary)
     console.print(f"{outcome.tasks_run} tasks run, {outcome.tasks_skipped} resumed, in {outcome.wall_s:.1f} s; results in {out}", highlight=False)
     console.print(f"report: compare report {shlex.quote(str(out))}", highlight=False)
+
+
+@click.command("report", cls=OneLineCommand)
+@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first of the run].")
+def report_command(directory: Path, baseline: str | None) -> None:
+    """Write DIR/report.md (with DIR/figures/*.png) and a self-contained DIR/report.html."""
+    from .report import write_report
+    from .store import StoreError
+
+    try:
+        _check_baseline(directory, baseline)
+        markdown, page = write_report(directory, baseline)
+    except StoreError as error:
+        fail(str(error))
+    click.echo(f"wrote {markdown} and {page}")
+
+
+@click.command("export", cls=OneLineCommand)
+@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+@click.option("--csv", "as_csv", is_flag=True, help="CSV tables: queries, runs, aggregates, paired.")
+@click.option("--ompl", "as_ompl", is_flag=True, help="OMPL benchmark logs (one per K) for ompl_benchmark_statistics.py / Planner Arena.")
+@click.option("--to", "target", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder [default: DIR/export].")
+def export_command(directory: Path, as_csv: bool, as_ompl: bool, target: Path | None) -> None:
+    """Export a stored experiment as CSV and/or OMPL benchmark logs."""
+    from .export import export_csv, export_ompl
+    from .store import Store, StoreError
+    from .summary import summarize
+
+    if not (as_csv or as_ompl):
+        fail("say what to export: --csv, --ompl, or both")
+    try:
+        store = Store.open_existing(directory)
+    except StoreError as error:
+        fail(str(error))
+    try:
+        summarize(store)  # the aggregates tables are current before they are exported
+        written = (export_csv(store, target or directory / "export") if as_csv else []) + (
+            export_ompl(store, target or directory / "export") if as_ompl else []
+        )
+    finally:
+        store.close()
+    for path in written:
+        click.echo(f"wrote {path}")
+
+
+def _check_baseline(directory: Path, baseline: str | None) -> None:
+    if baseline is None:
+        return
+    from .store import Store
+
+    store = Store.open_existing(directory)
+    try:
+        labels = [p["label"] for p in store.planners()]
+    finally:
+        store.close()
+    if baseline not in labels:
+        fail(f"--baseline {baseline!r} is not a planner of this experiment ({', '.join(labels)})")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import platform
 import socket
 import time
@@ -126,8 +127,6 @@ def host() -> dict:
             cpu = next((line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")), cpu)
     except OSError:
         pass
-    import os
-
     return {"hostname": socket.gethostname(), "platform": platform.platform(), "cpu": cpu, "cpus": os.cpu_count()}
 
 
@@ -307,6 +306,4 @@ class Runner:
 
 def default_workers() -> int:
     """Half the CPUs (at least one): leaves room so that timings are not skewed by contention."""
-    import os
-
     return max(1, math.floor((os.cpu_count() or 2) / 2))

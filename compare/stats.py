@@ -46,7 +46,7 @@ def _interval(samples: np.ndarray) -> tuple[float | None, float | None]:
     if samples.size == 0:
         return None, None
     tail = 100.0 * (1.0 - LEVEL) / 2.0
-    low, high = np.percentile(samples, [tail, 100.0 - tail])
+    low, high = np.percentile(samples, [tail, 100.0 - tail], method="inverted_cdf")  # order statistics: inf-safe
     return float(low), float(high)
 
 

@@ -129,9 +129,13 @@ class Store:
     @classmethod
     def _connect(cls, path: Path) -> sqlite3.Connection:
         connection = sqlite3.connect(path, isolation_level=None)
-        connection.execute("PRAGMA journal_mode=WAL")
-        connection.execute("PRAGMA synchronous=NORMAL")
-        connection.execute("PRAGMA foreign_keys=ON")
+        try:
+            connection.execute("PRAGMA journal_mode=WAL")
+            connection.execute("PRAGMA synchronous=NORMAL")
+            connection.execute("PRAGMA foreign_keys=ON")
+        except sqlite3.DatabaseError as error:
+            connection.close()
+            raise StoreError(f"{path} is not a roverbench results file ({error})") from None
         return connection
 
     @classmethod

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shlex
-import sys
 
 import click
 
@@ -16,6 +15,20 @@ class _UserError(click.ClickException):
     exit_code = 2
 
 
+def _command_line(config, dataset: str, out: str, resume: bool) -> str:
+    """The full command that reproduces this run, every option spelled out (recorded in the weights)."""
+    words = ["compare", "train", "--model", config.model, "--dataset", str(dataset), "--out", str(out)]
+    words += ["--epochs", str(config.epochs), "--batch-size", str(config.batch_size), "--lr", repr(config.lr)]
+    words += ["--lr-decay", repr(config.lr_decay), "--l2", repr(config.l2)]
+    words += ["--seed", str(config.seed), "--cells", config.cells, "--eval-maps", str(config.eval_maps)]
+    if config.max_maps is not None:
+        words += ["--max-maps", str(config.max_maps)]
+    if config.model == "vin":
+        words += ["--vin-iterations", str(config.vin_iterations)]
+    words += ["--device", config.device] + (["--threads", str(config.threads)] if config.threads else [])
+    return shlex.join(words + (["--resume"] if resume else []))
+
+
 @click.command("train")
 @click.option("--model", required=True, type=click.Choice(list(MODELS)), help="Network to train.")
 @click.option("--dataset", "dataset", required=True, type=click.Path(file_okay=False), help="Expert dataset directory (compare dataset build).")
@@ -23,6 +36,7 @@ class _UserError(click.ClickException):
 @click.option("--epochs", default=10, show_default=True, type=click.IntRange(min=1), help="Total epochs (also with --resume).")
 @click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1), help="Maps (map, goal samples) per step.")
 @click.option("--lr", default=1e-3, show_default=True, type=click.FloatRange(min=0, min_open=True), help="Adam learning rate.")
+@click.option("--lr-decay", default=1.0, show_default=True, type=click.FloatRange(min=0, max=1, min_open=True), help="Learning-rate factor per epoch.")
 @click.option("--l2", default=1e-5, show_default=True, type=click.FloatRange(min=0), help="L2 coefficient on the weights (Eq. 7).")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seeds initialisation and data order.")
 @click.option("--cells", default="all", show_default=True, type=click.Choice(["all", "path"]), help="Labelled cells per map, or only expert-path cells.")
@@ -33,7 +47,7 @@ class _UserError(click.ClickException):
 @click.option("--threads", default=None, type=click.IntRange(min=1), help="torch CPU threads [default: torch's choice].")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
-def train_command(model, dataset, out, epochs, batch_size, lr, l2, seed, cells, max_maps, eval_maps, vin_iterations, device, threads, resume, progress) -> None:
+def train_command(model, dataset, out, epochs, batch_size, lr, lr_decay, l2, seed, cells, max_maps, eval_maps, vin_iterations, device, threads, resume, progress) -> None:
     """Train MODEL on DATASET, checkpointing every epoch; writes metrics.csv/json/png and weights.safetensors/json."""
     from learned.checkpoint import CheckpointError
     from learned.storage import DatasetError
@@ -47,6 +61,7 @@ def train_command(model, dataset, out, epochs, batch_size, lr, l2, seed, cells, 
             epochs=epochs,
             batch_size=batch_size,
             lr=lr,
+            lr_decay=lr_decay,
             l2=l2,
             seed=seed,
             cells=cells,
@@ -56,7 +71,7 @@ def train_command(model, dataset, out, epochs, batch_size, lr, l2, seed, cells, 
             device=device,
             threads=threads,
         )
-        command = shlex.join(["compare", *sys.argv[1:]])
+        command = _command_line(config, dataset, out, resume)
         sidecar = train(config, dataset, out, resume=resume, progress=progress, command=command)
     except (TrainingError, DatasetError, CheckpointError, WeightsError) as error:
         raise _UserError(str(error)) from None

@@ -68,11 +68,17 @@ class DatasetConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.params, dict):
+            raise DatasetError(f"params must be a dict of generator parameters; got {self.params!r}")
         for name in ("maps", "goals_per_map"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise DatasetError(f"{name} must be a positive integer; got {value!r}")
-        if isinstance(self.starts_per_goal, bool) or not isinstance(self.starts_per_goal, (int, np.integer)) or self.starts_per_goal < 0:
+        if (
+            isinstance(self.starts_per_goal, bool)
+            or not isinstance(self.starts_per_goal, (int, np.integer))
+            or self.starts_per_goal < 0
+        ):
             raise DatasetError(f"starts_per_goal must be a non-negative integer; got {self.starts_per_goal!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise DatasetError(f"seed must be a non-negative integer; got {self.seed!r}")
@@ -88,11 +94,17 @@ class DatasetConfig:
 #: The paper's two datasets, the 25-degree rover variant, and small ones for tests and CI.
 PRESETS: dict[str, DatasetConfig] = {
     "paper-grid64": DatasetConfig("grid-rects-v1", {"size": 64}, maps=10_000, goals_per_map=1, starts_per_goal=8),
-    "paper-mars128": DatasetConfig("mars-synth-v1", {"size": 128, "max_slope_deg": 10.0}, maps=10_000, goals_per_map=1, starts_per_goal=8),
-    "mars128-rover25": DatasetConfig("mars-synth-v1", {"size": 128, "max_slope_deg": 25.0}, maps=10_000, goals_per_map=1, starts_per_goal=8),
+    "paper-mars128": DatasetConfig(
+        "mars-synth-v1", {"size": 128, "max_slope_deg": 10.0}, maps=10_000, goals_per_map=1, starts_per_goal=8
+    ),
+    "mars128-rover25": DatasetConfig(
+        "mars-synth-v1", {"size": 128, "max_slope_deg": 25.0}, maps=10_000, goals_per_map=1, starts_per_goal=8
+    ),
     "vin-grid16": DatasetConfig("grid-vin-v1", {"size": 16}, maps=5_000, goals_per_map=4, starts_per_goal=8),
     "tiny-grid16": DatasetConfig("grid-rects-v1", {"size": 16}, maps=42, goals_per_map=2, starts_per_goal=4),
-    "tiny-mars64": DatasetConfig("mars-synth-v1", {"size": 64, "max_slope_deg": 10.0}, maps=14, goals_per_map=2, starts_per_goal=4),
+    "tiny-mars64": DatasetConfig(
+        "mars-synth-v1", {"size": 64, "max_slope_deg": 10.0}, maps=14, goals_per_map=2, starts_per_goal=4
+    ),
 }
 
 
@@ -270,7 +282,9 @@ class _Progress:
             return lambda n: None
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn())
+        self.bar = Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn()
+        )
         self.bar.start()
         task = self.bar.add_task(self.label, total=self.total)
         return lambda n: self.bar.advance(task, n)
@@ -295,9 +309,13 @@ def _run(directory: Path, config: DatasetConfig, expected: tuple, workers: int, 
     initargs = (str(directory), config, expected)
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=initargs) as pool:
         futures = [pool.submit(_work, bounds) for bounds in chunks]
-        with progress as tick:
-            for done in as_completed(futures):
-                tick(done.result())
+        try:
+            with progress as tick:
+                for done in as_completed(futures):
+                    tick(done.result())
+        except BaseException:
+            pool.shutdown(cancel_futures=True)
+            raise
 
 
 def _roverbench_version() -> str:
@@ -334,13 +352,21 @@ def build_dataset(
     arrays["split"][:] = split
     del arrays
     expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
-    _run(directory, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
+    try:
+        _run(directory, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
+    except BaseException:
+        storage.discard(directory, layout)  # no half-built dataset is left behind
+        raise
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
         "roverbench_version": _roverbench_version(),
         "preset": preset_name,
-        "generator": {"id": config.generator, "params": probe.spec["params"], "description": terrain.available_generators()[config.generator]},
+        "generator": {
+            "id": config.generator,
+            "params": probe.spec["params"],
+            "description": terrain.available_generators()[config.generator],
+        },
         "seed": int(config.seed),
         "seeding": "map i, attempt a: SeedSequence(seed, spawn_key=(i, a)).spawn(2) -> (terrain seed, goal/start sampler)",
         "counts": {
@@ -438,7 +464,11 @@ class Dataset:
             raise IndexError(f"map {index} outside a dataset of {self.maps} maps")
         row = {name: self.store.rows(name, i)[0] for name in (*_PER_MAP, "split")}
         world = Terrain(
-            row["cost"], row["image"], cell_px=self.cell_px, meters_per_cell=self.meters_per_cell, spec=self.map_spec(int(row["map_seed"]))
+            row["cost"],
+            row["image"],
+            cell_px=self.cell_px,
+            meters_per_cell=self.meters_per_cell,
+            spec=self.map_spec(int(row["map_seed"])),
         )
         return Sample(
             index=i,

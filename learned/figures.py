@@ -32,7 +32,9 @@ def dataset_figure(
     axes[1].imshow(mars.image[0], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
     blocked = np.kron(~mars.free, np.ones((mars.cell_px, mars.cell_px)))
     axes[1].contour(blocked, levels=[0.5], colors="tab:red", linewidths=0.6)
-    axes[1].set_title(f"(b) gray image {mars.image.shape[1]}x{mars.image.shape[2]}\n(red: slope obstacles, not an input)", fontsize=9)
+    axes[1].set_title(
+        f"(b) gray image {mars.image.shape[1]}x{mars.image.shape[2]}\n(red: slope obstacles, not an input)", fontsize=9
+    )
     axes[2].imshow(mars.image[1], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
     axes[2].set_title("(c) edge image (Canny)")
     axes[3].imshow(goal_image(mars.shape, mars_goal, mars.cell_px), cmap="gray", vmin=0, vmax=1, interpolation="nearest")

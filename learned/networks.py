@@ -47,6 +47,15 @@ def _pool(stride: int) -> nn.Module:
     return nn.MaxPool2d(3, stride=stride, padding=1)
 
 
+def _downsample(stride: int) -> nn.Module:
+    """A reprocessing pool: 3x3 stride 2 where the image must shrink towards the grid, else none.
+
+    A stride-1 max pool would only blur where obstacles are by a cell, which
+    the per-cell decisions next to obstacles cannot afford.
+    """
+    return _pool(stride) if stride > 1 else nn.Identity()
+
+
 class ConvReLU(nn.Sequential):
     def __init__(self, in_ch: int, out_ch: int, kernel: int) -> None:
         super().__init__(_conv(in_ch, out_ch, kernel), nn.ReLU())
@@ -68,7 +77,7 @@ class Reprocessing(nn.Sequential):
 
     def __init__(self, in_ch: int, cell_px: int) -> None:
         first, second, rest = pool_strides(cell_px)
-        layers = [ConvReLU(in_ch, 6, 5), _pool(first), ConvReLU(6, 12, 4), _pool(second)]
+        layers = [ConvReLU(in_ch, 6, 5), _downsample(first), ConvReLU(6, 12, 4), _downsample(second)]
         if rest > 1:
             layers.append(nn.MaxPool2d(rest, stride=rest))
         super().__init__(*layers)
@@ -82,12 +91,12 @@ class BranchOne(nn.Module):
         self.features = nn.Sequential(
             ConvReLU(12, 20, 5), _pool(2), Residual(20), _pool(2), Residual(20), _pool(1), Residual(20), _pool(1)
         )
+        self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten())
         self.fc1 = nn.Linear(20, 192)
         self.fc2 = nn.Linear(192, 10)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        pooled = self.features(x).mean(dim=(2, 3))
-        return F.relu(self.fc2(F.relu(self.fc1(pooled))))
+        return F.relu(self.fc2(F.relu(self.fc1(self.pool(self.features(x))))))
 
 
 class BranchTwo(nn.Sequential):

@@ -35,7 +35,7 @@ import numpy as np
 
 MANIFEST = "manifest.json"
 #: Bytes per checksum block (tier 2).
-BLOCK_BYTES = 1 << 22
+BLOCK_BYTES = 1 << 20
 _READ_CHUNK = 1 << 22
 
 
@@ -93,6 +93,15 @@ def allocate(directory: str | Path, arrays: dict[str, tuple[tuple[int, ...], Any
     return out
 
 
+def discard(directory: str | Path, names: Iterable[str]) -> None:
+    """Remove the array files :func:`allocate` made (after a failed build), and the directory if then empty."""
+    directory = Path(directory)
+    for name in names:
+        (directory / f"{name}.npy").unlink(missing_ok=True)
+    if directory.is_dir() and not any(directory.iterdir()):
+        directory.rmdir()
+
+
 def finalize(directory: str | Path, names: Iterable[str], manifest: dict) -> dict:
     """Checksum the written arrays and write ``manifest.json`` (last, atomically): the store is complete."""
     directory = Path(directory)
@@ -147,7 +156,9 @@ class ArrayStore:
         except (KeyError, TypeError, ValueError) as error:
             raise DatasetCorruptError(f"{self.directory / MANIFEST}: bad entry for array {name!r} ({error})") from None
         if Path(entry["file"]).name != entry["file"]:
-            raise DatasetCorruptError(f"{self.directory / MANIFEST}: array {name!r} points outside the dataset ({entry['file']!r})")
+            raise DatasetCorruptError(
+                f"{self.directory / MANIFEST}: array {name!r} points outside the dataset ({entry['file']!r})"
+            )
         if not path.is_file():
             raise DatasetCorruptError(f"{path}: missing (listed in the manifest)")
         found_shape, found_dtype, fortran, found_offset = _header(path)
@@ -213,5 +224,7 @@ class ArrayStore:
             path = self.directory / entry["file"]
             whole, blocks = _hash_file(path, int(entry["header_bytes"]), int(entry["block_bytes"]))
             if whole != entry["sha256"] or blocks != entry["block_sha256"]:
-                raise DatasetCorruptError(f"{path}: sha256 {whole[:12]}... does not match the manifest's {entry['sha256'][:12]}...")
+                raise DatasetCorruptError(
+                    f"{path}: sha256 {whole[:12]}... does not match the manifest's {entry['sha256'][:12]}..."
+                )
             self._verified[name].update(range(len(blocks)))

@@ -8,7 +8,7 @@ label.  The loss is the mean over the labelled cells of the batch (all
 reachable free cells but the goal, or with ``cells="path"`` only those on the
 expert paths from the stored starts), plus ``l2 * sum(w**2)`` over the
 weight tensors (biases excluded): the L2 term of Eq. 7, squared as usual.
-Optimiser: Adam.
+Optimiser: Adam, learning rate ``lr * lr_decay ** epoch``.
 
 A run directory holds ``checkpoint.safetensors`` + ``checkpoint.json``
 (written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
@@ -37,7 +37,7 @@ from . import checkpoint
 from .datasets import open_dataset
 from .evaluation import evaluate, to_device
 from .inputs import batch_inputs
-from .models import MODELS, model_config
+from .models import MODELS, NetworkConfig, model_config
 from .networks import build_network, parameter_count, resolve_device
 from .trainset import TrainingSet, from_dataset
 from .weights import save_weights
@@ -71,6 +71,7 @@ class TrainConfig:
     epochs: int = 10
     batch_size: int = 16
     lr: float = 1e-3
+    lr_decay: float = 1.0
     l2: float = 1e-5
     seed: int = 0
     cells: str = "all"
@@ -93,8 +94,8 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise TrainingError(f"{name} must be a positive integer or None; got {value!r}")
-        if not self.lr > 0 or not self.l2 >= 0:
-            raise TrainingError(f"lr must be > 0 and l2 >= 0; got lr={self.lr!r}, l2={self.l2!r}")
+        if not self.lr > 0 or not self.l2 >= 0 or not 0 < self.lr_decay <= 1:
+            raise TrainingError(f"need lr > 0, 0 < lr_decay <= 1 and l2 >= 0; got lr={self.lr!r}, lr_decay={self.lr_decay!r}, l2={self.l2!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise TrainingError(f"seed must be a non-negative integer; got {self.seed!r}")
 
@@ -126,6 +127,49 @@ def l2_penalty(network: torch.nn.Module) -> torch.Tensor:
     return sum(p.pow(2).sum() for name, p in network.named_parameters() if p.ndim > 1)
 
 
+@dataclass(frozen=True)
+class Step:
+    """What one optimiser step needs besides the batch."""
+
+    network: torch.nn.Module
+    optimizer: torch.optim.Optimizer
+    config: NetworkConfig
+    device: torch.device
+    l2: float
+
+
+def train_one_epoch(
+    step: Step,
+    data: TrainingSet,
+    cells: np.ndarray,
+    order: np.ndarray,
+    batch_size: int,
+    after_step: Callable[[int, float], None] | None = None,
+) -> float:
+    """One pass over ``data`` in ``order``, ``batch_size`` samples per step; returns the summed batch loss.
+
+    ``cells`` (N, h, w) marks the cells that enter the loss; ``after_step(batch,
+    mean loss so far)`` runs after each step.
+    """
+    step.network.train()
+    total = 0.0
+    for batch, begin in enumerate(range(0, len(order), batch_size)):
+        rows = order[begin : begin + batch_size]
+        x = to_device(batch_inputs(data.images[rows], data.goals[rows], data.cell_px, step.config.coords), step.device)
+        optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
+        labelled = torch.from_numpy(cells[rows]).to(step.device)
+        loss = tie_loss(step.network(x), optimal, labelled)
+        if step.l2:
+            loss = loss + step.l2 * l2_penalty(step.network)
+        step.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        step.optimizer.step()
+        total += float(loss.detach())
+        if after_step is not None:
+            after_step(batch, total / (batch + 1))
+    return total
+
+
 def _roverbench_version() -> str:
     try:
         return version("roverbench")
@@ -133,15 +177,16 @@ def _roverbench_version() -> str:
         return "unknown"
 
 
-def _write_history(out: Path, history: list[dict]) -> None:
-    from .plots import plot_history
-
+def _write_history(out: Path, history: list[dict], plot: bool) -> None:
     with (out / "metrics.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=HISTORY_FIELDS)
         writer.writeheader()
         writer.writerows(history)
     (out / "metrics.json").write_text(json.dumps(history, indent=1) + "\n")
-    plot_history(history, out / "metrics.png")
+    if plot:
+        from .plots import plot_history
+
+        plot_history(history, out / "metrics.png")
 
 
 class _Bar:
@@ -187,10 +232,12 @@ def fit(
     progress: bool = True,
     callback: Callable[[int, int, int], None] | None = None,
     command: str | None = None,
+    plot: bool = True,
 ) -> dict:
     """Train ``config.model`` on ``train_set``, scoring on both sets every epoch; returns the weights sidecar.
 
-    ``callback(epoch, batch, batches)`` runs after every optimiser step.
+    ``callback(epoch, batch, batches)`` runs after every optimiser step;
+    ``plot=False`` skips redrawing metrics.png after each epoch.
     """
     out = Path(out)
     if not resume and (out / checkpoint.STATE).exists():
@@ -225,24 +272,18 @@ def fit(
     with _Bar(progress) as bar:
         for epoch in range(first_epoch, config.epochs):
             order = rng.permutation(len(train_set))
+            for group in optimizer.param_groups:
+                group["lr"] = config.lr * config.lr_decay**epoch
             bar.epoch(f"{config.model} epoch {epoch + 1}/{config.epochs}", batches)
-            network.train()
-            started, total_loss = time.perf_counter(), 0.0
-            for batch in range(batches):
-                rows = order[batch * config.batch_size : (batch + 1) * config.batch_size]
-                x = to_device(batch_inputs(train_set.images[rows], train_set.goals[rows], train_set.cell_px, net_config.coords), device)
-                optimal = torch.from_numpy(optimal_bits(train_set.action_mask[rows])).to(device)
-                labelled = torch.from_numpy(cells[rows]).to(device)
-                loss = tie_loss(network(x), optimal, labelled)
-                if config.l2:
-                    loss = loss + config.l2 * l2_penalty(network)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                optimizer.step()
-                total_loss += float(loss.detach())
-                bar.advance(f"loss {total_loss / (batch + 1):.4f}")
+
+            def after_step(batch: int, mean_loss: float, epoch: int = epoch) -> None:
+                bar.advance(f"loss {mean_loss:.4f}")
                 if callback is not None:
                     callback(epoch, batch, batches)
+
+            started = time.perf_counter()
+            step = Step(network, optimizer, net_config, device, config.l2)
+            total_loss = train_one_epoch(step, train_set, cells, order, config.batch_size, after_step)
             epoch_seconds = time.perf_counter() - started
             bar.note(f"loss {total_loss / batches:.4f}, evaluating")
             started = time.perf_counter()
@@ -264,7 +305,7 @@ def fit(
                 "numpy_rng": rng.bit_generator.state,
             }
             checkpoint.save_checkpoint(out, network, optimizer, state)
-            _write_history(out, history)
+            _write_history(out, history, plot)
     info = {
         "dataset": train_set.source,
         "test_dataset": test_set.source,

@@ -68,8 +68,10 @@ class TrainingSet:
 
 
 def dataset_hash(dataset: Dataset) -> str:
-    """sha256 of the dataset's manifest, which holds the sha256 of every array."""
-    return hashlib.sha256((dataset.directory / "manifest.json").read_bytes()).hexdigest()
+    """A content hash: sha256 over the name and sha256 of every array (build time and workers do not enter)."""
+    arrays = dataset.manifest["arrays"]
+    text = "\n".join(f"{name} {arrays[name]['sha256']}" for name in sorted(arrays))
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def from_dataset(dataset: Dataset, split: str, max_maps: int | None = None) -> TrainingSet:

@@ -12,7 +12,8 @@ loads our compiled kernels but never plans — forks one worker per session
 pristine within milliseconds, seeds OMPL, answers its jobs and exits.  The
 server is started with ``subprocess`` rather than ``multiprocessing``, so it
 needs no ``if __name__ == "__main__"`` guard in the caller's script and works
-inside daemonic pool workers; it exits when its parent does.
+inside daemonic pool workers.  It exits when its parent closes the pipe or
+(on Linux) dies, and a worker dies with its server.
 
 Nothing here imports ``ompl``; the worker side is :mod:`planners.ompl_worker`.
 Needs ``os.fork`` (Linux, macOS).
@@ -40,7 +41,9 @@ import numpy as np
 _OPEN = "open"
 _READY = "ready"
 _PING = "ping"
-_SERVER_CODE = "import json, sys; sys.path[:] = json.loads(sys.argv[1]); from planners.ompl_process import serve_forever; serve_forever()"
+_SERVER_CODE = (
+    "import json, sys; sys.path[:] = json.loads(sys.argv[1]); from planners.ompl_process import serve_forever; serve_forever()"
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +67,7 @@ class Job:
     seconds: float | None = None
     seed: int | None = None
     simplify: bool = False
+    open_ended: bool = False  # time budget only: FMT* may add samples beyond ``iterations`` until the deadline
     deadline: float | None = None  # time.monotonic() value, set by Session.submit
 
 
@@ -79,6 +83,7 @@ class Reply:
     state_checks: int = 0
     motion_checks: int = 0
     error: str = ""
+    rates: dict[str, float] = field(default_factory=dict)
 
 
 def error_reply(message: str) -> Reply:
@@ -105,6 +110,7 @@ def ompl_problem() -> str:
 
 def serve_forever() -> None:
     """Fork server main loop: one forked worker per 'open', until the parent goes away."""
+    _die_with_parent()
     inbox = Connection(os.dup(0), writable=False)
     outbox = Connection(os.dup(1), readable=False)
     os.dup2(2, 1)  # OMPL prints to stdout: keep it out of the reply stream
@@ -130,6 +136,7 @@ def serve_forever() -> None:
         if pid == 0:
             code = 1
             try:
+                _die_with_parent()
                 outbox.send(_READY)
                 worker.serve(inbox, outbox)
                 code = 0
@@ -138,6 +145,18 @@ def serve_forever() -> None:
         _, status = os.waitpid(pid, 0)
         if status != 0:
             outbox.send(error_reply(f"the OMPL worker process died ({_describe(status)})"))
+
+
+def _die_with_parent() -> None:
+    """Ignore Ctrl-C (the parent handles it) and, on Linux, get SIGKILL when the parent dies."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        parent = os.getppid()
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
 
 
 def _describe(status: int) -> str:
@@ -155,7 +174,10 @@ class _Server:
     def __init__(self) -> None:
         paths = [os.path.abspath(p) if p else os.getcwd() for p in sys.path]
         self.process = subprocess.Popen(
-            [sys.executable, "-c", _SERVER_CODE, json.dumps(paths)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True
+            [sys.executable, "-c", _SERVER_CODE, json.dumps(paths)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            process_group=0,  # its own group, so that kill() also ends the worker it forked
         )
         self.outbox = Connection(os.dup(self.process.stdin.fileno()), readable=False)
         self.inbox = Connection(os.dup(self.process.stdout.fileno()), writable=False)
@@ -186,8 +208,11 @@ _lock = threading.Lock()
 
 def _acquire() -> _Server:
     with _lock:
-        if _idle:
-            return _idle.pop()
+        while _idle:
+            server = _idle.pop()
+            if server.process.poll() is None:
+                return server
+            server.close()
     return _Server()
 
 
@@ -217,7 +242,12 @@ def _receive(server: _Server) -> Any:
 
 
 class Session:
-    """One fresh worker, forked for a run of jobs that share OMPL's random stream."""
+    """One fresh worker, forked for a run of jobs that share OMPL's random stream.
+
+    End it with ``finish`` (the server goes back to the pool) or ``abandon``
+    (after a failure: the server and its worker are killed, so no reply is
+    left half-read in the pipe).
+    """
 
     def __init__(self, server: _Server) -> None:
         self.server = server
@@ -242,8 +272,12 @@ class Session:
         self.submit(job)
         return self.result()
 
-    def close(self) -> None:
+    def finish(self) -> None:
         self.server.outbox.send(None)
+        _release(self.server, healthy=True)
+
+    def abandon(self) -> None:
+        _release(self.server, healthy=False)
 
 
 def prepare() -> None:
@@ -258,18 +292,26 @@ def prepare() -> None:
         _release(server, healthy)
 
 
+def open_session() -> Session:
+    """A fresh worker on an idle (or new) fork server."""
+    server = _acquire()
+    try:
+        return Session(server)
+    except BaseException:
+        _release(server, healthy=False)
+        raise
+
+
 @contextmanager
 def session() -> Iterator[Session]:
-    """A fresh worker for the block; a failure discards its server, so no stream is left half-read."""
-    server = _acquire()
-    healthy = False
+    """A fresh worker for the block, finished after it or abandoned if it raises."""
+    opened = open_session()
     try:
-        opened = Session(server)
         yield opened
-        opened.close()
-        healthy = True
-    finally:
-        _release(server, healthy)
+    except BaseException:
+        opened.abandon()
+        raise
+    opened.finish()
 
 
 def run_jobs(jobs: list[Job], parallel: int = 1) -> list[Reply]:
@@ -281,24 +323,15 @@ def run_jobs(jobs: list[Job], parallel: int = 1) -> list[Reply]:
         while queue or active:
             while queue and len(active) < parallel:
                 index, job = queue.pop()
-                server = _acquire()
-                try:
-                    opened = Session(server)
-                except BaseException:
-                    _release(server, False)
-                    raise
+                opened = open_session()
+                active[opened.server.inbox] = (index, opened)
                 opened.submit(job)
-                active[server.inbox] = (index, opened)
             for connection in wait(list(active)):
-                index, opened = active.pop(connection)
-                try:
-                    replies[index] = opened.result()
-                except BaseException:
-                    _release(opened.server, False)
-                    raise
-                opened.close()
-                _release(opened.server, True)
+                index, opened = active[connection]
+                replies[index] = opened.result()
+                del active[connection]
+                opened.finish()
     finally:
         for _, opened in active.values():
-            _release(opened.server, False)
+            opened.abandon()
     return replies  # type: ignore[return-value]

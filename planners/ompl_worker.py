@@ -14,6 +14,7 @@ motion never touches an obstacle cell, by construction.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from typing import Any
@@ -23,9 +24,9 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from terrain.geometry import polyline_blocked, polyline_length
+from terrain.geometry import polyline_blocked
 
-from .kernels.continuous import motion_clear, point_clear
+from .kernels.continuous import motion_clear, point_clear, polyline_cost, segment_cost
 from .ompl_process import Job, Reply, error_reply
 
 ou.setLogLevel(ou.LOG_ERROR)
@@ -41,10 +42,11 @@ _CLASSES = {
 
 
 class ExactMotionValidator(ob.MotionValidator):
-    """Accepts a motion only if its end state is clear and the straight segment touches no obstacle square.
+    """Accepts a motion only if both end states are clear and the straight segment touches no obstacle square.
 
-    The end state is tested too because RRT-style planners never ask for the
-    validity of the states they steer to: the motion check is their only one.
+    The end states are tested too because RRT-style planners never ask for the
+    validity of the states they steer to, and path shortcutting makes new
+    states: the motion check is the only one they get.
     """
 
     def __init__(self, si: ob.SpaceInformation, cost: np.ndarray, margin: float) -> None:
@@ -71,6 +73,29 @@ class ClearanceChecker:
         return point_clear(self.cost, state[0], state[1], self.margin)
 
 
+class CostIntegralObjective(ob.OptimizationObjective):
+    """The reported cost on weighted maps: the line integral of the cell cost along each motion.
+
+    Its heuristic, length times the cheapest cell cost, never overestimates.
+    On uniform maps the C++ path-length objective has the same minimiser and
+    is used instead, since every Python callback costs time.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, cost: np.ndarray) -> None:
+        super().__init__(si)
+        self.cost = cost
+        self.cheapest = float(cost[np.isfinite(cost)].min())
+
+    def motionCost(self, a: ob.State, b: ob.State) -> ob.Cost:  # noqa: N802 (OMPL's name)
+        return ob.Cost(segment_cost(self.cost, a[0], a[1], b[0], b[1]))
+
+    def motionCostHeuristic(self, a: ob.State, b: ob.State) -> ob.Cost:  # noqa: N802
+        return ob.Cost(self.cheapest * math.hypot(a[0] - b[0], a[1] - b[1]))
+
+    def stateCost(self, state: ob.State) -> ob.Cost:  # noqa: N802
+        return ob.Cost(0.0)
+
+
 class GridSpace:
     """SpaceInformation over one map, with the exact motion validator installed."""
 
@@ -90,6 +115,13 @@ class GridSpace:
         self.validator = ExactMotionValidator(self.si, cost, margin)
         self.si.setMotionValidator(self.validator)
         self.si.setup()
+        free = cost[np.isfinite(cost)]
+        self.uniform = bool(free.min() == free.max())
+
+    def objective(self) -> ob.OptimizationObjective:
+        if self.uniform:
+            return ob.PathLengthOptimizationObjective(self.si)
+        return CostIntegralObjective(self.si, self.cost)
 
     def state(self, point: tuple[float, float]) -> ob.State:
         state = self.space.allocState()
@@ -99,7 +131,7 @@ class GridSpace:
     def problem(self, start: tuple[float, float], goal: tuple[float, float]) -> ob.ProblemDefinition:
         pdef = ob.ProblemDefinition(self.si)
         pdef.setStartAndGoalStates(self.state(start), self.state(goal))
-        pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(self.si))
+        pdef.setOptimizationObjective(self.objective())
         return pdef
 
     @property
@@ -114,6 +146,7 @@ _SETTERS = {
     "goal_bias": "setGoalBias",
     "rewire_factor": "setRewireFactor",
     "k_nearest": "setKNearest",
+    "heuristics": "setHeuristics",
     "samples_per_batch": "setSamplesPerBatch",
     "radius_multiplier": "setRadiusMultiplier",
 }
@@ -127,34 +160,42 @@ def make_planner(grid: GridSpace, job: Job) -> Any:
     if job.ompl_class == "FMT":
         planner.setNumSamples(int(job.iterations))
         planner.setFreeSpaceVolume(float(np.isfinite(grid.cost).sum()))
+        planner.setExtendedFMT(job.open_ended)
     return planner
 
 
-def _iteration_counter(planner: Any) -> Callable[[], int]:
-    """How far the planner has got, in the unit the count budget uses."""
-    if hasattr(planner, "numIterations"):
-        return planner.numIterations
-    if hasattr(planner, "milestoneCount"):
-        return planner.milestoneCount
-    calls = [0]
+def termination(planner: Any, job: Job) -> tuple[ob.PlannerTerminationCondition, Callable[[], int]]:
+    """Stop at the job's deadline (a wall clock shared with the parent) or after its iteration count.
 
-    def count() -> int:  # planners without a counter evaluate the condition once per iteration
-        calls[0] += 1
-        return calls[0] - 1
-
-    return count
-
-
-def termination(planner: Any, job: Job, counted: bool = True) -> tuple[ob.PlannerTerminationCondition, Callable[[], int]]:
-    """Stop at the job's deadline (wall clock shared with the parent) or after its iteration count."""
-    counter = _iteration_counter(planner)
+    Returns the condition and a counter of iterations in the count budget's
+    unit: OMPL's own counter where the planner has one (RRT*, BIT*: iterations;
+    PRM*: milestones), else the number of times the planner evaluated the
+    condition, which RRT-Connect does once per iteration.  FMT* is budgeted by
+    its sample count instead, set on the planner.
+    """
     conditions = []
     if job.deadline is not None:
         conditions.append(ob.timedPlannerTerminationCondition(max(1e-6, job.deadline - time.monotonic())))
-    if counted and job.iterations is not None:
-        limit = int(job.iterations)
-        conditions.append(ob.PlannerTerminationCondition(lambda: counter() >= limit))
-    if not conditions:  # FMT* without a deadline: it stops by itself once its samples are used
+    limit = math.inf if job.iterations is None else int(job.iterations)
+    native = getattr(planner, "numIterations", None) or getattr(planner, "milestoneCount", None)
+    if job.ompl_class == "FMT":
+        counter = lambda: int(job.iterations)  # noqa: E731
+    elif native is not None:
+        counter = native
+        if job.iterations is not None:
+            conditions.append(ob.PlannerTerminationCondition(lambda: native() >= limit))
+    else:
+        calls = [0]
+
+        def counter() -> int:
+            return max(0, calls[0] - 1)  # the last evaluation ends the loop
+
+        def counted() -> bool:
+            calls[0] += 1
+            return calls[0] > limit
+
+        conditions.append(ob.PlannerTerminationCondition(counted))
+    if not conditions:  # FMT* without a deadline stops by itself once its samples are used
         return ob.plannerNonTerminatingCondition(), counter
     ptc = conditions[0] if len(conditions) == 1 else ob.plannerOrTerminationCondition(*conditions)
     return ptc, counter
@@ -169,7 +210,7 @@ def _ends_at(points: np.ndarray, start: tuple[float, float], goal: tuple[float, 
 
 
 def _simplified(grid: GridSpace, path: Any, raw: np.ndarray) -> tuple[np.ndarray, bool]:
-    """OMPL's shortcutting, kept only if the exact test passes and the path got no longer."""
+    """OMPL's shortcutting, kept only if the exact tests pass (segments and margins) and the path got no dearer."""
     simplifier = og.PathSimplifier(grid.si)
     simplifier.ropeShortcutPath(path)
     simplifier.reduceVertices(path)
@@ -177,12 +218,15 @@ def _simplified(grid: GridSpace, path: Any, raw: np.ndarray) -> tuple[np.ndarray
     ok = (
         _ends_at(points, tuple(raw[0]), tuple(raw[-1]))
         and polyline_blocked(grid.cost, points) < 0
-        and polyline_length(points) <= polyline_length(raw)
+        and all(point_clear(grid.cost, x, y, grid.checker.margin) for x, y in points)
+        and polyline_cost(grid.cost, points) <= polyline_cost(grid.cost, raw)
     )
     return (points, True) if ok else (raw, False)
 
 
-def _outcome(grid: GridSpace, pdef: ob.ProblemDefinition, job: Job, start, goal, accept_zero_gap: bool) -> tuple[str, np.ndarray, bool]:
+def _outcome(
+    grid: GridSpace, pdef: ob.ProblemDefinition, job: Job, start, goal, accept_zero_gap: bool
+) -> tuple[str, np.ndarray, bool]:
     """('exact' | 'approximate' | 'none', waypoints, simplified) for a finished solve."""
     if not pdef.hasSolution():
         return "none", np.empty((0, 2)), False
@@ -198,6 +242,7 @@ def _outcome(grid: GridSpace, pdef: ob.ProblemDefinition, job: Job, start, goal,
 
 
 # -- requests -----------------------------------------------------------------------
+
 
 class Session:
     """What one worker keeps between requests: the space and, for PRM*, the roadmap."""
@@ -227,13 +272,12 @@ class Session:
         planner = make_planner(grid, job)
         planner.setProblemDefinition(pdef)
         planner.setup()
-        ptc, counter = termination(planner, job, counted=job.ompl_class != "FMT")
+        ptc, counter = termination(planner, job)
         started = time.perf_counter()
         planner.solve(ptc)
-        seconds = time.perf_counter() - started
         outcome, points, simplified = _outcome(grid, pdef, job, job.start, job.goal, accept_zero_gap=False)
-        iterations = int(job.iterations) if job.ompl_class == "FMT" else counter()
-        return Reply(outcome, points, iterations, seconds, simplified, **grid.counters)
+        seconds = time.perf_counter() - started
+        return Reply(outcome, points, counter(), seconds, simplified, **grid.counters)
 
     def build_roadmap(self, job: Job) -> Reply:
         """Grow a PRM* roadmap (with the goal in it) for the budget; later queries reuse it."""
@@ -265,35 +309,48 @@ class Session:
         before = self.grid.counters
         started = time.perf_counter()
         self.roadmap.solve(ob.plannerAlwaysTerminatingCondition())
-        seconds = time.perf_counter() - started
         outcome, points, simplified = _outcome(self.grid, pdef, job, job.start, self.roadmap_job.goal, accept_zero_gap=True)
+        seconds = time.perf_counter() - started
         used = {k: v - before[k] for k, v in self.grid.counters.items()}
         return Reply(outcome, points, self.roadmap.milestoneCount(), seconds, simplified, **used)
 
 
 def measure_rates(job: Job) -> Reply:
-    """State and motion checks per second through OMPL's SpaceInformation, on random points of the map."""
+    """Validity checks and cost evaluations per second, through OMPL's SpaceInformation.
+
+    State checks: OMPL's own loop (``probabilityOfValidState``: sample, check).
+    Motion checks: a Python loop over random segments up to an eighth of the
+    map long, so each includes the loop's overhead too.  Cost evaluations:
+    OMPL sums the line-integral objective along a random polyline (C++ loop)
+    on a weighted copy of the map.
+    """
     grid = GridSpace(job.cost, job.margin)
     h, w = job.cost.shape
     rng = np.random.default_rng(job.seed)
     count = int(job.iterations)
-    points = rng.uniform((0.0, 0.0), (w, h), size=(count, 2))
-    a, b = grid.space.allocState(), grid.space.allocState()
     started = time.perf_counter()
-    for x, y in points:
-        a[0], a[1] = x, y
-        grid.si.isValid(a)
-    state_seconds = time.perf_counter() - started
+    grid.si.probabilityOfValidState(count)
+    state_rate = grid.checker.checks / (time.perf_counter() - started)
+    points = rng.uniform((0.0, 0.0), (w, h), size=(count, 2))
     reach = min(w, h) / 8.0
-    ends = points + rng.uniform(-reach, reach, size=points.shape)
+    ends = np.clip(points + rng.uniform(-reach, reach, size=points.shape), 0.0, (w, h))
+    a, b = grid.space.allocState(), grid.space.allocState()
     started = time.perf_counter()
     for (x0, y0), (x1, y1) in zip(points, ends):
         a[0], a[1] = x0, y0
         b[0], b[1] = x1, y1
         grid.si.checkMotion(a, b)
-    motion_seconds = time.perf_counter() - started
-    rates = np.array([[count / state_seconds, count / motion_seconds]])
-    return Reply("none", rates, count, state_seconds + motion_seconds, False, **grid.counters)
+    motion_rate = count / (time.perf_counter() - started)
+    weighted = np.where(np.isfinite(job.cost), rng.uniform(1.0, 4.0, size=job.cost.shape), np.inf)
+    path = og.PathGeometric(grid.si)
+    for point in ends:
+        path.append(grid.state(point))
+    objective = CostIntegralObjective(grid.si, weighted)
+    started = time.perf_counter()
+    path.cost(objective)
+    cost_rate = (count - 1) / (time.perf_counter() - started)
+    rates = {"state_checks_per_s": state_rate, "motion_checks_per_s": motion_rate, "cost_evaluations_per_s": cost_rate}
+    return Reply("none", np.empty((0, 2)), count, 0.0, False, rates=rates, **grid.counters)
 
 
 def serve(inbox: Any, outbox: Any) -> None:
@@ -318,6 +375,7 @@ def _warm_kernels() -> None:
     cost = np.ones((2, 2))
     point_clear(cost, 1.0, 1.0, 0.1)
     motion_clear(cost, 0.5, 0.5, 1.5, 1.5, 0.1)
+    segment_cost(cost, 0.5, 0.5, 1.5, 1.5)
 
 
 _warm_kernels()

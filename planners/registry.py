@@ -8,7 +8,9 @@ roverbench's own learned ones included, joins through the entry-point group
     greedy = "my_package.greedy:GreedyPlanner"
 
 Nothing is imported until a planner is asked for, so listing names is cheap;
-a plugin that fails to import is reported, not fatal.
+a plugin that fails to import is reported, not fatal.  A class that imports
+but cannot run here (a missing optional library) says why through an optional
+classmethod ``unavailable_reason() -> str`` ('' when it can run).
 """
 
 from __future__ import annotations
@@ -28,6 +30,12 @@ _BUILTIN = {
     "astar": "planners.astar:AStarPlanner",
     "dstar_lite": "planners.dstar_lite:DStarLitePlanner",
     "theta_star": "planners.theta_star:ThetaStarPlanner",
+    "rrtstar": "planners.ompl_planners:RRTStarPlanner",
+    "informed_rrtstar": "planners.ompl_planners:InformedRRTStarPlanner",
+    "bitstar": "planners.ompl_planners:BITStarPlanner",
+    "prmstar": "planners.ompl_planners:PRMStarPlanner",
+    "fmt": "planners.ompl_planners:FMTStarPlanner",
+    "rrtconnect": "planners.ompl_planners:RRTConnectPlanner",
 }
 
 
@@ -47,7 +55,7 @@ class PlannerInfo:
     source: str
     tags: frozenset[str] = frozenset()
     description: str = ""
-    error: str = ""  # why the planner cannot be loaded here, if it cannot
+    error: str = ""  # why the planner cannot be loaded or run here, if it cannot
 
 
 _extra: dict[str, tuple[str | type[Planner], str]] = {}
@@ -111,5 +119,6 @@ def available() -> dict[str, PlannerInfo]:
         except Exception as error:  # a broken plugin must not break the listing
             infos[name] = PlannerInfo(name, shown, source, error=f"{type(error).__name__}: {error}")
             continue
-        infos[name] = PlannerInfo(name, shown, source, frozenset(cls.tags), cls.description)
+        reason = cls.unavailable_reason() if hasattr(cls, "unavailable_reason") else ""
+        infos[name] = PlannerInfo(name, shown, source, frozenset(cls.tags), cls.description, error=reason)
     return infos

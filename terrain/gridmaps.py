@@ -13,26 +13,7 @@ from numba import njit
 
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
-
-
-def _int_range(value: object, name: str, low: int) -> tuple[int, int]:
-    pair = tuple(value) if isinstance(value, (tuple, list)) else ()
-    if len(pair) != 2 or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in pair):
-        raise TerrainError(f"{name} must be a pair of integers (low, high); got {value!r}")
-    lo, hi = int(pair[0]), int(pair[1])
-    if not low <= lo <= hi:
-        raise TerrainError(f"{name} must satisfy {low} <= low <= high; got {value!r}")
-    return lo, hi
-
-
-def _float_range(value: object, name: str, low: float, high: float) -> tuple[float, float]:
-    pair = tuple(value) if isinstance(value, (tuple, list)) else ()
-    if len(pair) != 2 or not all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in pair):
-        raise TerrainError(f"{name} must be a pair of numbers (low, high); got {value!r}")
-    lo, hi = float(pair[0]), float(pair[1])
-    if not low <= lo <= hi <= high:
-        raise TerrainError(f"{name} must satisfy {low:g} <= low <= high <= {high:g}; got {value!r}")
-    return lo, hi
+from .params import number_pair
 
 
 def _with_border(blocked: np.ndarray) -> np.ndarray:
@@ -41,13 +22,13 @@ def _with_border(blocked: np.ndarray) -> np.ndarray:
     return blocked
 
 
-def _random_rectangle(rng: np.random.Generator, shape: tuple[int, int], sides: tuple[int, int]) -> tuple[int, int, int, int]:
-    """(row, col, height, width) of a rectangle with sides in ``sides``, placed inside ``shape``."""
-    height = min(int(rng.integers(sides[0], sides[1] + 1)), shape[0])
-    width = min(int(rng.integers(sides[0], sides[1] + 1)), shape[1])
-    row = int(rng.integers(0, shape[0] - height + 1))
-    col = int(rng.integers(0, shape[1] - width + 1))
-    return row, col, height, width
+def _random_rectangles(rng: np.random.Generator, n: int, shape: tuple[int, int], sides: tuple[int, int]) -> np.ndarray:
+    """(n, 4) rows of (row, col, height, width): sides uniform in ``sides``, placed uniformly inside ``shape``."""
+    heights = np.minimum(rng.integers(sides[0], sides[1] + 1, size=n), shape[0])
+    widths = np.minimum(rng.integers(sides[0], sides[1] + 1, size=n), shape[1])
+    rows = rng.integers(0, shape[0] - heights + 1)
+    cols = rng.integers(0, shape[1] - widths + 1)
+    return np.column_stack([rows, cols, heights, widths])
 
 
 @register_generator("grid-rects-v1", "paper-style grid maps: random rectangles up to a drawn coverage, border wall")
@@ -62,7 +43,7 @@ def grid_rects(
     map drawn uniformly from ``coverage``.  Sides are uniform in
     ``1 .. max_side_fraction * min(h, w)`` so the family scales with the map."""
     shape = grid_shape(size)
-    low, high = _float_range(coverage, "coverage", 0.0, 0.9)
+    low, high = number_pair(coverage, "coverage", 0.0, 0.9)
     if not 0.0 < max_side_fraction <= 1.0:
         raise TerrainError(f"max_side_fraction must be in (0, 1]; got {max_side_fraction!r}")
     if border and min(shape) < 3:
@@ -72,11 +53,13 @@ def grid_rects(
     target = rng.uniform(low, high) * inner.size
     sides = (1, max(1, round(max_side_fraction * min(inner.shape))))
     covered = 0
-    while covered < target:
-        r, c, hh, ww = _random_rectangle(rng, inner.shape, sides)
-        patch = inner[r : r + hh, c : c + ww]
-        covered += patch.size - int(np.count_nonzero(patch))
-        patch[...] = True
+    while covered < target:  # rectangles are drawn in batches, used in order until the target is met
+        for r, c, hh, ww in _random_rectangles(rng, 32, inner.shape, sides).tolist():
+            patch = inner[r : r + hh, c : c + ww]
+            covered += patch.size - int(np.count_nonzero(patch))
+            patch[...] = True
+            if covered >= target:
+                break
     return Terrain.from_obstacles(blocked, spec={"obstacle_fraction": float(blocked.mean())})
 
 
@@ -99,8 +82,7 @@ def grid_vin(
     blocked = _with_border(np.zeros(shape, dtype=bool))
     inner = blocked[1:-1, 1:-1]
     count = int(rng.integers(0, round(obstacle_rate * inner.size) + 1))
-    for _ in range(count):
-        r, c, hh, ww = _random_rectangle(rng, inner.shape, (1, int(max_obstacle_size)))
+    for r, c, hh, ww in _random_rectangles(rng, count, inner.shape, (1, int(max_obstacle_size))).tolist():
         inner[r : r + hh, c : c + ww] = True
     return Terrain.from_obstacles(blocked, spec={"obstacles": count, "obstacle_fraction": float(blocked.mean())})
 

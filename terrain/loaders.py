@@ -175,7 +175,9 @@ def read_dem(path: str | Path, meters_per_pixel: float | None = None) -> tuple[n
         raise TerrainFileError(path, "has no valid elevation (every pixel is no-data)")
     relief = float(valid.max() - valid.min())
     if relief > MAX_RELIEF_M:
-        raise TerrainFileError(path, f"spans {relief:.3g} m of relief; not elevations in metres (wrong units or an unmarked no-data value?)")
+        raise TerrainFileError(
+            path, f"spans {relief:.3g} m of relief; not elevations in metres (wrong units or an unmarked no-data value?)"
+        )
     return dem, _pixel_size(path, meters_per_pixel, sx, sy)
 
 
@@ -189,7 +191,9 @@ def _pixel_size(path: Path, given: float | None, sx: float | None, sy: float | N
     if not math.isclose(sx, sy, rel_tol=1e-3):
         raise TerrainFileError(path, f"has non-square pixels ({sx:g} x {sy:g}); resample it to square pixels")
     if sx < 1e-3:
-        raise TerrainFileError(path, f"pixel size {sx:g} looks like degrees, not metres; reproject the DEM to a metric projection")
+        raise TerrainFileError(
+            path, f"pixel size {sx:g} looks like degrees, not metres; reproject the DEM to a metric projection"
+        )
     return sx
 
 
@@ -221,7 +225,9 @@ def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5
     gray, _ = _as_unit_gray(path, _read_raster(path), allow_colour=True)
     mid = float(np.mean((gray > 0.25) & (gray < 0.75)))
     if mid > MAX_MID_GRAY:
-        raise TerrainFileError(path, f"{mid:.0%} of its pixels are mid-gray; an occupancy map is black (obstacle) and white (free)")
+        raise TerrainFileError(
+            path, f"{mid:.0%} of its pixels are mid-gray; an occupancy map is black (obstacle) and white (free)"
+        )
     if min(gray.shape) < cell_px:
         raise TerrainFileError(path, f"is {gray.shape[0]}x{gray.shape[1]} px, smaller than one {cell_px}x{cell_px}-pixel cell")
     blocked_px = _crop(gray < threshold, cell_px)
@@ -274,7 +280,9 @@ def load_orbital(
     dem, gray = _crop(dem, cell_px), _crop(gray, cell_px)
     cost, _ = slope_rule.slope_cost(dem, mpp, cell_px, max_slope_deg, slope_cost)
     if not np.isfinite(cost).any():
-        raise TerrainFileError(dem_path, f"has no cell with slope below {max_slope_deg:g} degrees; check meters_per_pixel ({mpp:g})")
+        raise TerrainFileError(
+            dem_path, f"has no cell with slope below {max_slope_deg:g} degrees; check meters_per_pixel ({mpp:g})"
+        )
     edges = canny_edges(gray, canny_thresholds[0], canny_thresholds[1], canny_blur_px)
     spec = {
         "loader": "orbital",

@@ -32,6 +32,7 @@ from numba import njit
 from . import slope as slope_rule
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
+from .params import number_pair, positive_number
 
 #: Diameter (m) at which ``crater_density`` counts craters, N(>= 10 m) per km^2.
 CRATER_REFERENCE_DIAMETER_M = 10.0
@@ -288,23 +289,6 @@ def _draw(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return float(bounds[0]) if bounds[0] == bounds[1] else float(rng.uniform(bounds[0], bounds[1]))
 
 
-def _pair(value: object, name: str, low: float, high: float) -> tuple[float, float]:
-    pair = tuple(value) if isinstance(value, (tuple, list)) else ()
-    if len(pair) != 2 or not all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool) for v in pair):
-        raise TerrainError(f"{name} must be a pair of numbers (low, high); got {value!r}")
-    lo, hi = float(pair[0]), float(pair[1])
-    if not low <= lo <= hi <= high:
-        raise TerrainError(f"{name} must satisfy {low:g} <= low <= high <= {high:g}; got {value!r}")
-    return lo, hi
-
-
-def _positive(value: object, name: str, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value < 0 or (value == 0 and not allow_zero):
-        raise TerrainError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number; got {value!r}")
-    return float(value)
-
-
 def synthesize(
     rng: np.random.Generator,
     size: int | tuple[int, int] = 128,
@@ -341,33 +325,39 @@ def synthesize(
         raise TerrainError(f"cell_px must be a positive integer; got {cell_px!r}")
     if shape[0] % cell_px or shape[1] % cell_px or min(shape) < 2 * cell_px:
         raise TerrainError(f"an image of {shape[0]}x{shape[1]} px must split into at least 2x2 cells of {cell_px} px")
-    mpp = _positive(meters_per_pixel, "meters_per_pixel")
-    d_lo, d_hi = _pair(crater_diameter_m, "crater_diameter_m", 1e-6, math.inf)
+    mpp = positive_number(meters_per_pixel, "meters_per_pixel")
+    d_lo, d_hi = number_pair(crater_diameter_m, "crater_diameter_m", 1e-6, math.inf)
     if d_lo == d_hi:
         raise TerrainError(f"crater_diameter_m needs low < high; got {crater_diameter_m!r}")
-    depth_lo, depth_hi = _pair(depth_ratio, "depth_ratio", 0.0, 1.0)
-    rock_lo, rock_hi = _pair(rock_diameter_m, "rock_diameter_m", 1e-6, math.inf)
+    depth_lo, depth_hi = number_pair(depth_ratio, "depth_ratio", 0.0, 1.0)
+    rock_lo, rock_hi = number_pair(rock_diameter_m, "rock_diameter_m", 1e-6, math.inf)
     if not 0.0 <= degraded_fraction <= 1.0:
         raise TerrainError(f"degraded_fraction must be in [0, 1]; got {degraded_fraction!r}")
     if not 0.0 <= rock_abundance < 1.0:
         raise TerrainError(f"rock_abundance must be in [0, 1); got {rock_abundance!r}")
     if not 0.0 <= ambient < 1.0:
         raise TerrainError(f"ambient must be in [0, 1); got {ambient!r}")
-    azimuth = _draw(rng, _pair(sun_azimuth_deg, "sun_azimuth_deg", 0.0, 360.0))
-    elevation = _draw(rng, _pair(sun_elevation_deg, "sun_elevation_deg", 1.0, 90.0))
-    low, high = _pair(canny_thresholds, "canny_thresholds", 0.0, 1e4)
-    slope_scale = math.tan(math.radians(_positive(base_rms_slope_deg, "base_rms_slope_deg", allow_zero=True)))
+    azimuth = _draw(rng, number_pair(sun_azimuth_deg, "sun_azimuth_deg", 0.0, 360.0))
+    elevation = _draw(rng, number_pair(sun_elevation_deg, "sun_elevation_deg", 1.0, 90.0))
+    low, high = number_pair(canny_thresholds, "canny_thresholds", 0.0, 1e4)
+    slope_scale = math.tan(math.radians(positive_number(base_rms_slope_deg, "base_rms_slope_deg", allow_zero=True)))
 
     base = fractal_surface(rng, shape, hurst)
     dem = base * (slope_scale / max(math.tan(math.radians(rms_slope_deg(base, mpp))), 1e-12))
 
     area_km2 = shape[0] * shape[1] * mpp * mpp * 1e-6
-    mean = crater_expected_count(area_km2, _positive(crater_density, "crater_density", allow_zero=True), _positive(crater_sfd_slope, "crater_sfd_slope"), d_lo, d_hi)
+    mean = crater_expected_count(
+        area_km2,
+        positive_number(crater_density, "crater_density", allow_zero=True),
+        positive_number(crater_sfd_slope, "crater_sfd_slope"),
+        d_lo,
+        d_hi,
+    )
     n = int(rng.poisson(mean))
     diameters = sample_crater_diameters(rng, n, crater_sfd_slope, d_lo, d_hi)
     rows, cols = rng.uniform(0, shape[0], n), rng.uniform(0, shape[1], n)
     depths = diameters * rng.uniform(depth_lo, depth_hi, n)
-    rims = diameters * _positive(rim_ratio, "rim_ratio", allow_zero=True)
+    rims = diameters * positive_number(rim_ratio, "rim_ratio", allow_zero=True)
     degradation = np.where(rng.random(n) < degraded_fraction, rng.uniform(0.2, 1.0, n), 0.0)
     radii_px = diameters / (2.0 * mpp)
     fresh = degradation == 0.0
@@ -375,12 +365,25 @@ def synthesize(
     for i in np.flatnonzero(~fresh):
         _add_degraded_crater(dem, rows[i], cols[i], radii_px[i], depths[i], rims[i], 0.4 * degradation[i] * radii_px[i])
 
-    rock_d = sample_rocks(rng, shape[0] * shape[1] * mpp * mpp, rock_abundance, rock_lo, rock_hi) if rock_abundance > 0 else np.zeros(0)
+    rock_d = (
+        sample_rocks(rng, shape[0] * shape[1] * mpp * mpp, rock_abundance, rock_lo, rock_hi)
+        if rock_abundance > 0
+        else np.zeros(0)
+    )
     rock_rows, rock_cols = rng.uniform(0, shape[0], len(rock_d)), rng.uniform(0, shape[1], len(rock_d))
     _stamp_rocks(dem, rock_rows, rock_cols, rock_d / (2.0 * mpp), ROCK_HEIGHT_RATIO * rock_d)
 
-    gray = render_gray(rng, dem, mpp, azimuth, elevation, ambient, albedo_contrast, _positive(sensor_noise, "sensor_noise", allow_zero=True))
-    edges = canny_edges(gray, low, high, _positive(canny_blur_px, "canny_blur_px", allow_zero=True))
+    gray = render_gray(
+        rng,
+        dem,
+        mpp,
+        azimuth,
+        elevation,
+        ambient,
+        albedo_contrast,
+        positive_number(sensor_noise, "sensor_noise", allow_zero=True),
+    )
+    edges = canny_edges(gray, low, high, positive_number(canny_blur_px, "canny_blur_px", allow_zero=True))
     cost, steepest = slope_rule.slope_cost(dem, mpp, int(cell_px), max_slope_deg, slope_cost)
     return MarsScene(
         dem=dem,

@@ -49,7 +49,9 @@ def slope_score(image: np.ndarray, cell_px: int, blur_px: float = 0.5, edge_weig
     median = float(np.median(gray))
     spread = 1.4826 * float(np.median(np.abs(gray - median))) + 1e-3
     smooth = cv2.GaussianBlur(gray, (0, 0), sigmaX=blur_px) if blur_px > 0 else gray
-    gradient = np.hypot(cv2.Sobel(smooth, cv2.CV_64F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_64F, 0, 1, ksize=3)) / (8.0 * spread)
+    gradient = np.hypot(cv2.Sobel(smooth, cv2.CV_64F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_64F, 0, 1, ksize=3)) / (
+        8.0 * spread
+    )
     edges = image[1] if image.shape[0] > 1 else canny_edges(np.clip(gray, 0.0, 1.0), 30.0, 70.0, 1.0)
     return _cell_mean(gradient, cell_px) + edge_weight * _cell_mean(edges.astype(np.float64), cell_px)
 
@@ -86,7 +88,13 @@ def perceive(
         raise TerrainError(f"max_slope_deg must be in (0, 90); got {max_slope_deg!r}")
     if not gain > 0:
         raise TerrainError(f"gain must be positive; got {gain!r}")
-    params = {"max_slope_deg": max_slope_deg, "slope_cost": slope_cost, "gain": gain, "blur_px": blur_px, "edge_weight": edge_weight}
+    params = {
+        "max_slope_deg": max_slope_deg,
+        "slope_cost": slope_cost,
+        "gain": gain,
+        "blur_px": blur_px,
+        "edge_weight": edge_weight,
+    }
     if np.isin(pixels[0], (0.0, 1.0)).all():
         blocked = _cell_mean(pixels[0].astype(np.float64), cell_px) > 0
         cost = np.where(blocked, np.inf, 1.0)

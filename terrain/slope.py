@@ -54,5 +54,7 @@ def slope_cost(
     if dem.shape[0] % cell_px or dem.shape[1] % cell_px:
         raise TerrainError(f"a {dem.shape[0]}x{dem.shape[1]} DEM does not split into {cell_px}x{cell_px}-pixel cells")
     steepest = cell_max(slope_degrees(dem, meters_per_pixel), cell_px)
-    cost = np.where(steepest > max_slope_deg, np.inf, 1.0 + slope_cost * (np.minimum(steepest, max_slope_deg) / max_slope_deg) ** 2)
+    cost = np.where(
+        steepest > max_slope_deg, np.inf, 1.0 + slope_cost * (np.minimum(steepest, max_slope_deg) / max_slope_deg) ** 2
+    )
     return cost, steepest

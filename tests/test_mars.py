@@ -189,7 +189,10 @@ def test_hillshade_lights_slopes_facing_the_sun_and_casts_shadows():
     west_sun = mars.hillshade(facing_east, 0.5, azimuth_deg=270.0, elevation_deg=40.0, ambient=0.1, shadows=False)
     assert east_sun.mean() > west_sun.mean() + 0.2
     north_facing = np.tile(-np.tan(np.radians(20)) * np.arange(64)[::-1, None] * 0.5, (1, 64))  # rises southwards
-    assert mars.hillshade(north_facing, 0.5, 0.0, 40.0, 0.1, False).mean() > mars.hillshade(north_facing, 0.5, 180.0, 40.0, 0.1, False).mean()
+    assert (
+        mars.hillshade(north_facing, 0.5, 0.0, 40.0, 0.1, False).mean()
+        > mars.hillshade(north_facing, 0.5, 180.0, 40.0, 0.1, False).mean()
+    )
     wall = np.zeros((40, 40))
     wall[:, 20] = 5.0  # a 5 m wall; the sun in the east at 45 degrees: a 10-pixel (5 m) shadow to its west
     lit = mars.hillshade(wall, 0.5, azimuth_deg=90.0, elevation_deg=45.0, ambient=0.0) > 0
@@ -241,7 +244,7 @@ def test_perceive_recovers_most_obstacles_from_the_image_alone():
 
 def test_perceive_reads_binary_images_as_occupancy_and_checks_inputs():
     grid = terrain.make("grid-rects-v1", seed=3, size=24)
-    assert terrain.obstacle_recovery(grid, perceive(grid)) | {} == {
+    assert terrain.obstacle_recovery(grid, perceive(grid)) == {
         "precision": 1.0,
         "recall": 1.0,
         "f1": 1.0,

@@ -42,8 +42,8 @@ def point_clear(cost: np.ndarray, x: float, y: float, margin: float) -> bool:
 
 @njit(cache=True)
 def motion_clear(cost: np.ndarray, x0: float, y0: float, x1: float, y1: float, margin: float) -> bool:
-    """True if the end point is clear by ``margin`` and the segment touches no obstacle square (exact test)."""
-    return point_clear(cost, x1, y1, margin) and not segment_blocked(cost, x0, y0, x1, y1)
+    """True if both end points are clear by ``margin`` and the segment touches no obstacle square (exact test)."""
+    return point_clear(cost, x1, y1, margin) and point_clear(cost, x0, y0, margin) and not segment_blocked(cost, x0, y0, x1, y1)
 
 
 @njit(cache=True)
@@ -60,31 +60,46 @@ def _cost_at(cost: np.ndarray, x: float, y: float, on_vertical_line: bool, on_ho
 
 
 @njit(cache=True)
+def _next_line(origin: float, delta: float) -> float:
+    """Parameter t at which the segment first crosses a grid line after ``origin`` (inf if it never does)."""
+    if delta > 0.0:
+        return (math.floor(origin) + 1.0 - origin) / delta
+    if delta < 0.0:
+        return (math.ceil(origin) - 1.0 - origin) / delta
+    return math.inf
+
+
+@njit(cache=True)
 def segment_cost(cost: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> float:
-    """Line integral of the cell cost along the segment: the length inside each cell times its cost."""
+    """Line integral of the cell cost along the segment: the length inside each cell times its cost.
+
+    Walks the cells in order (no allocation); each piece's cell is read at the
+    piece's midpoint, which is robust to rounding at the crossings.
+    """
     dx = x1 - x0
     dy = y1 - y0
     length = math.hypot(dx, dy)
     if length == 0.0:
         return 0.0
-    cuts = [0.0, 1.0]
-    if dx != 0.0:
-        for k in range(int(math.floor(min(x0, x1))) + 1, int(math.ceil(max(x0, x1)))):
-            cuts.append((k - x0) / dx)
-    if dy != 0.0:
-        for k in range(int(math.floor(min(y0, y1))) + 1, int(math.ceil(max(y0, y1)))):
-            cuts.append((k - y0) / dy)
-    ts = np.sort(np.array(cuts))
     vertical = dx == 0.0 and x0 == math.floor(x0)
     horizontal = dy == 0.0 and y0 == math.floor(y0)
+    next_x = _next_line(x0, dx)
+    next_y = _next_line(y0, dy)
+    step_x = math.inf if dx == 0.0 else 1.0 / abs(dx)
+    step_y = math.inf if dy == 0.0 else 1.0 / abs(dy)
+    t = 0.0
     total = 0.0
-    for i in range(len(ts) - 1):
-        piece = ts[i + 1] - ts[i]
-        if piece <= 0.0:
-            continue
-        middle = 0.5 * (ts[i] + ts[i + 1])
-        total += piece * length * _cost_at(cost, x0 + dx * middle, y0 + dy * middle, vertical, horizontal)
-    return total
+    while t < 1.0:
+        t_next = min(next_x, next_y, 1.0)
+        if t_next > t:
+            middle = 0.5 * (t + t_next)
+            total += (t_next - t) * _cost_at(cost, x0 + dx * middle, y0 + dy * middle, vertical, horizontal)
+        if next_x <= t_next:
+            next_x += step_x
+        if next_y <= t_next:
+            next_y += step_y
+        t = t_next
+    return total * length
 
 
 def polyline_cost(cost: np.ndarray, waypoints: np.ndarray) -> float:

@@ -1,0 +1,149 @@
+"""Learned planners: epoch time (DB-CNN vs VIN, K = 80), all-cells Q for one map, and 1000 rovers planned at once.
+
+    python benchmarks/learned.py --threads 1 --repeats 5 --json learned.json
+
+1. Epoch time: every network trains one epoch (the training pass only, the
+   paper's ET) on the same 64x64 ``grid-rects-v1`` samples, same batch size,
+   same device; median over repeats, and the ratio to VIN.
+2. All-cells Q: ``planner.q_values`` on one 64x64 map (input channels built,
+   one forward pass, Q copied back as numpy), median over repeats, CPU.
+3. 1000 rovers: ``planner.plan`` on one 64x64 map with 1000 starts drawn
+   uniformly from the free cells that reach the goal (setup: forward pass;
+   planning: compiled rollouts), median of setup + planning, CPU; Dijkstra
+   on the same query for reference (one backward search serves all rovers).
+
+Weights: the shipped ones (``weights="auto"``); untrained networks take the
+same time.  ``--threads`` sets torch's CPU threads (1 by default: on a
+shared 2-core machine more threads made convolutions slower, not faster).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import numpy as np
+import torch
+
+import planners
+import terrain
+from learned.datasets import largest_region
+from learned.models import MODELS, model_config
+from learned.networks import build_network, resolve_device
+from learned.training import Step, train_one_epoch
+from learned.trainset import from_maps
+
+MAP_SIZE = 64
+
+
+def make_samples(count: int, seed: int, starts: int = 8):
+    """``count`` 64x64 grid-rects maps with a goal and starts in their largest region, labelled exactly."""
+    rng = np.random.default_rng(seed)
+    queries = []
+    for i in range(count):
+        world = terrain.make("grid-rects-v1", size=MAP_SIZE, seed=seed * 100_000 + i)
+        region = largest_region(world.free)
+        cells = np.stack(np.unravel_index(rng.choice(region, starts + 1, replace=False), world.shape), axis=-1)
+        queries.append((world, (int(cells[0, 0]), int(cells[0, 1])), cells[1:]))
+    return queries
+
+
+def epoch_times(samples, device: torch.device, repeats: int, batch_size: int, vin_iterations: int) -> dict[str, list[float]]:
+    data = from_maps(samples)
+    cells = data.action_mask != 0
+    times: dict[str, list[float]] = {}
+    for model in MODELS:
+        config = model_config(model, data.image_channels, data.cell_px, vin_iterations)
+        torch.manual_seed(0)
+        network = build_network(config).to(device, memory_format=torch.channels_last)
+        step = Step(network, torch.optim.Adam(network.parameters(), lr=1e-3), config, device, 1e-5)
+        train_one_epoch(step, data.subset(slice(0, batch_size)), cells[:batch_size], np.arange(batch_size), batch_size)  # warm up
+        times[model] = []
+        for repeat in range(repeats):
+            order = np.random.default_rng(repeat).permutation(len(data))
+            started = time.perf_counter()
+            train_one_epoch(step, data, cells, order, batch_size)
+            if device.type == "cuda":
+                torch.cuda.synchronize()
+            times[model].append(time.perf_counter() - started)
+    return times
+
+
+def timed(function, repeats: int) -> list[float]:
+    function()  # warm up: weights loaded, kernels compiled
+    out = []
+    for _ in range(repeats):
+        started = time.perf_counter()
+        function()
+        out.append(time.perf_counter() - started)
+    return out
+
+
+def query_times(world, goal, starts, repeats: int) -> dict[str, dict[str, float]]:
+    results = {}
+    for name in [*MODELS, "dijkstra"]:
+        planner = planners.make(name, device="cpu") if name in MODELS else planners.make(name)
+        row = {}
+        if name in MODELS:
+            row["q_all_cells_ms"] = 1e3 * statistics.median(timed(lambda p=planner: p.q_values(world, goal), repeats))
+        plans = []
+
+        def plan_all(p=planner):
+            plans.append(p.plan(world, goal, starts))
+
+        totals = timed(plan_all, repeats)
+        row["rovers_1000_ms"] = 1e3 * statistics.median(totals)
+        row["setup_ms"] = 1e3 * statistics.median(p.setup_seconds for p in plans[1:])
+        row["planning_ms"] = 1e3 * statistics.median(p.planning_seconds for p in plans[1:])
+        row["solved"] = float(np.mean([r.solved for r in plans[-1].rovers]))
+        results[name] = row
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--maps", type=int, default=64, help="64x64 samples in the timed epoch")
+    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--vin-iterations", type=int, default=80)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--device", default="cpu", help="device of the epoch-time comparison (the query timings are CPU)")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None, help="also write the numbers to this file")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    device = resolve_device(args.device)
+
+    samples = make_samples(args.maps, args.seed)
+    epochs = epoch_times(samples, device, args.repeats, args.batch_size, args.vin_iterations)
+    vin = statistics.median(epochs["vin"])
+    print(f"epoch time, {args.maps} samples of {MAP_SIZE}x{MAP_SIZE}, batch {args.batch_size}, {device}, K={args.vin_iterations} (median of {args.repeats}):")
+    for model, values in epochs.items():
+        print(f"  {model:12s} {statistics.median(values):8.2f} s   {statistics.median(values) / vin:5.2f} x VIN")
+
+    world, goal, _ = make_samples(1, args.seed + 1)[0]
+    region = largest_region(world.free)
+    rng = np.random.default_rng(args.seed)
+    starts = np.stack(np.unravel_index(rng.choice(region, 1000, replace=True), world.shape), axis=-1)
+    queries = query_times(world, goal, starts, max(args.repeats, 20))
+    print(f"one {MAP_SIZE}x{MAP_SIZE} map, CPU, {args.threads} thread(s), median of {max(args.repeats, 20)}:")
+    print(f"  {'planner':12s} {'Q all cells':>12s} {'1000 rovers':>12s} {'setup':>8s} {'rollouts':>9s} {'solved':>7s}")
+    for name, row in queries.items():
+        q = f"{row['q_all_cells_ms']:9.2f} ms" if "q_all_cells_ms" in row else " " * 12
+        print(f"  {name:12s} {q} {row['rovers_1000_ms']:9.2f} ms {row['setup_ms']:6.2f} ms {row['planning_ms']:6.2f} ms {row['solved']:6.1%}")
+    if args.json:
+        record = {
+            "machine": {"python": platform.python_version(), "torch": torch.__version__, "processor": platform.processor(), "threads": args.threads},
+            "args": vars(args),
+            "epoch_seconds": epochs,
+            "queries": queries,
+        }
+        with open(args.json, "w") as handle:
+            json.dump(record, handle, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,302 @@
+"""``compare report DIR``: a Markdown report with PNG figures, and one self-contained HTML page.
+
+The report is rebuilt from the results store alone (aggregates are
+recomputed first), so it can be made on another machine than the run and
+needs no planner code.  Both formats come from the same list of blocks.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import figures, formats
+from .runner import SAMPLE_MAPS, SAMPLE_ROVERS
+from .store import Store
+from .summary import ALL, PAIRED_METRICS, QUERY_METRICS, SOLVED_METRICS, TASK_METRICS, Summary, summarize
+
+
+@dataclass(frozen=True)
+class Block:
+    """One piece of the report: a heading, a paragraph, a table or a figure."""
+
+    kind: str  # "h1", "h2", "p", "table", "figure"
+    text: str = ""
+    rows: tuple[tuple[str, ...], ...] = ()
+    png: bytes = b""
+    name: str = ""
+
+
+def _table(header: list[str], rows: list[list[str]]) -> Block:
+    return Block("table", rows=(tuple(header), *map(tuple, rows)))
+
+
+def _experiment_blocks(store: Store, summary: Summary) -> list[Block]:
+    e = summary.experiment
+    facts = [
+        ["command", f"`{e.command}`"],
+        ["suite", f"{e.suite_id}: {json.dumps(e.suite)}"],
+        ["seed / maps / rovers per goal", f"{e.seed} / {e.maps} / {', '.join(map(str, e.rovers))}"],
+        ["budget per rover query", f"{e.budget_s:g} s" if e.budget_s is not None else "none"],
+        ["map given to planners", e.map_mode + (" (costs estimated from the image by terrain.perceive)" if e.map_mode == "perceived" else " (the ground-truth cost grid)")],
+        ["scored on", "the ground-truth cost grid, always"],
+        ["created", e.created_at],
+        ["versions", ", ".join(f"{k} {v}" for k, v in e.versions.items() if v)],
+        ["host", f"{e.host.get('hostname')}: {e.host.get('cpu')}, {e.host.get('cpus')} CPUs, {e.host.get('platform')}"],
+    ]  # fmt: skip
+    invocations = [[str(i["id"]), f"`{i['command']}`", i["started_at"], i["finished_at"] or "-", i["outcome"], str(i["tasks_run"])] for i in store.invocations()]
+    planners = [[p["label"], p["name"], json.dumps(p["params"]), p["tags"] or "-", p["description"]] for p in store.planners()]
+    return [
+        Block("h2", "Experiment"),
+        _table(["", ""], facts),
+        Block("p", "Invocations of this experiment (a re-run of the same command resumes it):"),
+        _table(["#", "command", "started", "finished", "outcome", "tasks run"], invocations),
+        Block("h2", "Planners"),
+        _table(["label", "planner", "parameters", "tags", "description"], planners),
+    ]
+
+
+def _quality_rows(summary: Summary, family: str) -> list[list[str]]:
+    rows = []
+    for label in summary.planners:
+        for k in summary.ks:
+            success = summary.get(label, k, "success_rate", family)
+            if success is None:
+                continue
+            rows.append([
+                label, str(k), str(success.n), formats.percent(success),
+                formats.percent(summary.get(label, k, "optimal_rate", family)),
+                formats.fixed(summary.get(label, k, "score", family)),
+                formats.fixed(summary.get(label, k, "ratio_median", family)),
+                formats.percent(summary.get(label, k, "collision_rate", family)),
+            ])  # fmt: skip
+    return rows
+
+
+def _quality_blocks(summary: Summary) -> list[Block]:
+    header = ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "collision %"]
+    blocks = [
+        Block("h2", "Quality (all queries; failures count)"),
+        Block("p", "Rates and scores are over every query, a failure counting as unsuccessful, not optimal, "
+                   "score 0 and ratio infinite. Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
+        _table(header, _quality_rows(summary, ALL)),
+    ]
+    rows = []
+    for label in summary.planners:
+        if label == summary.baseline:
+            continue
+        for k in summary.ks:
+            if summary.diff(label, k, "success_rate") is None:
+                continue
+            rows.append([
+                label, str(k), formats.signed_percent(summary.diff(label, k, "success_rate")),
+                formats.signed_percent(summary.diff(label, k, "optimal_rate")),
+                formats.signed(summary.diff(label, k, "score")), formats.ratio(summary.diff(label, k, "total_time_ratio")),
+            ])  # fmt: skip
+    if rows:
+        blocks += [
+            Block("h2", f"Paired differences against {summary.baseline}"),
+            Block("p", "Each planner minus the baseline on exactly the same queries (rates in percentage points); "
+                       "time as the geometric mean of per-task ratios of setup + planning time."),  # fmt: skip
+            _table(["planner", "K", "Δ success pp", "Δ optimal pp", "Δ score", "total time ratio"], rows),
+        ]
+    if summary.multi_family:
+        blocks.append(Block("h2", "By map family"))
+        for family in summary.families:
+            blocks += [Block("p", f"**{family}** maps:"), _table(header, _quality_rows(summary, family))]
+    return blocks
+
+
+def _timing_blocks(summary: Summary) -> list[Block]:
+    rows = []
+    for label in summary.planners:
+        for k in summary.ks:
+            counts = summary.tasks.get((label, k))
+            if not counts:
+                continue
+            rows.append([
+                label, str(k), *(formats.timing(summary.get(label, k, m)) for m in ("setup_ms", "planning_ms", "total_ms", "per_rover_ms")),
+                formats.timing(summary.get(label, k, "init_s"), ci=False),
+                formats.timing(summary.get(label, k, "expansions_per_task"), ci=False),
+                formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
+                formats.timing(summary.get(label, k, "cuda_peak_mb"), ci=False),
+                summary.devices.get(label, "-"), ", ".join(f"{n} {s}" for s, n in sorted(counts.items())),
+            ])  # fmt: skip
+    shape = []
+    for label in summary.planners:
+        for k in summary.ks:
+            if summary.get(label, k, "success_rate") is None:
+                continue
+            shape.append([label, str(k), *(formats.fixed(summary.get(label, k, m), 2) for m in SOLVED_METRICS)])
+    return [
+        Block("h2", "Time and memory (per (map, goal) task)"),
+        Block("p", "Medians over the tasks that returned a plan; init is paid once per fresh worker "
+                   "(import, construction, weights, JIT, one warm-up call) and kept out of setup and planning."),  # fmt: skip
+        _table(["planner", "K", "setup ms", "planning ms (K rovers)", "total ms", "per rover ms", "init s", "expansions",
+                "peak RSS MB", "CUDA MB", "device", "tasks"], rows),  # fmt: skip
+        Block("h2", "Path shape (solved queries only)"),
+        Block("p", "These exist only for paths that reached the goal, so they are averaged over each planner's solved queries."),
+        _table(["planner", "K", "length (cells)", "length (m)", "turning (rad)", "clearance (cells)"], shape),
+    ]
+
+
+def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
+    queries = store.query_rows()
+    k = max(summary.ks) if summary.ks else 1
+    blocks = []
+    for map_index in range(SAMPLE_MAPS):
+        arrays = store.map_arrays(map_index)
+        if "cost" not in arrays:
+            continue
+        goal_queries = store.queries(map_index)[0].take(min(k, SAMPLE_ROVERS))
+        stored = store.sample_paths(map_index, 0)
+        paths = {label: rovers for (label, kk), rovers in stored.items() if kk == k}
+        solved = {}
+        for label in summary.planners:
+            mask = (queries["label"] == label) & (queries["k"] == k) & (queries["map_index"] == map_index) & (queries["goal_index"] == 0)
+            if mask.any():
+                rovers = queries["rover_index"][mask].astype(int)
+                solved[label] = {int(r) for r, ok in zip(rovers, queries["success"][mask]) if ok == 1 and r < len(goal_queries.starts)}
+        if not solved:
+            continue
+        family = next((m["family"] for m in store.maps() if m["map_index"] == map_index), "")
+        title = f"map {map_index} ({family}), goal 0, first {len(goal_queries.starts)} of K = {k} rovers"
+        figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title)
+        blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"paths_map{map_index}"))
+    return blocks
+
+
+def _value_map_blocks(store: Store) -> list[Block]:
+    entries: dict[tuple[int, int], list[tuple[str, np.ndarray]]] = {}
+    for label, map_index, goal_index, values in store.value_maps():
+        entries.setdefault((map_index, goal_index), []).append((label, values))
+    blocks = []
+    for (map_index, goal_index), found in sorted(entries.items()):
+        arrays = store.map_arrays(map_index)
+        if "cost" not in arrays:
+            continue
+        goal = store.queries(map_index)[goal_index].goal
+        title = f"value maps, map {map_index}, goal {goal_index}"
+        blocks.append(Block("figure", title, png=figures.png_bytes(figures.value_maps(found, arrays, goal, title)), name=f"values_map{map_index}"))
+    return blocks
+
+
+def _figure_blocks(store: Store, summary: Summary) -> list[Block]:
+    blocks = [Block("h2", "Figures")]
+    if summary.planners and summary.ks:
+        k = max(summary.ks)
+        blocks.append(Block("figure", f"success, optimality and score at K = {k}", png=figures.png_bytes(figures.quality_bars(summary, k)), name="quality"))
+    if len(summary.ks) >= 2:
+        blocks.append(Block("figure", "planning time against the number of rovers", png=figures.png_bytes(figures.scaling(summary)), name="scaling"))
+    else:
+        blocks.append(Block("p", "Run with a list of rover counts (e.g. `--rovers 1,10,100,1000`) for the multi-rover scaling figure."))
+    blocks += _sample_blocks(store, summary)
+    values = _value_map_blocks(store)
+    blocks += values or [Block("p", "No planner in this experiment exposes `value_map(terrain, goal)`, so there are no value-map figures.")]
+    return blocks
+
+
+def _failure_blocks(summary: Summary) -> list[Block]:
+    rows = [[label, status, str(count), message] for label, reasons in summary.failures.items() for status, message, count in reasons]
+    if not rows:
+        return [Block("h2", "Failed tasks"), Block("p", "None: every task returned a plan.")]
+    return [Block("h2", "Failed tasks"), _table(["planner", "status", "tasks", "reason"], rows)]
+
+
+def _definitions() -> list[Block]:
+    rows = [[name, statistic, text] for name, (statistic, text, _) in (QUERY_METRICS | SOLVED_METRICS | TASK_METRICS).items()]
+    rows += [[f"paired {name}", "mean" if name != "total_time_ratio" else "geometric mean", text] for name, text in PAIRED_METRICS.items()]
+    return [Block("h2", "Metric definitions"), Block("p", "Exact definitions: docs/metrics.md."), _table(["metric", "statistic", "meaning"], rows)]
+
+
+def build(store: Store, baseline: str | None = None) -> list[Block]:
+    """Every block of the report of one stored experiment."""
+    summary = summarize(store, baseline)
+    return [
+        Block("h1", f"roverbench comparison: {summary.experiment.suite_id}"),
+        *_quality_blocks(summary),
+        *_timing_blocks(summary),
+        *_figure_blocks(store, summary),
+        *_failure_blocks(summary),
+        *_experiment_blocks(store, summary),
+        *_definitions(),
+    ]
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def to_markdown(blocks: list[Block], figure_dir: str) -> str:
+    out = []
+    for block in blocks:
+        if block.kind == "h1":
+            out.append(f"# {block.text}")
+        elif block.kind == "h2":
+            out.append(f"## {block.text}")
+        elif block.kind == "p":
+            out.append(block.text)
+        elif block.kind == "table":
+            header, *rows = block.rows
+            out.append("\n".join(["| " + " | ".join(map(_md_cell, header)) + " |", "|" + "---|" * len(header)]
+                                 + ["| " + " | ".join(map(_md_cell, row)) + " |" for row in rows]))  # fmt: skip
+        elif block.kind == "figure":
+            out.append(f"![{block.text}]({figure_dir}/{block.name}.png)")
+    return "\n\n".join(out) + "\n"
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.88em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}
+td:first-child,th:first-child{text-align:left}th{background:#f2f2f2}figure{margin:1em 0}img{max-width:100%}
+figcaption{font-size:0.85em;color:#555}code{background:#f5f5f5;padding:0 3px}"""
+
+
+def _inline(text: str) -> str:
+    """Escape, then render the two Markdown marks the report uses: `code` and **bold**."""
+    parts = html.escape(text).split("`")
+    text = "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+    parts = text.split("**")
+    return "".join(f"<b>{p}</b>" if i % 2 else p for i, p in enumerate(parts))
+
+
+def to_html(blocks: list[Block]) -> str:
+    title = next((b.text for b in blocks if b.kind == "h1"), "roverbench report")
+    out = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
+    for block in blocks:
+        if block.kind in ("h1", "h2"):
+            out.append(f"<{block.kind}>{html.escape(block.text)}</{block.kind}>")
+        elif block.kind == "p":
+            out.append(f"<p>{_inline(block.text)}</p>")
+        elif block.kind == "table":
+            header, *rows = block.rows
+            head = "".join(f"<th>{_inline(c)}</th>" for c in header)
+            body = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in row) + "</tr>" for row in rows)
+            out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif block.kind == "figure":
+            data = base64.b64encode(block.png).decode("ascii")
+            out.append(f"<figure><img alt='{html.escape(block.text)}' src='data:image/png;base64,{data}'><figcaption>{html.escape(block.text)}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out)
+
+
+def write_report(directory: Path, baseline: str | None = None) -> tuple[Path, Path]:
+    """Write report.md (+ figures/*.png) and report.html into ``directory``."""
+    store = Store.open_existing(directory)
+    try:
+        blocks = build(store, baseline)
+    finally:
+        store.close()
+    figure_dir = directory / "figures"
+    figure_dir.mkdir(exist_ok=True)
+    for block in blocks:
+        if block.kind == "figure":
+            (figure_dir / f"{block.name}.png").write_bytes(block.png)
+    markdown, page = directory / "report.md", directory / "report.html"
+    markdown.write_text(to_markdown(blocks, "figures"))
+    page.write_text(to_html(blocks))
+    return markdown, page

@@ -1,0 +1,320 @@
+"""End-to-end ``compare run``: the stored experiment, its metrics, isolation of broken planners, resumption.
+
+Independent checks: optima against networkx on the regenerated maps, costs
+of the stored paths recomputed with plain Python, aggregates against direct
+means of the stored rows, the OMPL log read back by OMPL's own parser.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from reference import networkx_costs_to
+
+import planners
+import terrain
+from compare.cli import cli
+from compare.suites import get_suite
+
+TESTS = Path(__file__).parent
+SUITE = "grid16-v1"
+MAPS = 3
+ROVERS = (1, 4)
+PLANNERS = ("astar", "dijkstra", "theta_star", "valued")
+
+
+def _register(name: str, cls: str) -> None:
+    planners.register(name, f"harness_planners:{cls}", replace=True)
+
+
+def _run(*args: str) -> object:
+    result = CliRunner().invoke(cli, ["run", *args], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return result
+
+
+def _rows(db: Path, sql: str, *params: object) -> list[tuple]:
+    with sqlite3.connect(db) as connection:
+        return connection.execute(sql, params).fetchall()
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    _register("valued", "ValueMapPlanner")
+    out = tmp_path_factory.mktemp("harness") / "run"
+    _run("--suite", SUITE, "--maps", str(MAPS), "--rovers", ",".join(map(str, ROVERS)), "--planners", ",".join(PLANNERS),
+         "--workers", "2", "--out", str(out))  # fmt: skip
+    return out
+
+
+def test_every_task_and_query_is_stored(experiment: Path) -> None:
+    db = experiment / "results.sqlite"
+    goals = get_suite(SUITE).goals_per_map
+    assert _rows(db, "SELECT COUNT(*) FROM runs")[0][0] == len(PLANNERS) * MAPS * goals * len(ROVERS)
+    assert _rows(db, "SELECT COUNT(*) FROM results")[0][0] == len(PLANNERS) * MAPS * goals * sum(ROVERS)
+    assert _rows(db, "SELECT COUNT(*) FROM queries")[0][0] == MAPS * goals * max(ROVERS)
+    assert _rows(db, "SELECT DISTINCT status FROM runs") == [("done",)]
+    assert [r[0] for r in _rows(db, "SELECT label FROM planners ORDER BY position")] == list(PLANNERS)
+    invocation = _rows(db, "SELECT outcome, tasks_run FROM invocations")
+    assert invocation == [("finished", len(PLANNERS) * MAPS * goals * len(ROVERS))]
+    experiment_row = _rows(db, "SELECT suite_id, seed, maps, rovers_json, map_mode, versions_json, host_json FROM experiment")[0]
+    assert experiment_row[:5] == (SUITE, 0, MAPS, "[1, 4]", "oracle")
+    assert json.loads(experiment_row[5])["numpy"] == np.__version__
+    assert json.loads(experiment_row[6])["cpus"] == os.cpu_count()
+
+
+def test_queries_are_shared_reachable_and_their_optima_exact(experiment: Path) -> None:
+    db = experiment / "results.sqlite"
+    suite = get_suite(SUITE)
+    for map_index in range(MAPS):
+        world = suite.terrain(map_index, 0)
+        rows = _rows(db, "SELECT goal_row, goal_col, start_row, start_col, optimum FROM queries WHERE map_index = ?", map_index)
+        for goal in {(r[0], r[1]) for r in rows}:
+            exact = networkx_costs_to(world.cost, goal)
+            for _, _, sr, sc, optimum in (r for r in rows if (r[0], r[1]) == goal):
+                assert (sr, sc) != goal and math.isfinite(exact[sr, sc])
+                assert math.isclose(optimum, exact[sr, sc], rel_tol=1e-9)
+    # every planner answered exactly the same (map, goal, rover) queries at each K
+    sets = {}
+    for label in PLANNERS:
+        sets[label] = _rows(
+            db, "SELECT r.k, r.map_index, r.goal_index, x.rover_index FROM results x JOIN runs r ON r.id = x.run_id"
+            " JOIN planners p ON p.id = r.planner_id WHERE p.label = ? ORDER BY 1, 2, 3, 4", label,
+        )  # fmt: skip
+    assert all(s == sets["astar"] for s in sets.values())
+
+
+def _reference_cell_cost(cost: np.ndarray, cells: np.ndarray) -> float:
+    total = 0.0
+    for (r0, c0), (r1, c1) in zip(cells[:-1], cells[1:]):
+        total += math.hypot(r1 - r0, c1 - c0) * (cost[int(r0), int(c0)] + cost[int(r1), int(c1)]) / 2
+    return total
+
+
+def _reference_polyline_cost(cost: np.ndarray, points: np.ndarray, steps: int = 4000) -> float:
+    total = 0.0
+    for (x0, y0), (x1, y1) in zip(points[:-1], points[1:]):
+        t = (np.arange(steps) + 0.5) / steps
+        xs, ys = x0 + t * (x1 - x0), y0 + t * (y1 - y0)
+        total += math.hypot(x1 - x0, y1 - y0) * float(cost[ys.astype(int), xs.astype(int)].mean())
+    return total
+
+
+def test_exact_planners_optimal_and_stored_paths_cost_what_is_recorded(experiment: Path) -> None:
+    db = experiment / "results.sqlite"
+    per_planner = dict(
+        _rows(db, "SELECT p.label, MIN(x.success) * MIN(x.optimal) FROM results x JOIN runs r ON r.id = x.run_id"
+                  " JOIN planners p ON p.id = r.planner_id GROUP BY p.label")  # fmt: skip
+    )
+    assert per_planner == {label: 1 for label in PLANNERS}  # every query solved at the optimum (theta*: at or below)
+    ratios = _rows(db, "SELECT p.label, MAX(x.ratio), MIN(x.ratio) FROM results x JOIN runs r ON r.id = x.run_id"
+                       " JOIN planners p ON p.id = r.planner_id GROUP BY p.label")  # fmt: skip
+    for label, high, low in ratios:
+        if label == "theta_star":
+            assert high <= 1 + 1e-9 and low < 1  # any-angle paths beat the 8-connected optimum somewhere
+        else:
+            assert math.isclose(high, 1.0, rel_tol=1e-9) and math.isclose(low, 1.0, rel_tol=1e-9)
+    suite = get_suite(SUITE)
+    checked = 0
+    for kind, points_json, map_index, cost in _rows(
+        db, "SELECT s.kind, s.points_json, r.map_index, x.cost FROM paths s JOIN runs r ON r.id = s.run_id"
+            " JOIN results x ON x.run_id = s.run_id AND x.rover_index = s.rover_index",
+    ):  # fmt: skip
+        world = suite.terrain(map_index, 0)
+        points = np.array(json.loads(points_json), dtype=float)
+        expected = _reference_cell_cost(world.cost, points) if kind == "cells" else _reference_polyline_cost(world.cost, points)
+        assert math.isclose(cost, expected, rel_tol=1e-9 if kind == "cells" else 1e-3)
+        checked += 1
+    assert checked >= MAPS * len(PLANNERS)
+
+
+def test_aggregates_equal_direct_means_and_carry_intervals(experiment: Path) -> None:
+    db = experiment / "results.sqlite"
+    for label in PLANNERS:
+        for k in ROVERS:
+            rows = _rows(
+                db, "SELECT x.success, x.optimal, x.ratio FROM results x JOIN runs r ON r.id = x.run_id JOIN planners p"
+                " ON p.id = r.planner_id WHERE p.label = ? AND r.k = ?", label, k,
+            )  # fmt: skip
+            success = np.mean([r[0] for r in rows])
+            score = np.mean([1 / r[2] if r[0] else 0.0 for r in rows])
+            stored = dict((m, (v, lo, hi, n)) for m, v, lo, hi, n in _rows(
+                db, "SELECT metric, value, ci_low, ci_high, n FROM aggregates WHERE planner = ? AND k = ? AND family = 'all'", label, k,
+            ))  # fmt: skip
+            assert math.isclose(stored["success_rate"][0], success) and stored["success_rate"][3] == len(rows)
+            assert math.isclose(stored["score"][0], score, rel_tol=1e-12)
+            value, low, high, _ = stored["score"]
+            assert low <= value <= high
+            assert stored["planning_ms"][0] > 0 and stored["setup_ms"][3] == MAPS * get_suite(SUITE).goals_per_map
+    families = {r[0] for r in _rows(db, "SELECT DISTINCT family FROM aggregates")}
+    assert families == {"all", "random", "rects"}
+    paired = dict(_rows(db, "SELECT planner, value FROM paired WHERE metric = 'score' AND k = 4 AND family = 'all'"))
+    assert set(paired) == {"dijkstra", "theta_star", "valued"}  # the baseline is the first planner, astar
+    assert paired["theta_star"] > 0 and abs(paired["dijkstra"]) < 1e-9
+
+
+def test_value_map_hook_is_stored_for_the_sample_maps(experiment: Path) -> None:
+    db = experiment / "results.sqlite"
+    rows = _rows(
+        db, "SELECT r.map_index, r.goal_index, r.k, v.dtype, v.shape_json, v.data FROM value_maps v JOIN runs r ON r.id = v.run_id"
+        " JOIN planners p ON p.id = r.planner_id WHERE p.label = 'valued' ORDER BY r.map_index",
+    )  # fmt: skip
+    assert [(m, g, k) for m, g, k, *_ in rows] == [(0, 0, 1), (1, 0, 1)]
+    suite = get_suite(SUITE)
+    for map_index, _, _, dtype, shape, data in rows:
+        values = np.frombuffer(data, dtype=dtype).reshape(json.loads(shape))
+        goal = _rows(db, "SELECT goal_row, goal_col FROM queries WHERE map_index = ? AND goal_index = 0", map_index)[0]
+        exact = networkx_costs_to(suite.terrain(map_index, 0).cost, tuple(goal))
+        reachable = np.isfinite(exact)
+        np.testing.assert_allclose(values[reachable], -exact[reachable], rtol=1e-6)
+    assert _rows(db, "SELECT COUNT(*) FROM value_maps v JOIN runs r ON r.id = v.run_id JOIN planners p ON p.id = r.planner_id"
+                     " WHERE p.label != 'valued'")[0][0] == 0  # fmt: skip
+
+
+def test_report_is_self_contained_and_exports_parse(experiment: Path, tmp_path: Path) -> None:
+    result = CliRunner().invoke(cli, ["report", str(experiment)])
+    assert result.exit_code == 0, result.output
+    page = (experiment / "report.html").read_text()
+    figures = sorted((experiment / "figures").glob("*.png"))
+    names = {f.stem for f in figures}
+    assert {"quality", "scaling", "paths_map0", "values_map0"} <= names
+    assert page.count("<img ") == len(figures) and page.count("src='data:image/png;base64,") == len(figures)
+    assert "src='http" not in page and 'src="http' not in page and "<link" not in page  # nothing fetched from elsewhere
+    markdown = (experiment / "report.md").read_text()
+    for figure in figures:
+        assert f"(figures/{figure.name})" in markdown
+
+    result = CliRunner().invoke(cli, ["export", str(experiment), "--csv", "--ompl", "--to", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    db = experiment / "results.sqlite"
+    with (tmp_path / "queries.csv").open() as handle:
+        assert sum(1 for _ in handle) - 1 == _rows(db, "SELECT COUNT(*) FROM results")[0][0]
+    from ompl.tools import readBenchmarkLog
+
+    arena = tmp_path / "arena.db"
+    readBenchmarkLog(str(arena), [str(tmp_path / f"{SUITE}_K4.log")], False)
+    solved = dict(_rows(arena, "SELECT c.name, AVG(r.solved) FROM runs r JOIN plannerConfigs c ON c.id = r.plannerid GROUP BY c.name"))
+    counts = dict(_rows(arena, "SELECT c.name, COUNT(*) FROM runs r JOIN plannerConfigs c ON c.id = r.plannerid GROUP BY c.name"))
+    assert counts == {label: MAPS * get_suite(SUITE).goals_per_map * 4 for label in PLANNERS}
+    assert solved == {label: 1.0 for label in PLANNERS}
+
+
+def test_crashing_hanging_and_raising_planners_fail_alone(tmp_path: Path) -> None:
+    for name, cls in (("crash", "CrashPlanner"), ("hang", "HangPlanner"), ("raise", "RaisePlanner")):
+        _register(name, cls)
+    out = tmp_path / "broken"
+    _run("--suite", SUITE, "--maps", "1", "--planners", "dijkstra,crash,hang,raise", "--workers", "2",
+         "--task-timeout", "3", "--out", str(out))  # fmt: skip
+    db = out / "results.sqlite"
+    runs = _rows(db, "SELECT p.label, r.status, r.message, r.detail, r.worker_pid FROM runs r JOIN planners p ON p.id = r.planner_id")
+    by_planner: dict[str, set] = {}
+    for label, status, message, detail, _ in runs:
+        by_planner.setdefault(label, set()).add(status)
+        if label == "crash":
+            assert "SIGSEGV" in message
+        if label == "hang":
+            assert "time limit of 3 s" in message
+        if label == "raise":
+            assert message == "RuntimeError: deliberately broken planner" and "Traceback" in detail
+    assert by_planner == {"dijkstra": {"done"}, "crash": {"crashed"}, "hang": {"time_limit"}, "raise": {"error"}}
+    success = dict(_rows(db, "SELECT planner, value FROM aggregates WHERE metric = 'success_rate' AND family = 'all'"))
+    assert success == {"dijkstra": 1.0, "crash": 0.0, "hang": 0.0, "raise": 0.0}  # failures count as queries
+    time.sleep(0.5)
+    for *_, pid in runs:
+        assert not _alive(pid), f"worker {pid} outlived the run"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+SLOW_RUN = ("--suite", SUITE, "--maps", "2", "--planners", "slow:delay=0.3,astar", "--workers", "1")
+
+
+def _cli_process(out: Path) -> list[str]:
+    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli import main; main()"
+    return [sys.executable, "-c", code, "run", *SLOW_RUN, "--out", str(out)]
+
+
+def _comparable(db: Path) -> tuple[list, list, list]:
+    """Everything a run stores that must not depend on timing: per-query metrics, tasks, quality aggregates."""
+    results = _rows(
+        db, "SELECT p.label, r.k, r.map_index, r.goal_index, x.rover_index, x.status, x.success, x.cost, x.ratio, x.optimal,"
+        " x.collisions, x.length_cells, x.smoothness, x.clearance, x.expansions FROM results x JOIN runs r ON r.id = x.run_id"
+        " JOIN planners p ON p.id = r.planner_id ORDER BY 1, 2, 3, 4, 5",
+    )  # fmt: skip
+    runs = _rows(db, "SELECT p.label, r.k, r.map_index, r.goal_index, r.status, r.seed, r.expansions FROM runs r"
+                     " JOIN planners p ON p.id = r.planner_id ORDER BY 1, 2, 3, 4")  # fmt: skip
+    quality = _rows(db, "SELECT planner, k, family, metric, value, ci_low, ci_high FROM aggregates WHERE metric IN"
+                        " ('success_rate', 'optimal_rate', 'score', 'ratio_median') ORDER BY 1, 2, 3, 4")  # fmt: skip
+    return results, runs, quality
+
+
+def _wait_for_tasks(db: Path, count: int, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if db.exists() and _rows(db, "SELECT COUNT(*) FROM sqlite_master WHERE name = 'runs'")[0][0]:
+            if _rows(db, "SELECT COUNT(*) FROM runs")[0][0] >= count:
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"{db} never held {count} tasks")
+
+
+def test_killed_run_resumes_and_same_seed_gives_identical_metrics(tmp_path: Path) -> None:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
+    killed = tmp_path / "killed"
+    process = subprocess.Popen(_cli_process(killed), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    db = killed / "results.sqlite"
+    _wait_for_tasks(db, 2)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait(timeout=30)
+    before = _rows(db, "SELECT id, finished_at FROM runs ORDER BY id")
+    assert 2 <= len(before) < 8, "the run was not interrupted mid-way"
+    workers = {pid for (pid,) in _rows(db, "SELECT DISTINCT worker_pid FROM runs")}
+    time.sleep(1.0)
+    assert not any(_alive(pid) for pid in workers), "a worker outlived its killed run"
+
+    resumed = subprocess.run(_cli_process(killed), env=env, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{len(before)} of 8 tasks already done" in resumed.stderr
+    assert _rows(db, "SELECT id, finished_at FROM runs WHERE id <= ? ORDER BY id", before[-1][0]) == before  # kept, not redone
+    assert _rows(db, "SELECT outcome FROM invocations ORDER BY id") == [("running",), ("finished",)]  # the first was killed
+
+    _register("slow", "SlowPlanner")
+    fresh = tmp_path / "fresh"
+    _run(*SLOW_RUN, "--out", str(fresh))
+    assert _comparable(db) == _comparable(fresh / "results.sqlite")
+    other = tmp_path / "other-seed"
+    _run(*SLOW_RUN, "--seed", "1", "--out", str(other))
+    assert _comparable(other / "results.sqlite")[0] != _comparable(db)[0]  # the comparison above is not vacuous
+
+
+def test_perceived_map_is_planned_on_but_paths_are_scored_on_the_truth(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def blind(image: np.ndarray, cell_px: int) -> np.ndarray:  # sees no obstacle at all
+        return np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px))
+
+    monkeypatch.setattr(terrain, "perceive", blind)
+    out = tmp_path / "perceived"
+    _run("--suite", SUITE, "--maps", "2", "--planners", "astar", "--map", "perceived", "--workers", "1", "--out", str(out))
+    db = out / "results.sqlite"
+    rows = _rows(db, "SELECT success, valid, collisions, status FROM results")
+    assert {r[3] for r in rows} == {"solved"}  # astar believed every straight line was free...
+    assert any(r[2] > 0 for r in rows) and all(r[0] == r[1] == (r[2] == 0) for r in rows)  # ...the truth disagrees
+    assert _rows(db, "SELECT map_mode FROM experiment")[0][0] == "perceived"
+    data = _rows(db, "SELECT dtype, shape_json, data FROM map_arrays WHERE map_index = 0 AND name = 'perceived_cost'")[0]
+    assert (np.frombuffer(data[2], dtype=data[0]) == 1.0).all()

@@ -1,0 +1,110 @@
+"""Bad input to ``compare run / report / export / list --suites``: exit code 2, one line, no traceback."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import planners
+import terrain
+from compare import run_cli, suites
+from compare.cli import cli
+from compare.specs import PlannerSpecError, parse_planners
+
+
+def _fails(args: list[str], *expected: str) -> str:
+    result = CliRunner().invoke(cli, args)
+    output = result.output.strip()
+    assert result.exit_code == 2, output
+    assert "Traceback" not in output and len(output.splitlines()) == 1, output
+    for text in expected:
+        assert text in output, output
+    return output
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--planners", "astr"], ("unknown planner 'astr'", "did you mean astar")),
+        (["--suite", "grid46-v1"], ("unknown suite 'grid46-v1'", "did you mean grid64-v1")),
+        (["--planners", "astar:weight=2"], ("planner 'astar' has no parameter 'weight'", "it takes no parameters")),
+        (["--planners", "weighted_astar:wieght=2"], ("has no parameter 'wieght'", "it takes weight")),
+        (["--planners", "astar:weight"], ("parameter 'weight' must look like name=value",)),
+        (["--planners", "astar,,dijkstra"], ("empty entry",)),
+        (["--planners", "astar,astar"], ("'astar' is listed twice",)),
+        (["--planners", "weight=2,astar"], ("comes before any planner name",)),
+        (["--maps", "0"], ("'--maps'", "0 is not in the range x>=1")),
+        (["--budget", "-1"], ("'--budget'", "x>0")),
+        (["--workers", "0"], ("'--workers'", "x>=1")),
+        (["--seed", "-3"], ("'--seed'", "x>=0")),
+        (["--rovers", "0,10"], ("'--rovers'", "every rover count must be >= 1")),
+        (["--rovers", "ten"], ("'--rovers'", "comma-separated list of positive integers")),
+        (["--map", "guessed"], ("'--map'", "'oracle', 'perceived'")),
+        (["--baseline", "dijkstar"], ("--baseline 'dijkstar' is not among the planners",)),
+        (["--device", "tpu"], ("--device 'tpu': expected cpu, cuda or cuda:N",)),
+    ],
+)
+def test_bad_run_input_exits_2_with_one_line(args: list[str], expected: tuple[str, ...], tmp_path: Path) -> None:
+    _fails(["run", *args, "--out", str(tmp_path / "never")], *expected)
+    assert not (tmp_path / "never").exists()  # nothing was started
+
+
+def test_invalid_parameter_value_names_the_parameter_and_range(tmp_path: Path) -> None:
+    planners.register("slow", "harness_planners:SlowPlanner", replace=True)
+    _fails(["run", "--planners", "slow:delay=-1", "--out", str(tmp_path / "x")], "planner 'slow'", "delay must be", "[0, 60]", "-1")
+
+
+def test_perceived_map_without_perception_says_so(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delattr(terrain, "perceive")
+    _fails(["run", "--suite", "grid16-v1", "--map", "perceived", "--out", str(tmp_path / "x")], "needs terrain.perceive")
+
+
+def test_unavailable_suite_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    missing = suites.GeneratedSuite("nowhere-v1", "test", (suites.Family("x", "no-such-generator-v1"),), 1, 1, 1)
+    monkeypatch.setitem(suites._SUITES, missing.id, missing)
+    _fails(["run", "--suite", "nowhere-v1", "--out", str(tmp_path / "x")], "cannot run here", "no-such-generator-v1")
+    listing = CliRunner().invoke(cli, ["list", "--suites"], terminal_width=250)
+    assert listing.exit_code == 0 and "unavailable" in listing.output
+
+
+def test_another_experiment_in_the_same_directory_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "exp"
+    first = CliRunner().invoke(cli, ["run", "--suite", "grid16-v1", "--maps", "1", "--planners", "dijkstra", "--workers", "1", "--out", str(out)])
+    assert first.exit_code == 0, first.output
+    _fails(["run", "--suite", "grid16-v1", "--maps", "1", "--seed", "7", "--planners", "dijkstra", "--out", str(out)],
+           "holds another experiment", "seed 0 there, 7 now", "--out")  # fmt: skip
+    _fails(["report", str(out), "--baseline", "astar"], "not a planner of this experiment")
+    _fails(["export", str(out)], "--csv, --ompl")
+
+
+def test_report_and_export_of_a_directory_without_results(tmp_path: Path) -> None:
+    _fails(["report", str(tmp_path)], "no results in")
+    _fails(["export", str(tmp_path), "--csv"], "no results in")
+    (tmp_path / "results.sqlite").write_text("not a database")
+    _fails(["report", str(tmp_path)], "is not a roverbench results file")
+
+
+def test_dataset_directory_is_not_passed_off_as_a_suite(tmp_path: Path) -> None:
+    _fails(["run", "--suite", str(tmp_path), "--out", str(tmp_path / "x")], "dataset directories cannot serve as suites yet")
+
+
+def test_list_suites_and_cli_defaults_match_the_registry() -> None:
+    result = CliRunner().invoke(cli, ["list", "--suites"], terminal_width=250)
+    assert result.exit_code == 0
+    for suite_id in ("grid64-v1", "mixed64-v1", "maze28-v1", "mars128-v1", "grid16-v1"):
+        assert suite_id in result.output
+    assert run_cli.DEFAULT_SUITE == suites.DEFAULT_SUITE and run_cli.MAP_MODES == suites.MAP_MODES
+
+
+def test_planner_list_grammar() -> None:
+    assert parse_planners("astar,rrtstar:budget=1.0,range=2,dijkstra") == [
+        ("astar", {}), ("rrtstar", {"budget": 1.0, "range": 2}), ("dijkstra", {}),
+    ]  # fmt: skip
+    assert parse_planners("dbcnn:device=cuda:0,weights=run/w.safetensors,max_steps=none") == [
+        ("dbcnn", {"device": "cuda:0", "weights": "run/w.safetensors", "max_steps": None}),
+    ]
+    assert parse_planners("x:flag=true") == [("x", {"flag": True})]
+    with pytest.raises(PlannerSpecError, match="nothing follows"):
+        parse_planners("astar:")

@@ -1,0 +1,123 @@
+"""The networks: shapes on any map, Q everywhere from one pass, receptive fields, parameter counts from Table 3.1."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from learned.inputs import COORD_SCALE, batch_inputs, input_channels
+from learned.models import MODELS, NetworkConfig, model_config
+from learned.networks import build_network, parameter_count, pool_strides
+
+SIZES = [(16, 16), (9, 23), (14, 11), (1, 12), (5, 31)]
+
+
+def _q(network: torch.nn.Module, x: np.ndarray) -> np.ndarray:
+    with torch.inference_mode():
+        return network.eval()(torch.from_numpy(x)).numpy()
+
+
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_q_shape_on_square_and_non_square_grid_maps(model):
+    torch.manual_seed(0)
+    network = build_network(model_config(model, image_channels=1, cell_px=1, vin_iterations=5))
+    for h, w in SIZES:
+        images = np.zeros((2, 1, h, w), dtype=np.float32)
+        x = batch_inputs(images, np.array([[0, 0], [h - 1, w - 1]]), 1, network_coords(model))
+        q = _q(network, x)
+        assert q.shape == (2, 8, h, w)
+        assert np.isfinite(q).all()
+
+
+@pytest.mark.parametrize("model", sorted(MODELS))
+def test_q_shape_on_mars_like_images(model):
+    """Two image channels at cell_px = 4: Q comes out at planning-cell resolution."""
+    network = build_network(model_config(model, image_channels=2, cell_px=4, vin_iterations=5))
+    for h, w in [(8, 8), (6, 10), (2, 3)]:
+        x = batch_inputs(np.random.default_rng(0).random((1, 2, 4 * h, 4 * w)), np.array([[1, 1]]), 4, network_coords(model))
+        assert _q(network, x).shape == (1, 8, h, w)
+
+
+def network_coords(model: str) -> bool:
+    return MODELS[model][1]
+
+
+def test_pool_strides_shrink_exactly_to_the_grid():
+    assert pool_strides(1) == (1, 1, 1)
+    assert pool_strides(2) == (2, 1, 1)
+    assert pool_strides(4) == (2, 2, 1)
+    assert pool_strides(8) == (2, 2, 2)
+    assert pool_strides(3) == (1, 1, 3)
+
+
+def test_dbcnn_fuses_branches_as_fc3_over_the_concatenation():
+    """The split evaluation of Fc-3 equals Fc-3 applied to [f1, f2(cell)] at every cell."""
+    torch.manual_seed(3)
+    network = build_network(NetworkConfig("dbcnn")).eval()
+    x = torch.from_numpy(batch_inputs(np.random.default_rng(1).random((2, 1, 12, 17)) > 0.8, np.array([[3, 4], [0, 16]]), 1, False))
+    with torch.inference_mode():
+        features = network.reprocessing(x)
+        f1, f2 = network.branch_one(features), network.branch_two(features)
+        joined = torch.cat([f1[:, :, None, None].expand(-1, -1, 12, 17), f2], dim=1)
+        expected = network.fc3(joined)
+        assert torch.allclose(network(x), expected, atol=1e-6)
+
+
+def _q_change(network, image: np.ndarray, goal_a, goal_b, coords: bool) -> np.ndarray:
+    """|Q(goal_a) - Q(goal_b)| summed over actions, per cell."""
+    qa = _q(network, batch_inputs(image[None], np.array([goal_a]), 1, coords))[0]
+    qb = _q(network, batch_inputs(image[None], np.array([goal_b]), 1, coords))[0]
+    return np.abs(qa - qb).sum(axis=0)
+
+
+def test_branch_one_is_global_and_resnet_is_local():
+    """Moving the goal far away changes DB-CNN's Q at every cell (through f1) but not ResNet's far from both goals."""
+    torch.manual_seed(0)
+    image = np.zeros((1, 48, 48), dtype=np.float32)
+    dbcnn = build_network(NetworkConfig("dbcnn"))
+    resnet = build_network(NetworkConfig("resnet"))
+    torch.manual_seed(0)
+    with torch.no_grad():  # make sure f1 is not dead at this initialisation
+        dbcnn.branch_one.fc2.bias.fill_(0.5)
+    far_goal_a, far_goal_b = (2, 2), (2, 45)
+    corner = (slice(36, 48), slice(20, 28))  # more than 30 cells from both goals
+    assert (_q_change(dbcnn, image, far_goal_a, far_goal_b, False)[corner] > 0).all()
+    assert np.allclose(_q_change(resnet, image, far_goal_a, far_goal_b, False)[corner], 0.0)
+
+
+def test_vin_sees_about_k_cells():
+    """A VIN with K iterations does not see a goal farther than about K cells (each iteration moves value one cell)."""
+    torch.manual_seed(0)
+    vin = build_network(NetworkConfig("vin", vin_iterations=6))
+    image = np.zeros((1, 10, 40), dtype=np.float32)
+    change = _q_change(vin, image, (5, 0), (5, 1), False)
+    assert change[:, 20:].max() == 0.0  # 19+ cells away: untouched
+    assert change[:, :5].max() > 0.0
+
+
+def test_coordinate_channels_are_goal_relative():
+    x = batch_inputs(np.zeros((1, 1, 8, 12)), np.array([[2, 7]]), 1, True)[0]
+    assert x.shape[0] == input_channels(1, True) == 5
+    assert x[1, 2, 7] == 1.0 and x[1].sum() == 1.0  # goal channel
+    assert x[2, 0, 3] == pytest.approx(2 / COORD_SCALE) and x[3, 0, 3] == pytest.approx(4 / COORD_SCALE)
+    assert x[4, 2, 7] == 0.0 and x[4, 5, 3] == pytest.approx(5 / COORD_SCALE)  # 3-4-5 triangle
+    pixels = batch_inputs(np.zeros((1, 2, 8, 8)), np.array([[1, 0]]), 4, True)[0]
+    assert pixels[2].sum() == 16.0 and pixels[2, 4:8, 0:4].all()  # the goal cell's 4x4 pixels
+
+
+def test_parameter_counts_follow_table_3_1():
+    """Counted by hand from the layer list (kernels x in-channels + bias, per output channel)."""
+
+    def conv(cin, cout, k):
+        return cout * (cin * k * k + 1)
+
+    c_in = 2  # obstacle map + goal
+    reprocessing = conv(c_in, 6, 5) + conv(6, 12, 4)
+    branch_two = conv(12, 20, 5) + 4 * conv(20, 20, 3) + conv(20, 10, 3)
+    branch_one = conv(12, 20, 5) + 3 * conv(20, 20, 3) + (20 * 192 + 192) + (192 * 10 + 10)
+    assert parameter_count(build_network(NetworkConfig("dbcnn"))) == reprocessing + branch_one + branch_two + 8 * 21
+    assert parameter_count(build_network(NetworkConfig("resnet"))) == reprocessing + branch_two + 8 * 11
+    assert parameter_count(build_network(NetworkConfig("dcnn"))) == reprocessing + branch_two + 8 * 11
+    vin = conv(c_in, 150, 3) + 150 + 10 * 2 * 9 + 10 * 8
+    assert parameter_count(build_network(NetworkConfig("vin"))) == vin

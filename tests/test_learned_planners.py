@@ -1,0 +1,99 @@
+"""The learned planners: registry, conformance suite with the shipped weights, one forward pass for K rovers."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import planners
+import terrain
+from learned.models import MODELS
+from learned.weights import WeightsError
+from planners.plan import Status
+from planners.testing import parametrize_with_checks
+from terrain import path_cost, path_violation
+
+LEARNED = sorted(MODELS)
+
+
+def test_registered_through_entry_points_with_their_tags():
+    infos = planners.available()
+    for name in LEARNED:
+        assert not infos[name].error, infos[name].error
+        assert infos[name].source.startswith("plugin")
+        assert {"learned", "batched", "needs_weights"} <= infos[name].tags
+
+
+def test_listing_planners_does_not_import_torch():
+    code = "import sys, planners; planners.available(); planners.make('dbcnn'); assert 'torch' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@parametrize_with_checks([planners.make(name, device="cpu") for name in LEARNED])
+def test_conformance_with_shipped_weights(planner, check):
+    check(planner)
+
+
+def _queries(world, count, seed):
+    rng = np.random.default_rng(seed)
+    free = np.argwhere(world.free)
+    picked = free[rng.choice(len(free), size=count + 1, replace=False)]
+    return tuple(int(v) for v in picked[0]), picked[1:]
+
+
+def test_one_forward_pass_serves_every_rover():
+    planner = planners.make("dbcnn-coord", device="cpu")
+    world = terrain.make("grid-rects-v1", size=32, seed=4)
+    goal, starts = _queries(world, 50, seed=1)
+    planner.plan(world, goal, starts[:1])  # load the weights
+    network = next(iter(planner._networks.values()))[0]
+    calls = []
+    handle = network.register_forward_hook(lambda *args: calls.append(1))
+    try:
+        plan = planner.plan(world, goal, starts)
+    finally:
+        handle.remove()
+    assert len(calls) == 1 and len(plan) == 50
+    assert plan.setup_seconds > 0 and plan.device == "cpu"
+    for rover in plan.rovers:
+        assert rover.status in {Status.SOLVED, Status.COLLISION, Status.LOOP, Status.STEP_LIMIT}
+        if rover.solved:
+            assert path_violation(world.cost, rover.path) is None
+            assert rover.cost == pytest.approx(path_cost(world.cost, rover.path), rel=1e-9)
+        else:
+            assert rover.message and np.isinf(rover.cost)
+
+
+def test_value_map_is_the_max_of_q():
+    planner = planners.make("vin", device="cpu")
+    world = terrain.make("grid-rects-v1", size=20, seed=2)
+    goal, _ = _queries(world, 1, seed=0)
+    q = planner.q_values(world, goal)
+    assert q.shape == (8, 20, 20)
+    np.testing.assert_array_equal(planner.value_map(world, goal), q.max(axis=0))
+
+
+def test_step_limit_and_bad_hyperparameters():
+    world = terrain.make("grid-rects-v1", size=24, seed=9)
+    goal, starts = _queries(world, 10, seed=3)
+    plan = planners.make("dbcnn-coord", device="cpu", max_steps=1).plan(world, goal, starts)
+    far = [r for r in plan.rovers if max(abs(r.start[0] - goal[0]), abs(r.start[1] - goal[1])) > 1]
+    assert far and all(r.status in {Status.STEP_LIMIT, Status.COLLISION, Status.LOOP} for r in far)
+    with pytest.raises(ValueError, match="max_steps"):
+        planners.make("dbcnn", max_steps=-2).plan(world, goal, starts)
+    with pytest.raises(WeightsError, match="neither a shipped name"):
+        planners.make("resnet", weights="missing-weights").plan(world, goal, starts)
+    with pytest.raises(ValueError, match="unknown device"):
+        planners.make("dcnn", device="tpu9").plan(world, goal, starts)
+
+
+def test_auto_weights_follow_the_map_kind():
+    """Grid weights refuse a Mars image (other channels and cell_px) with a clear message, unless Mars weights ship."""
+    mars = terrain.make("mars-synth-v1", size=32, seed=1)
+    goal, starts = _queries(mars, 3, seed=0)
+    for name in ("resnet", "dcnn", "vin"):
+        with pytest.raises(WeightsError, match="compare train"):
+            planners.make(name, device="cpu").plan(mars, goal, starts)

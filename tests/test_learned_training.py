@@ -1,0 +1,132 @@
+"""Training: the tie-aware loss, learning on a tiny dataset, bit-for-bit resume, and the ``compare train`` command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+from safetensors.torch import load_file
+
+from compare.cli import cli
+from learned.datasets import build_dataset, preset
+from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
+from learned.trainset import from_dataset
+
+TIME_FIELDS = ("epoch_seconds", "eval_seconds")
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("data") / "tiny-grid16"
+    dataset = build_dataset(preset("tiny-grid16"), directory, workers=1, progress=False, preset_name="tiny-grid16")
+    return directory, from_dataset(dataset, "train"), from_dataset(dataset, "test")
+
+
+def test_tie_loss_is_minus_log_of_the_optimal_set_probability():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(2, 8, 3, 4)).astype(np.float32)
+    masks = rng.integers(0, 256, size=(2, 3, 4)).astype(np.uint8)
+    masks[0, 0, 0] = 0  # an unlabelled cell
+    cells = masks != 0
+    expected = []
+    for b, r, c in zip(*np.nonzero(cells)):
+        p = np.exp(q[b, :, r, c] - q[b, :, r, c].max())
+        p /= p.sum()
+        expected.append(-np.log(sum(p[a] for a in range(8) if masks[b, r, c] >> a & 1)))
+    loss = tie_loss(torch.from_numpy(q), torch.from_numpy(optimal_bits(masks)), torch.from_numpy(cells))
+    assert float(loss) == pytest.approx(np.mean(expected), rel=1e-5)
+    q_t = torch.from_numpy(q).requires_grad_()
+    tie_loss(q_t, torch.from_numpy(optimal_bits(masks)), torch.from_numpy(cells)).backward()
+    assert torch.isfinite(q_t.grad).all() and q_t.grad[0, :, 0, 0].abs().sum() == 0  # no gradient from unlabelled cells
+
+
+def _chance(data) -> float:
+    """Accuracy of a uniformly random action: mean fraction of optimal actions over labelled cells."""
+    masks = data.action_mask[data.action_mask != 0]
+    return float(np.mean(np.unpackbits(masks[:, None], axis=1).sum(axis=1) / 8))
+
+
+def test_tiny_dataset_trains_well_above_chance(tiny, tmp_path):
+    _, train_set, test_set = tiny
+    config = TrainConfig("dbcnn-coord", epochs=12, batch_size=8, lr=3e-3, threads=1, eval_maps=64)
+    sidecar = fit(config, train_set, test_set, tmp_path / "run", progress=False, plot=False)
+    chance = _chance(train_set)
+    first, last = json.loads((tmp_path / "run" / "metrics.json").read_text())[0], sidecar["metrics"]
+    assert last["loss"] < first["loss"]
+    assert last["train_accuracy"] > chance + 0.3, (chance, last)
+    assert last["test_accuracy"] > chance + 0.2, (chance, last)
+    assert last["train_success"] > 0.3
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_resume_after_interruption_continues_the_same_run(tiny, tmp_path):
+    _, train_set, test_set = tiny
+    config = TrainConfig("resnet", epochs=3, batch_size=16, lr=2e-3, threads=1, eval_maps=8)
+    whole = fit(config, train_set, test_set, tmp_path / "whole", progress=False, plot=False)
+
+    def stop(epoch, batch, batches):
+        if epoch == 1 and batch == 2:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        fit(config, train_set, test_set, tmp_path / "cut", progress=False, plot=False, callback=stop)
+    assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text())["epoch"] == 1
+    with pytest.raises(TrainingError, match="already holds a run"):
+        fit(config, train_set, test_set, tmp_path / "cut", progress=False, plot=False)
+    resumed = fit(config, train_set, test_set, tmp_path / "cut", resume=True, progress=False, plot=False)
+
+    a, b = load_file(tmp_path / "whole" / "weights.safetensors"), load_file(tmp_path / "cut" / "weights.safetensors")
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    strip = lambda row: {k: v for k, v in row.items() if k not in TIME_FIELDS}  # noqa: E731
+    history_a = json.loads((tmp_path / "whole" / "metrics.json").read_text())
+    history_b = json.loads((tmp_path / "cut" / "metrics.json").read_text())
+    assert [strip(r) for r in history_a] == [strip(r) for r in history_b]
+    assert strip(whole["metrics"]) == strip(resumed["metrics"])
+
+    changed = TrainConfig("resnet", epochs=4, batch_size=16, lr=1e-3, threads=1, eval_maps=8)
+    with pytest.raises(TrainingError, match="another run"):
+        fit(changed, train_set, test_set, tmp_path / "cut", resume=True, progress=False, plot=False)
+
+
+def test_resume_needs_a_checkpoint(tiny, tmp_path):
+    _, train_set, test_set = tiny
+    from learned.checkpoint import CheckpointError
+
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        fit(TrainConfig("dcnn", epochs=1), train_set, test_set, tmp_path / "empty", resume=True, progress=False)
+
+
+def test_compare_train_writes_metrics_plot_and_weights(tiny, tmp_path):
+    directory, _, _ = tiny
+    out = tmp_path / "cli-run"
+    args = ["train", "--model", "vin", "--dataset", str(directory), "--out", str(out), "--epochs", "1", "--vin-iterations", "8"]
+    result = CliRunner().invoke(cli, [*args, "--threads", "1", "--eval-maps", "4", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    for name in ("metrics.csv", "metrics.json", "metrics.png", "weights.safetensors", "weights.json", "checkpoint.json"):
+        assert (out / name).is_file(), name
+    assert (out / "metrics.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    sidecar = json.loads((out / "weights.json").read_text())
+    assert sidecar["model"] == "vin" and sidecar["network"]["vin_iterations"] == 8
+    assert sidecar["training"]["command"].startswith("compare train --model vin")
+    assert sidecar["dataset"]["id"] == "tiny-grid16" and len(sidecar["dataset"]["sha256"]) == 64
+    header = (out / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"epoch_seconds", "loss", "train_accuracy", "test_accuracy", "train_success", "test_success"} <= set(header)
+
+    again = CliRunner().invoke(cli, args)
+    assert again.exit_code == 2 and "--resume" in again.output
+    missing = CliRunner().invoke(cli, ["train", "--model", "vin", "--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "x")])
+    assert missing.exit_code == 2 and "no such dataset directory" in missing.output
+
+
+def test_train_reads_the_dataset_splits(tiny, tmp_path):
+    directory, train_set, test_set = tiny
+    sidecar = train(TrainConfig("dcnn", epochs=1, max_maps=5, eval_maps=2, threads=1), directory, tmp_path / "r", progress=False, plot=False)
+    assert sidecar["dataset"]["maps"] == 5 and sidecar["dataset"]["split"] == "train"
+    assert sidecar["test_dataset"]["maps"] == test_set.source["maps"] == 6  # 1/7 of the 42 maps
+    assert len(train_set) == 36 * 2  # two goals per map
