@@ -1,6 +1,6 @@
 """Learned planners: epoch time (DB-CNN vs VIN, K = 80), all-cells Q for one map, and 1000 rovers planned at once.
 
-    python benchmarks/learned.py --threads 1 --repeats 5 --json learned.json
+    python benchmarks/learned.py --threads 1 --repeats 5 --dataset data/paper-grid64 --json learned.json
 
 1. Epoch time: every network trains one epoch (the training pass only, the
    paper's ET) on the same 64x64 ``grid-rects-v1`` samples, same batch size,
@@ -11,6 +11,10 @@
    uniformly from the free cells that reach the goal (setup: forward pass;
    planning: compiled rollouts), median of setup + planning, CPU; Dijkstra
    on the same query for reference (one backward search serves all rovers).
+
+4. With ``--dataset DIR``: every shipped model that fits the dataset, scored
+   on its whole test split (accuracy with ties, strict accuracy, success
+   rate and %Opt of greedy rollouts from the stored starts).
 
 Weights: the shipped ones (``weights="auto"``); untrained networks take the
 same time.  ``--threads`` sets torch's CPU threads (1 by default: on a
@@ -89,10 +93,10 @@ def query_times(world, goal, starts, repeats: int) -> dict[str, dict[str, float]
         row = {}
         if name in MODELS:
             row["q_all_cells_ms"] = 1e3 * statistics.median(timed(lambda p=planner: p.q_values(world, goal), repeats))
-        plans = []
+        plans: list = []
 
-        def plan_all(p=planner):
-            plans.append(p.plan(world, goal, starts))
+        def plan_all(p=planner, out=plans):
+            out.append(p.plan(world, goal, starts))
 
         totals = timed(plan_all, repeats)
         row["rovers_1000_ms"] = 1e3 * statistics.median(totals)
@@ -101,6 +105,30 @@ def query_times(world, goal, starts, repeats: int) -> dict[str, dict[str, float]
         row["solved"] = float(np.mean([r.solved for r in plans[-1].rovers]))
         results[name] = row
     return results
+
+
+def held_out_scores(directory: str) -> dict[str, dict[str, float]]:
+    """Every learned planner whose shipped weights fit the dataset, scored on all of its test split."""
+    from learned.datasets import open_dataset
+    from learned.evaluation import score_actions
+    from learned.rollout import greedy_actions
+    from learned.trainset import from_dataset
+    from learned.weights import WeightsError, resolve
+
+    data = from_dataset(open_dataset(directory), "test")
+    scores = {}
+    for model in MODELS:
+        try:
+            resolve("auto", model, data.image_channels, data.cell_px)
+        except WeightsError:
+            continue
+        planner = planners.make(model, device="cpu")
+        actions = np.empty(data.label.shape, dtype=np.int64)
+        for i in range(len(data)):
+            world = terrain.Terrain(data.cost[i], data.images[i], cell_px=data.cell_px)
+            actions[i] = greedy_actions(planner.q_values(world, tuple(int(v) for v in data.goals[i])))
+        scores[model] = score_actions(actions, data)
+    return scores
 
 
 def main() -> None:
@@ -113,6 +141,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", default=None, help="also write the numbers to this file")
+    parser.add_argument(
+        "--dataset", action="append", default=[], help="also score the shipped weights on this dataset's test split (repeatable)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     device = resolve_device(args.device)
@@ -120,7 +151,9 @@ def main() -> None:
     samples = make_samples(args.maps, args.seed)
     epochs = epoch_times(samples, device, args.repeats, args.batch_size, args.vin_iterations)
     vin = statistics.median(epochs["vin"])
-    print(f"epoch time, {args.maps} samples of {MAP_SIZE}x{MAP_SIZE}, batch {args.batch_size}, {device}, K={args.vin_iterations} (median of {args.repeats}):")
+    print(
+        f"epoch time, {args.maps} samples of {MAP_SIZE}x{MAP_SIZE}, batch {args.batch_size}, {device}, K={args.vin_iterations} (median of {args.repeats}):"
+    )
     for model, values in epochs.items():
         print(f"  {model:12s} {statistics.median(values):8.2f} s   {statistics.median(values) / vin:5.2f} x VIN")
 
@@ -133,13 +166,30 @@ def main() -> None:
     print(f"  {'planner':12s} {'Q all cells':>12s} {'1000 rovers':>12s} {'setup':>8s} {'rollouts':>9s} {'solved':>7s}")
     for name, row in queries.items():
         q = f"{row['q_all_cells_ms']:9.2f} ms" if "q_all_cells_ms" in row else " " * 12
-        print(f"  {name:12s} {q} {row['rovers_1000_ms']:9.2f} ms {row['setup_ms']:6.2f} ms {row['planning_ms']:6.2f} ms {row['solved']:6.1%}")
+        print(
+            f"  {name:12s} {q} {row['rovers_1000_ms']:9.2f} ms {row['setup_ms']:6.2f} ms {row['planning_ms']:6.2f} ms {row['solved']:6.1%}"
+        )
+    held_out = {}
+    for directory in args.dataset:
+        held_out[directory] = held_out_scores(directory)
+        print(f"held-out test split of {directory} (stored starts, drawn uniformly from the cells that reach the goal):")
+        print(f"  {'planner':12s} {'accuracy':>9s} {'strict':>7s} {'success':>8s} {'%Opt':>6s} {'rollouts':>9s}")
+        for model, row in held_out[directory].items():
+            print(
+                f"  {model:12s} {row['accuracy']:8.1%} {row['strict_accuracy']:7.1%} {row['success']:7.1%} {row['optimal']:6.1%} {row['rollouts']:9d}"
+            )
     if args.json:
         record = {
-            "machine": {"python": platform.python_version(), "torch": torch.__version__, "processor": platform.processor(), "threads": args.threads},
+            "machine": {
+                "python": platform.python_version(),
+                "torch": torch.__version__,
+                "processor": platform.processor(),
+                "threads": args.threads,
+            },
             "args": vars(args),
             "epoch_seconds": epochs,
             "queries": queries,
+            "held_out": held_out,
         }
         with open(args.json, "w") as handle:
             json.dump(record, handle, indent=1)

@@ -102,15 +102,14 @@ def suites_table() -> Table:
     """The registered suites: what each holds and whether it can run here."""
     from .suites import available_suites
 
-    table = Table("suite", "maps", "goals x rovers", "map", "families", "description", title="suites")
+    table = Table("suite", "maps x goals x rovers", "sampling", "map", "families (generator)", "description", title="suites")
     for suite in available_suites().values():
         record = suite.record()
         families = ", ".join(f"{f['label']} ({f['generator']})" for f in record.get("families", []))
         reason = suite.unavailable_reason()
         description = f"[red]unavailable: {reason}[/red]" if reason else suite.description
-        sampling = record.get("sampling", {}).get("rule", "")
         table.add_row(
-            suite.id, str(suite.default_maps), f"{suite.goals_per_map} x {suite.rovers_per_goal} ({sampling})",
-            suite.default_map_mode, families, description,
+            suite.id, f"{suite.default_maps} x {suite.goals_per_map} x {suite.rovers_per_goal}",
+            record.get("sampling", {}).get("rule", ""), suite.default_map_mode, families, description,
         )  # fmt: skip
     return table

@@ -5,12 +5,16 @@
 backend implements the same method; metrics and storage never see how a
 task ran.
 
-:class:`LocalProcessExecutor` keeps a few worker processes, one task each
-at a time.  A planner that raises gives an ERROR result; a worker that dies
-gives CRASHED with its exit code or signal; a task with no answer by its time
-limit gets TIME_LIMIT and its worker (with the worker's process group) is
-killed and replaced.  Workers are forked from a fork server that has
-imported the planners once, so starting or replacing one takes milliseconds.
+:class:`LocalProcessExecutor` runs at most ``workers`` tasks at once, one
+per worker process.  A worker serves one planner configuration only, so a
+planner's memory peak, caches and threads never mix with another's (a
+planner that loads torch does not inflate the next one's RSS); each
+configuration gets its own workers as its tasks come up.  A planner that
+raises gives an ERROR result; a worker that dies gives CRASHED with its exit
+code or signal; a task with no answer by its time limit gets TIME_LIMIT and
+its worker (with the worker's process group) is killed and replaced.
+Workers are forked from a fork server that has imported the planners once,
+so starting or replacing one takes milliseconds.
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ import contextlib
 import multiprocessing
 import os
 import signal
+import sys
 import time
+import types
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -32,46 +38,149 @@ from .worker import serve
 class Executor(Protocol):
     """Runs tasks; yields a result for every task it takes from ``tasks``."""
 
+    def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, TaskResult]]: ...
+
+    def close(self) -> None: ...
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["compare.worker"])
+        return context
+    return multiprocessing.get_context("spawn")
+
+
+@dataclass(eq=False)
+class _Worker:
+    process: multiprocessing.process.BaseProcess
+    connection: Connection
+    planner: str  # the one planner configuration (label) this worker serves
+    task: Task | None = None
+    deadline: float = 0.0
+
+
+@contextlib.contextmanager
+def _main_module_hidden() -> Iterator[None]:
+    """Start workers as if the program had no main module file.
+
+    multiprocessing re-imports the caller's main script in every child
+    (``__mp_main__``), which runs an unguarded script's top level again and
+    fails outright when the program came from stdin.  Workers need nothing
+    from it -- they import ``compare.worker`` -- so it is hidden while one starts.
+    """
+    main = sys.modules["__main__"]
+    sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        sys.modules["__main__"] = main
+
+
+def _exit_reason(code: int | None) -> str:
+    if code is None:
+        return "the worker process stopped answering"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"the worker process was killed by {name}"
+    return f"the worker process exited with code {code}"
+
+
+class _Lookahead:
+    """An iterator whose next item can be built early, while the caller would otherwise wait."""
+
+    def __init__(self, items: Iterator[Task]) -> None:
+        self.items = items
+        self.ready: Task | None = None
+
+    def peek(self) -> Task | None:
+        if self.ready is None:
+            self.ready = next(self.items, None)
+        return self.ready
+
+    def take(self) -> Task:
+        task, self.ready = self.ready, None
+        return task
+
+
+class LocalProcessExecutor:
+    """At most ``workers`` tasks at once, each in a worker process of its planner, with time limits."""
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1; got {workers}")
+        self.workers = workers
+        #: Threads each worker's planner may use: the CPUs shared out between the workers.
+        self.threads = max(1, (os.cpu_count() or 1) // workers)
+        self._context = _context()
+        self._pool: list[_Worker] = []
+
+    def _start(self, planner: str) -> _Worker:
+        parent, child = self._context.Pipe()
+        process = self._context.Process(target=serve, args=(child, self.threads), name="roverbench-worker")
+        with _main_module_hidden():
+            process.start()
+        child.close()
+        worker = _Worker(process, parent, planner)
+        self._pool.append(worker)
+        return worker
+
+    def _kill(self, worker: _Worker) -> None:
+        pid = worker.process.pid
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            if pid is not None and os.getpgid(pid) == pid:  # the worker leads its own group
+                os.killpg(pid, signal.SIGKILL)
+            else:
+                worker.process.kill()
+        worker.process.join()
+        worker.connection.close()
+
+    def _retire(self, worker: _Worker) -> None:
+        """Kill a worker and forget it; its planner gets a fresh one when it next needs one."""
+        self._kill(worker)
+        self._pool.remove(worker)
+
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[Task, TaskResult]]:
-        pending = iter(tasks)
-        if not self._pool:
-            self._pool = [self._start() for _ in range(self.workers)]
+        pending = _Lookahead(iter(tasks))
         while True:
             self._fill(pending)
             busy = [w for w in self._pool if w.task is not None]
             if not busy:
                 return
+            pending.peek()  # build the next task (a new map, its queries) while the workers plan
             timeout = max(0.0, min(w.deadline for w in busy) - time.monotonic())
             wait([w.connection for w in busy] + [w.process.sentinel for w in busy], timeout)
             finished = []
             for worker in busy:
+                task = worker.task
                 outcome = self._collect(worker)
                 if outcome is not None:
-                    finished.append((worker.task, outcome))
+                    finished.append((task, outcome))
                     worker.task = None
             self._fill(pending)  # workers start their next task while the caller handles these results
             yield from finished
 
-    def _fill(self, pending: Iterator[Task]) -> None:
-        """Give every idle worker the next task, while there are tasks."""
-        for index in range(len(self._pool)):
-            if self._pool[index].task is None:
-                task = next(pending, None)
-                if task is None:
-                    return
-                self._dispatch(index, task)
+    def _fill(self, pending: _Lookahead) -> None:
+        """Start tasks, in order, while fewer than ``workers`` run."""
+        while sum(w.task is not None for w in self._pool) < self.workers and pending.peek() is not None:
+            self._dispatch(pending.take())
 
-    def _dispatch(self, index: int, task: Task) -> None:
-        """Send a task to an idle worker, replacing the worker first if it has died."""
-        worker = self._pool[index]
-        if not worker.process.is_alive():
-            self._replace(worker)
-            worker = self._pool[index]
+    def _dispatch(self, task: Task) -> None:
+        """Send a task to an idle worker of its planner (a new one if there is none or it died)."""
+        label = task.spec.label
+        worker = next((w for w in self._pool if w.planner == label and w.task is None), None)
+        if worker is not None and not worker.process.is_alive():
+            self._retire(worker)
+            worker = None
+        worker = worker or self._start(label)
         try:
             worker.connection.send(task)
         except (BrokenPipeError, OSError):
-            self._replace(worker)
-            worker = self._pool[index]
+            self._retire(worker)
+            worker = self._start(label)
             worker.connection.send(task)
         worker.task, worker.deadline = task, time.monotonic() + task.time_limit
 
@@ -84,11 +193,11 @@ class Executor(Protocol):
                 pass  # the pipe closed: the worker died
             worker.process.join(timeout=1.0)
             result = TaskResult(CRASHED, message=_exit_reason(worker.process.exitcode), worker_pid=worker.process.pid or 0)
-            self._replace(worker)
+            self._retire(worker)
             return result
         if not worker.process.is_alive():
             result = TaskResult(CRASHED, message=_exit_reason(worker.process.exitcode), worker_pid=worker.process.pid or 0)
-            self._replace(worker)
+            self._retire(worker)
             return result
         if time.monotonic() >= worker.deadline:
             limit = worker.task.time_limit if worker.task is not None else 0.0
@@ -98,7 +207,7 @@ class Executor(Protocol):
                 worker_pid=worker.process.pid or 0,
                 worker_seconds=limit,
             )
-            self._replace(worker)
+            self._retire(worker)
             return result
         return None
 
@@ -106,9 +215,12 @@ class Executor(Protocol):
         """Stop every worker now; a task still running is abandoned (it was never recorded)."""
         for worker in self._pool:
             if worker.task is None:
-                with contextlib.suppress(OSError, BrokenPipeError):
-                    worker.connection.send(None)
-                worker.process.join(timeout=2.0)
+                with contextlib.suppress(OSError):
+                    worker.connection.send(None)  # idle: ask it to exit
+        deadline = time.monotonic() + 2.0
+        for worker in self._pool:
+            if worker.task is None:
+                worker.process.join(timeout=max(0.0, deadline - time.monotonic()))
             if worker.process.is_alive():
                 self._kill(worker)
             else:

@@ -31,8 +31,9 @@ from .summary import Summary  # noqa: E402
 PALETTE = ("#d62728", "#ff7f0e", "#9467bd", "#e377c2", "#8c564b", "#bcbd22", "#7f7f7f", "#000000", "#f4a3a8", "#c49c94")
 START_COLOUR = "#2ca02c"
 GOAL_COLOUR = "#1f3fff"
-#: Obstacle cells drawn over an orbital image (ground truth, semi-transparent).
+#: Obstacle cells drawn over an orbital image (ground truth, semi-transparent), and on grid maps.
 OBSTACLE_OVERLAY = "#000000"
+OBSTACLE_SHADE = 0.33
 
 
 #: Log-axis tick labels as plain numbers (0.3, 2, 40), not powers of ten.
@@ -152,7 +153,8 @@ def _background(ax: plt.Axes, arrays: dict[str, np.ndarray]) -> None:
         return
     finite = cost[np.isfinite(cost)]
     spread = float(finite.max() - finite.min()) if finite.size else 0.0
-    shade = np.where(np.isfinite(cost), 1.0 - 0.45 * ((cost - finite.min()) / spread if spread > 0 else 0.0), 0.0)
+    # free cells from white (cheapest) to light grey (dearest); obstacles dark grey, so paths stand out on mazes
+    shade = np.where(np.isfinite(cost), 1.0 - 0.35 * ((cost - finite.min()) / spread if spread > 0 else 0.0), OBSTACLE_SHADE)
     ax.imshow(shade, cmap="gray", vmin=0, vmax=1, extent=(0, w, h, 0), interpolation="nearest")
 
 
@@ -197,7 +199,8 @@ def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.nda
     handles = [
         Line2D([], [], marker="o", ls="", color=START_COLOUR, label="start"),
         Line2D([], [], marker="*", ls="", color=GOAL_COLOUR, ms=11, label="goal"),
-        Line2D([], [], color="black", lw=0, marker="s", ms=8, alpha=0.55 if "image" in arrays else 1.0, label="obstacle (ground truth)"),
+        Line2D([], [], color="black" if "image" in arrays else str(OBSTACLE_SHADE), lw=0, marker="s", ms=8,
+               alpha=0.55 if "image" in arrays else 1.0, label="obstacle (ground truth)"),
     ]
     if any_failed:
         handles += [

@@ -43,7 +43,7 @@ def _experiment_blocks(store: Store, summary: Summary) -> list[Block]:
         ["suite", f"{e.suite_id}: {json.dumps(e.suite)}"],
         ["seed / maps / rovers per goal", f"{e.seed} / {e.maps} / {', '.join(map(str, e.rovers))}"],
         ["budget per rover query", f"{e.budget_s:g} s" if e.budget_s is not None else "none"],
-        ["map given to planners", e.map_mode + (" (costs estimated from the image by terrain.perceive)" if e.map_mode == "perceived" else " (the ground-truth cost grid)")],
+        ["map given to non-learned planners", e.map_mode + (" (costs estimated from the image by terrain.perceive)" if e.map_mode == "perceived" else " (the ground-truth cost grid)")],
         ["scored on", "the ground-truth cost grid, always"],
         ["created", e.created_at],
         ["versions", ", ".join(f"{k} {v}" for k, v in e.versions.items() if v)],
@@ -166,6 +166,8 @@ def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
             continue
         family = next((m["family"] for m in store.maps() if m["map_index"] == map_index), "")
         title = f"map {map_index} ({family}), goal 0, first {len(goal_queries.starts)} of K = {k} rovers"
+        if summary.experiment.map_mode == "perceived":
+            title += "\nnon-learned planners planned on the perceived map; every path is judged on the true one drawn here"
         figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title)
         blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"paths_map{map_index}"))
     return blocks

@@ -14,9 +14,13 @@ import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from .runner import RunConfig, RunOutcome
 
 #: Kept here (not imported from .suites) so that loading the CLI stays fast; checked by the tests.
 DEFAULT_SUITE = "grid64-v1"
@@ -105,24 +109,42 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes [default: half the CPUs].")
 @click.option("--device", default=None, help="Device for planners that take one (cpu, cuda, cuda:N).")
 @click.option("--map", "map_mode", type=click.Choice(MAP_MODES), default=None,
-              help="What classical planners see: the true cost grid (oracle) or one estimated from the image (perceived) [default: the suite's].")  # fmt: skip
+              help="What non-learned planners see: the true cost grid (oracle) or one estimated from the image (perceived); "
+                   "learned planners read the image either way [default: the suite's].")  # fmt: skip
 @click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first listed].")
 @click.option("--task-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Seconds before a task's worker is killed [default: 60 + 3 x budget x (K + 2)].")  # fmt: skip
+@click.option("--retry-failed", is_flag=True, help="Run again the tasks of these planners that failed (crashed, timed out, raised).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
 def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
                 budget: float, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
-                task_timeout: float | None, out: Path | None) -> None:  # fmt: skip
+                task_timeout: float | None, retry_failed: bool, out: Path | None) -> None:  # fmt: skip
     """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
+    from .console import print_summary
+    from .summary import summarize
+
+    config = _config(planner_list, suite_name, maps, rovers, seed, budget, workers, device, map_mode, baseline, task_timeout, out)
+    console = Console()
+    if not console.is_terminal:
+        console = Console(width=160)  # a log or a pipe: keep table rows on one line
+    outcome = _execute(config, retry_failed)
+    summary = summarize(outcome.store, baseline)
+    outcome.store.close()
+    print_summary(console, summary)
+    console.print(f"{outcome.tasks_run} tasks run, {outcome.tasks_skipped} resumed, in {outcome.wall_s:.1f} s; results in {config.out}", highlight=False)
+    console.print(f"report: compare report {shlex.quote(str(config.out))}", highlight=False)
+
+
+def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
+            budget: float, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
+            task_timeout: float | None, out: Path | None) -> RunConfig:  # fmt: skip
+    """The run's configuration, with the suite's defaults filled in; bad names and parameters stop here."""
     import planners
 
-    from .console import print_summary, progress_bar
-    from .runner import HarnessError, RunConfig, Runner, default_workers
+    from .runner import RunConfig, default_workers
     from .specs import PlannerSpecError, resolve_all
-    from .store import StoreError
-    from .suites import SuiteUnavailableError, UnknownSuiteError, get_suite
-    from .summary import summarize
+    from .suites import UnknownSuiteError, get_suite
 
     try:
         suite = get_suite(suite_name)
@@ -142,10 +164,21 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
         "compare", "run", "--planners", planner_list, "--suite", suite.id, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
         "--seed", str(seed), "--budget", f"{budget:g}", "--map", map_mode, "--out", str(out),
     ])  # fmt: skip
-    config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
-    console, errors = Console(), Console(stderr=True)
-    if not console.is_terminal:
-        console = Console(width=160)  # a log or a pipe: keep table rows on one line
+    return RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
+
+
+def _execute(config: RunConfig, retry_failed: bool) -> RunOutcome:
+    """Run the configuration with a progress bar; input problems found on the way end as one-line errors."""
+    from terrain import TerrainError
+
+    from .console import progress_bar
+    from .queries import QuerySamplingError
+    from .runner import HarnessError, Runner
+    from .store import StoreError
+    from .suites import SuiteUnavailableError
+
+    errors = Console(stderr=True)
+    running = False
     try:
         with progress_bar(errors) as bar:
             progress = bar.add_task("compare", total=None, note="")
@@ -155,22 +188,26 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
                 bar.update(progress, note=f"{key.planner} map {key.map_index}")
 
             runner = Runner(config, on_task=advance)
+            first = runner.store.experiment().versions
+            if first != runner.versions:
+                changed = ", ".join(f"{k} {first.get(k)} -> {v}" for k, v in runner.versions.items() if first.get(k) != v)
+                errors.print(f"note: versions changed since this experiment began ({changed})", highlight=False, soft_wrap=True)
+            if retry_failed:
+                forgotten = runner.store.forget_failed([spec.label for spec in config.specs])
+                errors.print(f"retrying {forgotten} failed task(s)", highlight=False)
             todo, total = runner.pending()
             bar.update(progress, total=total, completed=total - len(todo))
             if len(todo) < total:
-                errors.print(f"resuming {out}: {total - len(todo)} of {total} tasks already done", highlight=False, soft_wrap=True)
+                errors.print(f"resuming {config.out}: {total - len(todo)} of {total} tasks already done", highlight=False, soft_wrap=True)
+            running = True
             with _sigterm_interrupts():
-                outcome = runner.run()
-    except (HarnessError, StoreError, SuiteUnavailableError) as error:
-        fail(str(error))
+                return runner.run()
+    except (HarnessError, StoreError, SuiteUnavailableError, QuerySamplingError, TerrainError) as error:
+        fail(f"{error} (the tasks finished so far are saved in {config.out})" if running else str(error))
     except KeyboardInterrupt:
-        errors.print(f"interrupted: finished tasks are saved in {out}; run the same command again to resume", highlight=False, soft_wrap=True)
+        errors.print(f"interrupted: finished tasks are saved in {config.out}; run the same command again to resume",
+                     highlight=False, soft_wrap=True)  # fmt: skip
         sys.exit(INTERRUPTED)
-    summary = summarize(outcome.store, baseline)
-    outcome.store.close()
-    print_summary(console, summary)
-    console.print(f"{outcome.tasks_run} tasks run, {outcome.tasks_skipped} resumed, in {outcome.wall_s:.1f} s; results in {out}", highlight=False)
-    console.print(f"report: compare report {shlex.quote(str(out))}", highlight=False)
 
 
 @click.command("report", cls=OneLineCommand)

@@ -16,7 +16,7 @@ import platform
 import socket
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -84,14 +84,10 @@ class RunOutcome:
     """What a run did, with the harness's own time split by phase (for the overhead benchmark)."""
 
     store: Store
-    tasks_total: int
     tasks_skipped: int
     tasks_run: int = 0
     queries_run: int = 0
-    failed: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
-    planner_s: float = 0.0
-    init_s: float = 0.0
     prepare_s: float = 0.0
     score_s: float = 0.0
     store_s: float = 0.0
@@ -259,8 +255,11 @@ class Runner:
                 self.work[key.map_index] = self._prepare(key.map_index, per_map[key.map_index], outcome)
             work = self.work[key.map_index]
             queries = work.queries[key.goal_index]
+            spec = specs[key.planner]
+            # --map applies to classical planners; learned ones read the image and roll out in the true world
+            world = work.truth if "learned" in spec.tags else work.seen
             yield Task(
-                key, specs[key.planner], work.seen, queries.goal, queries.starts[: key.k], budget,
+                key, spec, world, queries.goal, queries.starts[: key.k], budget,
                 task_seed(config.seed, key.map_index, key.goal_index), config.time_limit(key.k),
                 want_value_map=key.map_index < VALUE_MAPS and key.goal_index == 0 and key.k == min(config.rovers),
             )  # fmt: skip
@@ -276,11 +275,6 @@ class Runner:
         outcome.store_s += time.perf_counter() - started
         outcome.tasks_run += 1
         outcome.queries_run += key.k
-        outcome.init_s += result.init_seconds
-        if result.plan is not None:
-            outcome.planner_s += result.plan.setup_seconds + result.plan.planning_seconds
-        if result.status != DONE:
-            outcome.failed[key.planner] = outcome.failed.get(key.planner, 0) + 1
         work.pending -= 1
         if work.pending == 0:
             del self.work[key.map_index]
@@ -290,13 +284,16 @@ class Runner:
         """Run every pending task; always records how the invocation ended."""
         started = time.perf_counter()
         todo, total = self.pending()
-        outcome = RunOutcome(self.store, total, total - len(todo))
+        outcome = RunOutcome(self.store, total - len(todo))
         invocation = self.store.begin_invocation(self.config.command, self.config.workers, self.versions, self.host)
-        status = "interrupted"
+        status = "failed"  # an error of the harness itself (e.g. a map that changed under its id)
         try:
             for task, result in self.executor.run(self._tasks(todo, outcome)):
                 self._record(task, result, outcome, invocation)
             status = "finished"
+        except KeyboardInterrupt:
+            status = "interrupted"
+            raise
         finally:
             self.executor.close()
             outcome.wall_s = time.perf_counter() - started

@@ -149,8 +149,8 @@ class Store:
             store._check_format()
             store._check_key(key)
             return store
-        store.db.executescript("BEGIN;" + _SCHEMA + "COMMIT;")
-        with store.transaction():
+        store.db.executescript("BEGIN IMMEDIATE;" + _SCHEMA)  # schema, format and experiment in one transaction
+        with _Committing(store.db):
             store.db.executemany(
                 "INSERT INTO meta VALUES (?, ?)", [("format", FORMAT), ("schema_version", str(SCHEMA_VERSION))]
             )
@@ -316,6 +316,21 @@ class Store:
         rows = self.db.execute("SELECT p.label, r.map_index, r.goal_index, r.k FROM runs r JOIN planners p ON p.id = r.planner_id")
         return {TaskKey(*row) for row in rows}
 
+    def forget_failed(self, labels: Iterable[str]) -> int:
+        """Delete the failed tasks of these planners (so that they run again); returns how many."""
+        with self.transaction():
+            ids = [
+                row[0]
+                for label in labels
+                for row in self.db.execute(
+                    "SELECT r.id FROM runs r JOIN planners p ON p.id = r.planner_id WHERE p.label = ? AND r.status != 'done'", (label,)
+                )
+            ]
+            for table in ("results", "paths", "value_maps"):
+                self.db.executemany(f"DELETE FROM {table} WHERE run_id = ?", [(i,) for i in ids])  # noqa: S608 (fixed names)
+            self.db.executemany("DELETE FROM runs WHERE id = ?", [(i,) for i in ids])
+        return len(ids)
+
     def record_task(self, key: TaskKey, planner_id: int, seed: int, result: TaskResult, metrics: list[QueryMetrics],
                     paths: dict[int, tuple[str, list]], invocation: int) -> None:  # fmt: skip
         """Store one finished task with its per-rover metrics, in one transaction."""
@@ -409,11 +424,6 @@ class Store:
             self.db.executemany("INSERT INTO aggregates VALUES (?, ?, ?, ?, ?, ?, ?, ?)", aggregates)
             self.db.executemany("INSERT INTO paired VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", paired)
 
-    def table(self, name: str) -> tuple[list[str], list[tuple]]:
-        """Column names and rows of one table (for export)."""
-        cursor = self.db.execute(f"SELECT * FROM {name}")  # noqa: S608 (name comes from our own list)
-        return [d[0] for d in cursor.description], cursor.fetchall()
-
 
 def _columns(rows: list[tuple], names: list[str], text: set[str]) -> dict[str, np.ndarray]:
     out = {}
@@ -424,6 +434,19 @@ def _columns(rows: list[tuple], names: list[str], text: set[str]) -> dict[str, n
         else:
             out[name] = np.array([np.nan if v is None else v for v in values], dtype=np.float64)
     return out
+
+
+class _Committing:
+    """Finish a transaction that is already open: COMMIT on success, ROLLBACK on error."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: object, error: object, trace: object) -> None:
+        self.db.execute("COMMIT" if kind is None else "ROLLBACK")
 
 
 class _Transaction:

@@ -173,7 +173,7 @@ def get_suite(name: str) -> Suite:
 register_suite(
     GeneratedSuite(
         id="grid64-v1",
-        description="paper-style 64x64 grid maps (random rectangles, border wall), uniform queries",
+        description="the paper's 64x64 grid maps (random rectangles, border wall)",
         families=(Family("rects", "grid-rects-v1", {"size": 64}),),
         default_maps=10,
         goals_per_map=2,
@@ -183,7 +183,7 @@ register_suite(
 register_suite(
     GeneratedSuite(
         id="mixed64-v1",
-        description="64x64 maps of three families (rectangles, random cells, mazes), uniform queries",
+        description="64x64 maps of three families, for the per-family breakdown",
         families=(
             Family("rects", "grid-rects-v1", {"size": 64}),
             Family("random", "grid-random-v1", {"size": 64, "density": 0.25}),
@@ -197,7 +197,7 @@ register_suite(
 register_suite(
     GeneratedSuite(
         id="maze28-v1",
-        description="28x28 depth-first mazes (GPPN-style), starts in distance bands as in Neural A*",
+        description="28x28 DFS mazes (GPPN), starts in distance bands (Neural A*)",
         families=(Family("maze", "grid-maze-v1", {"size": 28}),),
         default_maps=10,
         goals_per_map=2,
@@ -208,7 +208,7 @@ register_suite(
 register_suite(
     GeneratedSuite(
         id="mars128-v1",
-        description="synthetic Mars scenes, 128x128-px images planned as 32x32 cells of 4 px; classical planners see the perceived map",
+        description="synthetic Mars, 128-px images planned as 32x32 cells of 4 px",
         families=(Family("mars", "mars-synth-v1", {"size": 128, "cell_px": 4}),),
         default_maps=10,
         goals_per_map=2,
@@ -219,7 +219,7 @@ register_suite(
 register_suite(
     GeneratedSuite(
         id="grid16-v1",
-        description="tiny 16x16 maps of two families, for smoke tests: runs in seconds",
+        description="tiny 16x16 maps of two families, for smoke tests",
         families=(
             Family("random", "grid-random-v1", {"size": 16, "density": 0.2}),
             Family("rects", "grid-rects-v1", {"size": 16}),

@@ -31,23 +31,65 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
 
 @click.command("train")
 @click.option("--model", required=True, type=click.Choice(list(MODELS)), help="Network to train.")
-@click.option("--dataset", "dataset", required=True, type=click.Path(file_okay=False), help="Expert dataset directory (compare dataset build).")
+@click.option(
+    "--dataset",
+    "dataset",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Expert dataset directory (compare dataset build).",
+)
 @click.option("--out", "out", default=None, type=click.Path(file_okay=False), help="Run directory [default: runs/<model>].")
 @click.option("--epochs", default=10, show_default=True, type=click.IntRange(min=1), help="Total epochs (also with --resume).")
-@click.option("--batch-size", default=16, show_default=True, type=click.IntRange(min=1), help="Maps (map, goal samples) per step.")
+@click.option(
+    "--batch-size", default=16, show_default=True, type=click.IntRange(min=1), help="Maps (map, goal samples) per step."
+)
 @click.option("--lr", default=1e-3, show_default=True, type=click.FloatRange(min=0, min_open=True), help="Adam learning rate.")
-@click.option("--lr-decay", default=1.0, show_default=True, type=click.FloatRange(min=0, max=1, min_open=True), help="Learning-rate factor per epoch.")
-@click.option("--l2", default=1e-5, show_default=True, type=click.FloatRange(min=0), help="L2 coefficient on the weights (Eq. 7).")
+@click.option(
+    "--lr-decay",
+    default=1.0,
+    show_default=True,
+    type=click.FloatRange(min=0, max=1, min_open=True),
+    help="Learning-rate factor per epoch.",
+)
+@click.option(
+    "--l2", default=1e-5, show_default=True, type=click.FloatRange(min=0), help="L2 coefficient on the weights (Eq. 7)."
+)
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seeds initialisation and data order.")
-@click.option("--cells", default="all", show_default=True, type=click.Choice(["all", "path"]), help="Labelled cells per map, or only expert-path cells.")
+@click.option(
+    "--cells",
+    default="all",
+    show_default=True,
+    type=click.Choice(["all", "path"]),
+    help="Labelled cells per map, or only expert-path cells.",
+)
 @click.option("--max-maps", default=None, type=click.IntRange(min=1), help="Use only the first N training maps.")
-@click.option("--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples per split scored after each epoch.")
+@click.option(
+    "--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples per split scored after each epoch."
+)
 @click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN.")
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if present), cpu, cuda, cuda:1 ...")
 @click.option("--threads", default=None, type=click.IntRange(min=1), help="torch CPU threads [default: torch's choice].")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
-def train_command(model, dataset, out, epochs, batch_size, lr, lr_decay, l2, seed, cells, max_maps, eval_maps, vin_iterations, device, threads, resume, progress) -> None:
+def train_command(
+    model,
+    dataset,
+    out,
+    epochs,
+    batch_size,
+    lr,
+    lr_decay,
+    l2,
+    seed,
+    cells,
+    max_maps,
+    eval_maps,
+    vin_iterations,
+    device,
+    threads,
+    resume,
+    progress,
+) -> None:
     """Train MODEL on DATASET, checkpointing every epoch; writes metrics.csv/json/png and weights.safetensors/json."""
     from learned.checkpoint import CheckpointError
     from learned.storage import DatasetError

@@ -1,8 +1,8 @@
 """What runs inside a worker process: build a planner, warm it up, run one task, measure it.
 
-A worker builds each planner configuration once, from the class's import
-path, and warms it up with one untimed call on its first task's map (one
-rover).  That first call absorbs importing, weight loading, JIT cache loading
+A worker serves one planner configuration: it builds the planner once, from
+the class's import path, and warms it up with one untimed call on its first
+task's map (one rover).  That first call absorbs importing, weight loading, JIT cache loading
 and CUDA context creation; it is reported as the task's ``init_seconds`` and
 kept out of setup and planning times.
 
@@ -85,11 +85,17 @@ def _value_map(planner: Planner, world: Terrain, goal: tuple[int, int]) -> tuple
     return values, ""
 
 
+def _read_only(world: Terrain) -> Terrain:
+    """The received map with its arrays read-only again (unpickling makes them writeable)."""
+    world.cost.flags.writeable = False
+    world.image.flags.writeable = False
+    return world
+
+
 def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
     """Run one task; an exception from the planner becomes an ERROR result with its traceback."""
     started = time.perf_counter()
-    source = task.terrain
-    world = Terrain(source.cost, source.image, source.cell_px, source.meters_per_cell, source.spec)  # read-only again
+    world = _read_only(task.terrain)
     init_seconds = 0.0
     try:
         planner = planners_built.get(task.spec.label)
@@ -151,15 +157,31 @@ def _die_with_parent() -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def serve(connection: Connection) -> None:
+def limit_threads(threads: int) -> None:
+    """Cap the thread pools a planner may start (OpenMP, BLAS, numba) at ``threads``.
+
+    Workers run side by side; a library that starts one thread per core in each
+    of them oversubscribes the CPUs (a CNN forward pass ran 4x slower on two
+    cores shared by two workers).  Limits the user has set are kept.
+    """
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(name, str(threads))
+    import numba
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+def serve(connection: Connection, threads: int) -> None:
     """Worker main loop: receive tasks, send results, stop on None or a closed pipe.
 
     The worker leads its own process group (so the executor can kill it with
-    any processes it started) and ignores Ctrl-C, which the main process handles.
+    any processes it started), ignores Ctrl-C, which the main process handles,
+    and lets its planner use ``threads`` threads.
     """
     os.setpgrp()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
+    limit_threads(threads)
     planners_built: dict[str, Planner] = {}
     while True:
         try:

@@ -18,7 +18,9 @@ def to_device(array: np.ndarray, device: torch.device) -> torch.Tensor:
 
 
 @torch.inference_mode()
-def greedy_action_maps(network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device, batch_size: int = 32) -> np.ndarray:
+def greedy_action_maps(
+    network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device, batch_size: int = 32
+) -> np.ndarray:
     """(N, h, w) argmax-Q action of every cell of every sample."""
     out = np.empty(data.label.shape, dtype=np.int64)
     for begin in range(0, len(data), batch_size):
@@ -48,7 +50,9 @@ def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
     }
 
 
-def evaluate(network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device, batch_size: int = 32) -> dict[str, float]:
+def evaluate(
+    network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device, batch_size: int = 32
+) -> dict[str, float]:
     """Every metric of ``network`` on ``data`` (eval mode, no gradients)."""
     was_training = network.training
     network.eval()

@@ -26,7 +26,7 @@ from planners.plan import Budget, Plan, RoverPlan, Status
 from terrain import Cell, Terrain
 
 from .inputs import terrain_input
-from .rollout import SOLVED, failure_message, greedy_actions, rollout
+from .rollout import failure_message, greedy_actions, rollout
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,7 +60,9 @@ class LearnedPlanner(Planner):
         """The ``device`` hyperparameter as given (``auto``, ``cpu``, ``cuda``...)."""
         return self._device
 
-    def plan(self, terrain: Terrain, goal: Cell, starts: Any, budget: Budget | float | None = None, seed: int | None = None) -> Plan:
+    def plan(
+        self, terrain: Terrain, goal: Cell, starts: Any, budget: Budget | float | None = None, seed: int | None = None
+    ) -> Plan:
         """As :meth:`Planner.plan`; the Plan records the torch device the forward pass ran on."""
         result = super().plan(terrain, goal, starts, budget=budget, seed=seed)
         used = self._networks.get((int(terrain.image.shape[0]), int(terrain.cell_px)))
@@ -109,12 +111,12 @@ class LearnedPlanner(Planner):
         cost = state.terrain.cost
         result = rollout(cost, state.actions, state.goal, np.asarray(starts), self.max_steps)
         plans = []
-        for k, start in enumerate(starts):
+        for k, (start, status) in enumerate(zip(starts, result.statuses)):
             path = result.path(k)
-            if result.codes[k] == SOLVED:
-                plans.append(RoverPlan(start, Status.SOLVED, path, float(result.costs[k])))
+            if status is Status.SOLVED:
+                plans.append(RoverPlan(start, status, path, float(result.costs[k])))
             else:
-                plans.append(RoverPlan(start, result.statuses[k], path, message=failure_message(cost, result, k)))
+                plans.append(RoverPlan(start, status, path, message=failure_message(cost, result, k)))
         return plans
 
 

@@ -46,7 +46,9 @@ PAPER_NAMES = {
 }
 
 
-def layer_rows(model: str, image_channels: int, cell_px: int, grid: tuple[int, int]) -> list[tuple[str, str, tuple[int, ...], int]]:
+def layer_rows(
+    model: str, image_channels: int, cell_px: int, grid: tuple[int, int]
+) -> list[tuple[str, str, tuple[int, ...], int]]:
     """(paper name, layer, output shape without batch, parameters) for each named layer, in forward order."""
     config = model_config(model, image_channels, cell_px)
     network = build_network(config).eval()
@@ -61,7 +63,8 @@ def layer_rows(model: str, image_channels: int, cell_px: int, grid: tuple[int, i
         def record(module, inputs, output, path=path, name=name):
             if path not in seen:
                 seen.add(path)
-                rows.append((name, _describe(module), tuple(output.shape[1:]), parameter_count(module)))
+                label = f"{name} (plain)" if name.startswith("Res-") and type(module).__name__ != "Residual" else name
+                rows.append((label, _describe(module), tuple(output.shape[1:]), parameter_count(module)))
 
         hooks.append(modules[path].register_forward_hook(record))
     h, w = grid[0] * cell_px, grid[1] * cell_px
@@ -72,7 +75,14 @@ def layer_rows(model: str, image_channels: int, cell_px: int, grid: tuple[int, i
         hook.remove()
     if "fc3" in modules and "fc3" not in seen:  # DB-CNN applies Fc-3's weights itself (see DBCNN.forward)
         fc3 = modules["fc3"]
-        rows.append(("Fc-3 (Q)", f"fully connected {fc3.in_channels} -> 8 per cell, on [f1, f2(cell)]", tuple(q.shape[1:]), parameter_count(fc3)))
+        rows.append(
+            (
+                "Fc-3 (Q)",
+                f"fully connected {fc3.in_channels} -> 8 per cell, on [f1, f2(cell)]",
+                tuple(q.shape[1:]),
+                parameter_count(fc3),
+            )
+        )
     return [row for row in rows if row[1] != "Identity"]
 
 
@@ -107,7 +117,10 @@ def markdown(model: str, image_channels: int, cell_px: int, grid: tuple[int, int
 
 
 def main() -> None:
-    for title, channels, cell_px, grid in (("64x64 grid maps", 1, 1, (64, 64)), ("128x128-px Mars images (32x32 cells)", 2, 4, (32, 32))):
+    for title, channels, cell_px, grid in (
+        ("64x64 grid maps", 1, 1, (64, 64)),
+        ("128x128-px Mars images (32x32 cells)", 2, 4, (32, 32)),
+    ):
         for model in MODELS:
             print(f"#### {model}, {title}\n")
             print(markdown(model, channels, cell_px, grid))

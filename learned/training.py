@@ -95,7 +95,9 @@ class TrainConfig:
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise TrainingError(f"{name} must be a positive integer or None; got {value!r}")
         if not self.lr > 0 or not self.l2 >= 0 or not 0 < self.lr_decay <= 1:
-            raise TrainingError(f"need lr > 0, 0 < lr_decay <= 1 and l2 >= 0; got lr={self.lr!r}, lr_decay={self.lr_decay!r}, l2={self.l2!r}")
+            raise TrainingError(
+                f"need lr > 0, 0 < lr_decay <= 1 and l2 >= 0; got lr={self.lr!r}, lr_decay={self.lr_decay!r}, l2={self.l2!r}"
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise TrainingError(f"seed must be a non-negative integer; got {self.seed!r}")
 
@@ -200,7 +202,11 @@ class _Bar:
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
             self.progress = Progress(
-                TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("{task.fields[info]}")
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TextColumn("{task.fields[info]}"),
             )
             self.progress.start()
         return self
@@ -241,7 +247,9 @@ def fit(
     """
     out = Path(out)
     if not resume and (out / checkpoint.STATE).exists():
-        raise TrainingError(f"{out}: already holds a run; pass resume=True (--resume) to continue it or choose another output directory")
+        raise TrainingError(
+            f"{out}: already holds a run; pass resume=True (--resume) to continue it or choose another output directory"
+        )
     if (train_set.image_channels, train_set.cell_px) != (test_set.image_channels, test_set.cell_px):
         raise TrainingError("train and test samples differ in image channels or cell_px")
     if config.threads is not None:
@@ -261,7 +269,9 @@ def fit(
     if resume:
         tensors, document = checkpoint.read_checkpoint(out)
         if document.get("run") != config.run_key() or document.get("data") != data_key:
-            raise TrainingError(f"{out}: the checkpoint is of another run (different hyperparameters or dataset); use a new --out")
+            raise TrainingError(
+                f"{out}: the checkpoint is of another run (different hyperparameters or dataset); use a new --out"
+            )
         checkpoint.restore(network, optimizer, tensors, document)
         rng.bit_generator.state = document["numpy_rng"]
         history, first_epoch = document["history"], int(document["epoch"])
@@ -287,8 +297,15 @@ def fit(
             epoch_seconds = time.perf_counter() - started
             bar.note(f"loss {total_loss / batches:.4f}, evaluating")
             started = time.perf_counter()
-            scores = {"train": evaluate(network, net_config, train_eval, device), "test": evaluate(network, net_config, test_eval, device)}
-            row = {"epoch": epoch + 1, "epoch_seconds": round(epoch_seconds, 3), "eval_seconds": round(time.perf_counter() - started, 3)}
+            scores = {
+                "train": evaluate(network, net_config, train_eval, device),
+                "test": evaluate(network, net_config, test_eval, device),
+            }
+            row = {
+                "epoch": epoch + 1,
+                "epoch_seconds": round(epoch_seconds, 3),
+                "eval_seconds": round(time.perf_counter() - started, 3),
+            }
             row["loss"] = total_loss / batches
             for split in ("train", "test"):
                 for metric in ("accuracy", "strict_accuracy", "success", "optimal"):

@@ -86,7 +86,9 @@ def from_dataset(dataset: Dataset, split: str, max_maps: int | None = None) -> T
         raise ValueError(f"{dataset.directory}: the {split} split has no maps")
     store = dataset.store
     end = int(maps[-1]) + 1
-    arrays = {name: store.rows(name, 0, end)[maps] for name in ("image", "cost", "goal", "start", "cost_to_go", "action_mask", "label")}
+    arrays = {
+        name: store.rows(name, 0, end)[maps] for name in ("image", "cost", "goal", "start", "cost_to_go", "action_mask", "label")
+    }
     g = dataset.goals_per_map
     goals = arrays["goal"].reshape(-1, 2).astype(np.int64)
     starts = arrays["start"].reshape(len(goals), -1, 2).astype(np.int64)

@@ -59,7 +59,9 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def save_weights(stem: str | Path, state: dict[str, Any], model: str, config: NetworkConfig, info: dict | None = None) -> WeightsFile:
+def save_weights(
+    stem: str | Path, state: dict[str, Any], model: str, config: NetworkConfig, info: dict | None = None
+) -> WeightsFile:
     """Write ``state`` (name -> torch tensor) as ``stem.safetensors`` with its ``stem.json`` sidecar."""
     from safetensors.torch import save
 
@@ -110,7 +112,9 @@ def read_sidecar(path: str | Path) -> WeightsFile:
     if not isinstance(sidecar, dict) or sidecar.get("format") != FORMAT:
         raise WeightsError(f"{sidecar_path}: not a roverbench weights sidecar")
     if sidecar.get("format_version") != FORMAT_VERSION:
-        raise WeightsError(f"{sidecar_path}: weights format version {sidecar.get('format_version')!r}; this roverbench reads {FORMAT_VERSION}")
+        raise WeightsError(
+            f"{sidecar_path}: weights format version {sidecar.get('format_version')!r}; this roverbench reads {FORMAT_VERSION}"
+        )
     for key in ("model", "network", "input", "tensors", "sha256"):
         if key not in sidecar:
             raise WeightsError(f"{sidecar_path}: sidecar lacks {key!r}")
@@ -189,7 +193,9 @@ def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -
         elif Path(text).with_suffix(".json").is_file() or Path(text).is_file():
             weights = read_sidecar(text)
         else:
-            raise WeightsError(f"weights {text!r} are neither a shipped name ({', '.join(names) or 'none shipped'}) nor an existing file")
+            raise WeightsError(
+                f"weights {text!r} are neither a shipped name ({', '.join(names) or 'none shipped'}) nor an existing file"
+            )
     if weights.model != model:
         raise WeightsError(f"{weights.tensors_path}: weights of model {weights.model!r}, but the planner is {model!r}")
     config = weights.config

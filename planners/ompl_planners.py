@@ -98,7 +98,7 @@ class OMPLPlanner(Planner):
 
     # -- validation ------------------------------------------------------------------
     def _validate(self) -> None:
-        if not (isinstance(self.margin, (int, float)) and 0.0 <= self.margin < 0.5):
+        if isinstance(self.margin, bool) or not (isinstance(self.margin, (int, float)) and 0.0 <= self.margin < 0.5):
             raise ValueError(
                 f"{self.name}: margin must be in [0, 0.5) cell widths, so that cell centres stay valid; got {self.margin!r}"
             )

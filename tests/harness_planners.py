@@ -8,10 +8,12 @@ import them by path; tests register them with ``planners.register(name,
 from __future__ import annotations
 
 import ctypes
+import os
 import time
 
 import numpy as np
 
+from planners import RoverPlan
 from planners.dijkstra import DijkstraPlanner, cost_to_go
 
 
@@ -66,3 +68,13 @@ class ValueMapPlanner(DijkstraPlanner):
     def value_map(self, terrain, goal):
         field = cost_to_go(terrain, goal).cost
         return np.where(np.isfinite(field), -field, np.nan)
+
+
+class ThreadsPlanner(DijkstraPlanner):
+    """Dijkstra that reports, in every rover's message, the thread limit its worker set."""
+
+    name = "threads"
+
+    def solve(self, state, start, budget, seed):
+        plan = super().solve(state, start, budget, seed)
+        return RoverPlan(plan.start, plan.status, plan.path, plan.cost, message=f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")

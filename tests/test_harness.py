@@ -26,6 +26,7 @@ import planners
 import terrain
 from compare.cli import cli
 from compare.suites import get_suite
+from planners import registry
 
 TESTS = Path(__file__).parent
 SUITE = "grid16-v1"
@@ -36,6 +37,12 @@ PLANNERS = ("astar", "dijkstra", "theta_star", "valued")
 
 def _register(name: str, cls: str) -> None:
     planners.register(name, f"harness_planners:{cls}", replace=True)
+
+
+@pytest.fixture(autouse=True)
+def _private_registry(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The broken planners registered here must not outlive the test that needs them."""
+    monkeypatch.setattr(registry, "_extra", dict(registry._extra))
 
 
 def _run(*args: str) -> object:
@@ -51,10 +58,12 @@ def _rows(db: Path, sql: str, *params: object) -> list[tuple]:
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    _register("valued", "ValueMapPlanner")
     out = tmp_path_factory.mktemp("harness") / "run"
-    _run("--suite", SUITE, "--maps", str(MAPS), "--rovers", ",".join(map(str, ROVERS)), "--planners", ",".join(PLANNERS),
-         "--workers", "2", "--out", str(out))  # fmt: skip
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(registry, "_extra", dict(registry._extra))
+        _register("valued", "ValueMapPlanner")
+        _run("--suite", SUITE, "--maps", str(MAPS), "--rovers", ",".join(map(str, ROVERS)), "--planners", ",".join(PLANNERS),
+             "--workers", "2", "--out", str(out))  # fmt: skip
     return out
 
 
@@ -72,6 +81,12 @@ def test_every_task_and_query_is_stored(experiment: Path) -> None:
     assert experiment_row[:5] == (SUITE, 0, MAPS, "[1, 4]", "oracle")
     assert json.loads(experiment_row[5])["numpy"] == np.__version__
     assert json.loads(experiment_row[6])["cpus"] == os.cpu_count()
+    workers: dict[str, set] = {}
+    for label, pid, peak, method in _rows(db, "SELECT p.label, r.worker_pid, r.peak_rss_bytes, r.rss_method FROM runs r"
+                                              " JOIN planners p ON p.id = r.planner_id"):  # fmt: skip
+        workers.setdefault(label, set()).add(pid)
+        assert peak > 0 and method in ("task", "process")
+    assert sum(len(p) for p in workers.values()) == len(set().union(*workers.values()))  # a worker serves one planner
 
 
 def test_queries_are_shared_reachable_and_their_optima_exact(experiment: Path) -> None:
@@ -234,6 +249,20 @@ def test_crashing_hanging_and_raising_planners_fail_alone(tmp_path: Path) -> Non
     for *_, pid in runs:
         assert not _alive(pid), f"worker {pid} outlived the run"
 
+    planners.register("raise", "planners.dijkstra:DijkstraPlanner", replace=True)  # the planner was "fixed"
+    _run("--suite", SUITE, "--maps", "1", "--planners", "dijkstra,raise", "--workers", "2", "--task-timeout", "3",
+         "--retry-failed", "--out", str(out))  # fmt: skip
+    statuses = dict(_rows(db, "SELECT p.label, GROUP_CONCAT(DISTINCT r.status) FROM runs r JOIN planners p ON p.id = r.planner_id GROUP BY p.label"))
+    assert statuses == {"dijkstra": "done", "crash": "crashed", "hang": "time_limit", "raise": "done"}
+
+
+def test_workers_share_out_the_cpus(tmp_path: Path) -> None:
+    _register("threads", "ThreadsPlanner")
+    out = tmp_path / "threads"
+    _run("--suite", SUITE, "--maps", "1", "--planners", "threads", "--workers", "2", "--out", str(out))
+    expected = os.environ.get("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // 2)))
+    assert {m for (m,) in _rows(out / "results.sqlite", "SELECT message FROM results")} == {f"OMP_NUM_THREADS={expected}"}
+
 
 def _alive(pid: int) -> bool:
     try:
@@ -243,7 +272,8 @@ def _alive(pid: int) -> bool:
         return False
 
 
-SLOW_RUN = ("--suite", SUITE, "--maps", "2", "--planners", "slow:delay=0.3,astar", "--workers", "1")
+SLOW_RUN = ("--suite", SUITE, "--maps", "3", "--planners", "slow:delay=0.3,astar", "--workers", "1")
+SLOW_TASKS = 3 * 2 * 2
 
 
 def _cli_process(out: Path) -> list[str]:
@@ -275,25 +305,34 @@ def _wait_for_tasks(db: Path, count: int, timeout: float = 120.0) -> None:
     raise AssertionError(f"{db} never held {count} tasks")
 
 
-def test_killed_run_resumes_and_same_seed_gives_identical_metrics(tmp_path: Path) -> None:
+def test_interrupted_and_killed_runs_resume_and_same_seed_gives_identical_metrics(tmp_path: Path) -> None:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
-    killed = tmp_path / "killed"
-    process = subprocess.Popen(_cli_process(killed), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    db = killed / "results.sqlite"
+    out = tmp_path / "interrupted"
+    db = out / "results.sqlite"
+
+    ctrl_c = subprocess.Popen(_cli_process(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_for_tasks(db, 2)
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait(timeout=30)
+    ctrl_c.send_signal(signal.SIGINT)
+    assert ctrl_c.wait(timeout=60) == 130
+    assert "run the same command again to resume" in ctrl_c.stderr.read()
+    after_ctrl_c = _rows(db, "SELECT id, finished_at FROM runs ORDER BY id")
+
+    killed = subprocess.Popen(_cli_process(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_for_tasks(db, len(after_ctrl_c) + 2)
+    os.kill(killed.pid, signal.SIGKILL)
+    killed.wait(timeout=30)
     before = _rows(db, "SELECT id, finished_at FROM runs ORDER BY id")
-    assert 2 <= len(before) < 8, "the run was not interrupted mid-way"
+    assert len(after_ctrl_c) < len(before) < SLOW_TASKS, "the runs were not interrupted mid-way"
+    assert before[: len(after_ctrl_c)] == after_ctrl_c
     workers = {pid for (pid,) in _rows(db, "SELECT DISTINCT worker_pid FROM runs")}
     time.sleep(1.0)
-    assert not any(_alive(pid) for pid in workers), "a worker outlived its killed run"
+    assert not any(_alive(pid) for pid in workers), "a worker outlived its run"
 
-    resumed = subprocess.run(_cli_process(killed), env=env, capture_output=True, text=True, timeout=300)
+    resumed = subprocess.run(_cli_process(out), env=env, capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"{len(before)} of 8 tasks already done" in resumed.stderr
+    assert f"{len(before)} of {SLOW_TASKS} tasks already done" in resumed.stderr
     assert _rows(db, "SELECT id, finished_at FROM runs WHERE id <= ? ORDER BY id", before[-1][0]) == before  # kept, not redone
-    assert _rows(db, "SELECT outcome FROM invocations ORDER BY id") == [("running",), ("finished",)]  # the first was killed
+    assert _rows(db, "SELECT outcome FROM invocations ORDER BY id") == [("interrupted",), ("running",), ("finished",)]
 
     _register("slow", "SlowPlanner")
     fresh = tmp_path / "fresh"

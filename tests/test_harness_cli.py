@@ -12,6 +12,7 @@ import terrain
 from compare import run_cli, suites
 from compare.cli import cli
 from compare.specs import PlannerSpecError, parse_planners
+from planners import registry
 
 
 def _fails(args: list[str], *expected: str) -> str:
@@ -51,8 +52,9 @@ def test_bad_run_input_exits_2_with_one_line(args: list[str], expected: tuple[st
     assert not (tmp_path / "never").exists()  # nothing was started
 
 
-def test_invalid_parameter_value_names_the_parameter_and_range(tmp_path: Path) -> None:
-    planners.register("slow", "harness_planners:SlowPlanner", replace=True)
+def test_invalid_parameter_value_names_the_parameter_and_range(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(registry, "_extra", dict(registry._extra))  # the registration ends with the test
+    planners.register("slow", "harness_planners:SlowPlanner")
     _fails(["run", "--planners", "slow:delay=-1", "--out", str(tmp_path / "x")], "planner 'slow'", "delay must be", "[0, 60]", "-1")
 
 

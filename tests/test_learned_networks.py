@@ -55,7 +55,9 @@ def test_dbcnn_fuses_branches_as_fc3_over_the_concatenation():
     """The split evaluation of Fc-3 equals Fc-3 applied to [f1, f2(cell)] at every cell."""
     torch.manual_seed(3)
     network = build_network(NetworkConfig("dbcnn")).eval()
-    x = torch.from_numpy(batch_inputs(np.random.default_rng(1).random((2, 1, 12, 17)) > 0.8, np.array([[3, 4], [0, 16]]), 1, False))
+    x = torch.from_numpy(
+        batch_inputs(np.random.default_rng(1).random((2, 1, 12, 17)) > 0.8, np.array([[3, 4], [0, 16]]), 1, False)
+    )
     with torch.inference_mode():
         features = network.reprocessing(x)
         f1, f2 = network.branch_one(features), network.branch_two(features)

@@ -91,9 +91,17 @@ def test_step_limit_and_bad_hyperparameters():
 
 
 def test_auto_weights_follow_the_map_kind():
-    """Grid weights refuse a Mars image (other channels and cell_px) with a clear message, unless Mars weights ship."""
-    mars = terrain.make("mars-synth-v1", size=32, seed=1)
-    goal, starts = _queries(mars, 3, seed=0)
+    """On a Mars image (2 channels, cell_px 4) the shipped Mars weights are picked; models without them say how to train."""
+    mars = terrain.make("mars-synth-v1", size=64, seed=1, max_slope_deg=10.0)
+    goal, starts = _queries(mars, 5, seed=0)
+    for name in ("dbcnn", "dbcnn-coord"):
+        planner = planners.make(name, device="cpu")
+        assert planner.q_values(mars, goal).shape == (8, 16, 16)
+        plan = planner.plan(mars, goal, starts)
+        assert all(r.status is not Status.INVALID for r in plan.rovers)
+        for rover in plan.rovers:
+            if rover.solved:
+                assert path_violation(mars.cost, rover.path) is None
     for name in ("resnet", "dcnn", "vin"):
         with pytest.raises(WeightsError, match="compare train"):
             planners.make(name, device="cpu").plan(mars, goal, starts)

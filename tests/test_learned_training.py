@@ -120,13 +120,17 @@ def test_compare_train_writes_metrics_plot_and_weights(tiny, tmp_path):
 
     again = CliRunner().invoke(cli, args)
     assert again.exit_code == 2 and "--resume" in again.output
-    missing = CliRunner().invoke(cli, ["train", "--model", "vin", "--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "x")])
+    missing = CliRunner().invoke(
+        cli, ["train", "--model", "vin", "--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "x")]
+    )
     assert missing.exit_code == 2 and "no such dataset directory" in missing.output
 
 
 def test_train_reads_the_dataset_splits(tiny, tmp_path):
     directory, train_set, test_set = tiny
-    sidecar = train(TrainConfig("dcnn", epochs=1, max_maps=5, eval_maps=2, threads=1), directory, tmp_path / "r", progress=False, plot=False)
+    sidecar = train(
+        TrainConfig("dcnn", epochs=1, max_maps=5, eval_maps=2, threads=1), directory, tmp_path / "r", progress=False, plot=False
+    )
     assert sidecar["dataset"]["maps"] == 5 and sidecar["dataset"]["split"] == "train"
     assert sidecar["test_dataset"]["maps"] == test_set.source["maps"] == 6  # 1/7 of the 42 maps
     assert len(train_set) == 36 * 2  # two goals per map

@@ -20,7 +20,9 @@ from learned.weights import WeightsError, read_sidecar, resolve, save_weights, s
 def saved(tmp_path):
     torch.manual_seed(4)
     network = build_network(NetworkConfig("dbcnn", coords=True))
-    files = save_weights(tmp_path / "net", network.state_dict(), "dbcnn-coord", NetworkConfig("dbcnn", coords=True), {"metrics": {"x": 1}})
+    files = save_weights(
+        tmp_path / "net", network.state_dict(), "dbcnn-coord", NetworkConfig("dbcnn", coords=True), {"metrics": {"x": 1}}
+    )
     return network, files
 
 
