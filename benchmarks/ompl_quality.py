@@ -1,6 +1,7 @@
 """Path quality of the OMPL planners per time budget, against the 8-connected optimum and Theta*.
 
     python benchmarks/ompl_quality.py --sizes 64,256 --maps 4 --queries 20 --budgets 0.1,0.5,1,2 --markdown
+    python benchmarks/ompl_quality.py --sizes 64 --budgets 1 --planners rrtstar rrtstar:k_nearest=true --markdown
 
 Maps are ``grid-random-v1`` with 25 % obstacles, seeds 0 .. maps-1 per size;
 queries are random (start, goal) pairs of free cells in the map's largest
@@ -12,9 +13,11 @@ solvable, so "solved" is the success rate.  Lengths are divided by the
 solved queries.  Each plan gets ``Budget(seconds=b)`` and its own seed; its
 wall time (setup + planning, worker start included) is reported too.
 
-Validity checks per second are measured separately, through OMPL's
-SpaceInformation on each map size (see ``planners.ompl_worker.measure_rates``),
-and inside the RRT* solves (motion and state checks per second of wall time).
+Validity checks per second are measured separately on the first map of each
+size, called from OMPL's C++ as planners call them (state checks in OMPL's
+sampling loop; motion checks inside a 20 000-iteration RRT* solve, with the
+time spent in the callback added up; see ``planners.ompl_worker.measure_rates``),
+and per table row (state + motion checks per second of the rover's wall time).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from planners import Budget
 from planners.dijkstra import cost_to_go
 from planners.ompl_process import Job, run_jobs
 from terrain import Terrain, move_graph
+from terrain.geometry import cell_centre
 
 PLANNERS = ["rrtstar", "informed_rrtstar", "bitstar", "prmstar", "fmt", "rrtconnect"]
 
@@ -55,21 +59,45 @@ def queries(map_: Terrain, count: int, rng: np.random.Generator) -> list[tuple[t
     return picked
 
 
-def check_rates(map_: Terrain, count: int) -> dict[str, float]:
-    """State checks, motion checks and cost evaluations per second through OMPL on this map."""
-    job = Job("rates", np.array(map_.cost), (0.5, 0.5), iterations=count, seed=0)
+def build(spec: str, simplify: bool) -> planners.Planner:
+    """A planner from a spec such as ``rrtstar`` or ``rrtstar:k_nearest=true:range=2``."""
+    name, *settings = spec.split(":")
+    params: dict = {"simplify": simplify}
+    for setting in settings:
+        key, _, value = setting.partition("=")
+        try:
+            params[key] = json.loads(value)
+        except json.JSONDecodeError:
+            params[key] = value
+    return planners.make(name, **params)
+
+
+def check_rates(map_: Terrain, start: tuple[int, int], goal: tuple[int, int], iterations: int) -> dict[str, float]:
+    """Validity and cost callback speeds through OMPL on this map (see ``planners.ompl_worker.measure_rates``)."""
+    rrtstar = planners.make("rrtstar")
+    job = Job(
+        "rates",
+        np.array(map_.cost),
+        cell_centre(goal),
+        cell_centre(start),
+        rrtstar.ompl_class,
+        rrtstar.ompl_params(),
+        rrtstar.margin,
+        iterations=iterations,
+        seed=0,
+    )
     return run_jobs([job])[0].rates
 
 
 def run(args: argparse.Namespace) -> dict:
     rng = np.random.default_rng(args.seed)
     budgets = [float(b) for b in args.budgets.split(",")]
-    names = args.planners.split(",")
+    names = args.planners
     records, rates = [], {}
     for size in [int(s) for s in args.sizes.split(",")]:
         maps = [terrain.make("grid-random-v1", size=size, density=0.25, seed=seed) for seed in range(args.maps)]
-        rates[size] = check_rates(maps[0], args.rate_checks)
-        print(f"{size}²: " + ", ".join(f"{k} {v:,.0f}" for k, v in rates[size].items()), flush=True)
+        rates[size] = check_rates(maps[0], *queries(maps[0], 1, np.random.default_rng(args.seed))[0], args.rate_iterations)
+        print(f"{size}²: " + ", ".join(f"{k} {v:,.3g}" for k, v in rates[size].items()), flush=True)
         per_map = [args.queries // args.maps + (i < args.queries % args.maps) for i in range(args.maps)]
         theta = planners.make("theta_star")
         for map_index, (map_, count) in enumerate(zip(maps, per_map)):
@@ -78,7 +106,7 @@ def run(args: argparse.Namespace) -> dict:
                 reference = theta.plan(map_, goal, start)[0]
                 query_seed = int(rng.integers(1 << 31))
                 for name in names:
-                    planner = planners.make(name, simplify=args.simplify)
+                    planner = build(name, args.simplify)
                     for budget in budgets:
                         started = time.perf_counter()
                         plan = planner.plan(map_, goal, start, budget=Budget(seconds=budget), seed=query_seed)
@@ -160,13 +188,14 @@ def markdown(rows: list[dict], rates: dict, theta: dict[int, float]) -> str:
         )
     lines += [
         "",
-        "| map | Theta* / 8-conn. opt. (median) | state checks / s | motion checks / s | cost evaluations / s |",
-        "|---|---:|---:|---:|---:|",
+        "| map | Theta* / 8-conn. opt. (median) | state checks / s | RRT* iterations / s | motion checks / s | µs per motion check | share of solve time in motion checks | cost evaluations / s |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for size, rate in rates.items():
         lines.append(
-            f"| {size}² | {theta.get(size, float('nan')):.3f} | {rate['state_checks_per_s']:,.0f} | "
-            f"{rate['motion_checks_per_s']:,.0f} | {rate['cost_evaluations_per_s']:,.0f} |"
+            f"| {size}² | {theta.get(size, float('nan')):.3f} | {rate['state_checks_per_s']:,.0f} | {rate['iterations_per_s']:,.0f} | "
+            f"{rate['motion_checks_per_s']:,.0f} | {rate['motion_check_us']:.2f} | {rate['motion_check_share']:.0%} | "
+            f"{rate['cost_evaluations_per_s']:,.0f} |"
         )
     return "\n".join(lines)
 
@@ -181,9 +210,13 @@ def main() -> None:
     parser.add_argument("--maps", type=int, default=4, help="maps per size")
     parser.add_argument("--queries", type=int, default=20, help="queries per size, spread over the maps")
     parser.add_argument("--budgets", default="0.1,0.5,1,2", help="comma-separated time budgets in seconds")
-    parser.add_argument("--planners", default=",".join(PLANNERS), help="comma-separated planner names")
+    parser.add_argument(
+        "--planners", nargs="+", default=PLANNERS, help="planner specs: a name, or name:param=value[:param=value] (JSON values)"
+    )
     parser.add_argument("--simplify", action="store_true", help="run the planners with simplify=True")
-    parser.add_argument("--rate-checks", type=int, default=100_000, help="calls per validity-rate measurement")
+    parser.add_argument(
+        "--rate-iterations", type=int, default=20_000, help="RRT* iterations (and state checks) of the rate measurement"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the query and planner seeds")
     parser.add_argument("--out", type=Path, help="write the records and the summary as JSON here")
     parser.add_argument("--markdown", action="store_true", help="print the result as Markdown tables at the end")

@@ -8,13 +8,14 @@ import torch
 from . import metrics
 from .inputs import batch_inputs
 from .models import NetworkConfig
+from .networks import memory_format
 from .rollout import SOLVED, rollout
 from .trainset import TrainingSet
 
 
-def to_device(array: np.ndarray, device: torch.device) -> torch.Tensor:
-    """A float32 input batch on ``device``, channels-last (faster convolutions on CPU and GPU)."""
-    return torch.from_numpy(array).to(device).contiguous(memory_format=torch.channels_last)
+def to_device(array: np.ndarray, device: torch.device, config: NetworkConfig) -> torch.Tensor:
+    """A float32 input batch on ``device``, in the memory layout the network runs fastest in."""
+    return torch.from_numpy(array).to(device).contiguous(memory_format=memory_format(config))
 
 
 @torch.inference_mode()
@@ -25,7 +26,7 @@ def greedy_action_maps(
     out = np.empty(data.label.shape, dtype=np.int64)
     for begin in range(0, len(data), batch_size):
         end = min(begin + batch_size, len(data))
-        x = to_device(batch_inputs(data.images[begin:end], data.goals[begin:end], data.cell_px, config.coords), device)
+        x = to_device(batch_inputs(data.images[begin:end], data.goals[begin:end], data.cell_px, config.coords), device, config)
         out[begin:end] = network(x).argmax(dim=1).cpu().numpy()
     return out
 

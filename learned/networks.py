@@ -180,6 +180,16 @@ def build_network(config: NetworkConfig) -> nn.Module:
     return LocalCNN(config, residual=config.arch == "resnet")
 
 
+def memory_format(config: NetworkConfig) -> torch.memory_format:
+    """The tensor layout a network runs fastest in on the CPU.
+
+    Channels-last suits the many-channel convolutions of DB-CNN, ResNet and
+    DCNN (1.5-2x faster here); VIN's recurrent 2 -> 10 channel convolution
+    runs about 8x slower in it, so VIN stays in the default layout.
+    """
+    return torch.contiguous_format if config.arch == "vin" else torch.channels_last
+
+
 def resolve_device(name: str) -> torch.device:
     """``auto`` is CUDA when present, else the CPU; otherwise any torch device string."""
     if name == "auto":

@@ -72,14 +72,12 @@ class LearnedPlanner(Planner):
         """(network, config, torch device) for this map's image channels and cell_px, loaded once per planner."""
         key = (int(terrain.image.shape[0]), int(terrain.cell_px))
         if key not in self._networks:
-            import torch
-
-            from .networks import network_from_weights, resolve_device
+            from .networks import memory_format, network_from_weights, resolve_device
             from .weights import resolve
 
             found = resolve(self.weights, self.model, *key)
             device = resolve_device(self.device)
-            network = network_from_weights(found).to(device, memory_format=torch.channels_last)
+            network = network_from_weights(found).to(device, memory_format=memory_format(found.config))
             self._networks[key] = (network, found.config, device)
         return self._networks[key]
 
@@ -90,7 +88,7 @@ class LearnedPlanner(Planner):
         from .evaluation import to_device
 
         network, config, device = self._network(terrain)
-        x = to_device(terrain_input(terrain.image, terrain.cell_px, goal, config.coords), device)
+        x = to_device(terrain_input(terrain.image, terrain.cell_px, goal, config.coords), device, config)
         with torch.inference_mode():
             return network(x)[0].float().cpu().numpy()
 

@@ -8,7 +8,9 @@ label.  The loss is the mean over the labelled cells of the batch (all
 reachable free cells but the goal, or with ``cells="path"`` only those on the
 expert paths from the stored starts), plus ``l2 * sum(w**2)`` over the
 weight tensors (biases excluded): the L2 term of Eq. 7, squared as usual.
-Optimiser: Adam, learning rate ``lr * lr_decay ** epoch``.
+Optimiser: Adam, learning rate ``lr * lr_decay ** epoch``.  Training flushes
+subnormal floats to zero (``torch.set_flush_denormal``), which keeps late
+epochs as fast as early ones on the CPU.
 
 A run directory holds ``checkpoint.safetensors`` + ``checkpoint.json``
 (written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
@@ -38,7 +40,7 @@ from .datasets import open_dataset
 from .evaluation import evaluate, to_device
 from .inputs import batch_inputs
 from .models import MODELS, NetworkConfig, model_config
-from .networks import build_network, parameter_count, resolve_device
+from .networks import build_network, memory_format, parameter_count, resolve_device
 from .trainset import TrainingSet, from_dataset
 from .weights import save_weights
 
@@ -157,7 +159,9 @@ def train_one_epoch(
     total = 0.0
     for batch, begin in enumerate(range(0, len(order), batch_size)):
         rows = order[begin : begin + batch_size]
-        x = to_device(batch_inputs(data.images[rows], data.goals[rows], data.cell_px, step.config.coords), step.device)
+        x = to_device(
+            batch_inputs(data.images[rows], data.goals[rows], data.cell_px, step.config.coords), step.device, step.config
+        )
         optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
         labelled = torch.from_numpy(cells[rows]).to(step.device)
         loss = tie_loss(step.network(x), optimal, labelled)
@@ -254,13 +258,16 @@ def fit(
         raise TrainingError("train and test samples differ in image channels or cell_px")
     if config.threads is not None:
         torch.set_num_threads(config.threads)
+    # Weights that L2 drives towards zero turn subnormal, and CPU arithmetic on
+    # subnormals is slow enough to make late epochs several times slower.
+    torch.set_flush_denormal(True)
     try:
         device = resolve_device(config.device)
     except ValueError as error:
         raise TrainingError(str(error)) from None
     net_config = model_config(config.model, train_set.image_channels, train_set.cell_px, config.vin_iterations)
     torch.manual_seed(config.seed)
-    network = build_network(net_config).to(device, memory_format=torch.channels_last)
+    network = build_network(net_config).to(device, memory_format=memory_format(net_config))
     optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
     rng = np.random.default_rng(config.seed)
     data_key = {"train": train_set.source, "test": test_set.source}

@@ -59,10 +59,30 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+#: Weights smaller than this in magnitude are stored as 0 (see :func:`flush_negligible`).
+NEGLIGIBLE = 1e-20
+
+
+def flush_negligible(tensor: Any) -> Any:
+    """``tensor`` with every float of magnitude below :data:`NEGLIGIBLE` set to 0.
+
+    An L2 term drives the weights of dead channels towards zero without end;
+    once they are tiny, their products with small activations are subnormal
+    floats, and CPU arithmetic on subnormals is many times slower (one
+    shipped network ran its forward pass 4-15x slower until they were
+    zeroed).  A weight below 1e-20 moves no output by a meaningful amount.
+    """
+    import torch
+
+    if not tensor.is_floating_point():
+        return tensor
+    return torch.where(tensor.abs() < NEGLIGIBLE, torch.zeros_like(tensor), tensor)
+
+
 def save_weights(
     stem: str | Path, state: dict[str, Any], model: str, config: NetworkConfig, info: dict | None = None
 ) -> WeightsFile:
-    """Write ``state`` (name -> torch tensor) as ``stem.safetensors`` with its ``stem.json`` sidecar."""
+    """Write ``state`` (name -> torch tensor) as ``stem.safetensors`` with its ``stem.json`` sidecar (negligible weights zeroed)."""
     from safetensors.torch import save
 
     if model not in MODELS:
@@ -71,7 +91,7 @@ def save_weights(
     if stem.suffix in (".safetensors", ".json"):
         stem = stem.with_suffix("")
     stem.parent.mkdir(parents=True, exist_ok=True)
-    tensors = {name: tensor.detach().to("cpu").contiguous() for name, tensor in state.items()}
+    tensors = {name: flush_negligible(tensor.detach().to("cpu").contiguous()) for name, tensor in state.items()}
     data = save(tensors, metadata={"format": FORMAT, "model": model})
     sidecar = {
         "format": FORMAT,

@@ -315,42 +315,65 @@ class Session:
         return Reply(outcome, points, self.roadmap.milestoneCount(), seconds, simplified, **used)
 
 
-def measure_rates(job: Job) -> Reply:
-    """Validity checks and cost evaluations per second, through OMPL's SpaceInformation.
+class _TimedValidator(ExactMotionValidator):
+    """The exact motion validator, also adding up the time spent inside it (for ``measure_rates``)."""
 
-    State checks: OMPL's own loop (``probabilityOfValidState``: sample, check).
-    Motion checks: a Python loop over random segments up to an eighth of the
-    map long, so each includes the loop's overhead too.  Cost evaluations:
-    OMPL sums the line-integral objective along a random polyline (C++ loop)
-    on a weighted copy of the map.
+    def __init__(self, si: ob.SpaceInformation, cost: np.ndarray, margin: float) -> None:
+        super().__init__(si, cost, margin)
+        self.seconds = 0.0
+
+    def checkMotion(self, a: ob.State, b: ob.State) -> bool:  # noqa: N802
+        started = time.perf_counter()
+        valid = super().checkMotion(a, b)
+        self.seconds += time.perf_counter() - started
+        return valid
+
+
+def measure_rates(job: Job) -> Reply:
+    """How fast the validity and cost callbacks are, called from OMPL's C++ as planners call them.
+
+    State checks: OMPL's own sample-and-check loop (``probabilityOfValidState``).
+    Motion checks: an RRT* solve of the job's query for ``iterations``
+    iterations, with the time spent inside the motion-check callback added up
+    (the C++-to-Python call itself is outside that share).  Cost evaluations:
+    OMPL sums the line-integral objective along a random polyline on a
+    weighted copy of the map.
     """
     grid = GridSpace(job.cost, job.margin)
-    h, w = job.cost.shape
-    rng = np.random.default_rng(job.seed)
     count = int(job.iterations)
     started = time.perf_counter()
     grid.si.probabilityOfValidState(count)
     state_rate = grid.checker.checks / (time.perf_counter() - started)
-    points = rng.uniform((0.0, 0.0), (w, h), size=(count, 2))
-    reach = min(w, h) / 8.0
-    ends = np.clip(points + rng.uniform(-reach, reach, size=points.shape), 0.0, (w, h))
-    a, b = grid.space.allocState(), grid.space.allocState()
+    timed = _TimedValidator(grid.si, job.cost, job.margin)
+    grid.si.setMotionValidator(timed)
+    grid.si.setup()
+    pdef = grid.problem(job.start, job.goal)
+    planner = make_planner(grid, job)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    ptc, counter = termination(planner, job)
     started = time.perf_counter()
-    for (x0, y0), (x1, y1) in zip(points, ends):
-        a[0], a[1] = x0, y0
-        b[0], b[1] = x1, y1
-        grid.si.checkMotion(a, b)
-    motion_rate = count / (time.perf_counter() - started)
+    planner.solve(ptc)
+    solve_seconds = time.perf_counter() - started
+    h, w = job.cost.shape
+    rng = np.random.default_rng(job.seed)
     weighted = np.where(np.isfinite(job.cost), rng.uniform(1.0, 4.0, size=job.cost.shape), np.inf)
     path = og.PathGeometric(grid.si)
-    for point in ends:
+    for point in rng.uniform((0.0, 0.0), (w, h), size=(count, 2)):
         path.append(grid.state(point))
     objective = CostIntegralObjective(grid.si, weighted)
     started = time.perf_counter()
     path.cost(objective)
     cost_rate = (count - 1) / (time.perf_counter() - started)
-    rates = {"state_checks_per_s": state_rate, "motion_checks_per_s": motion_rate, "cost_evaluations_per_s": cost_rate}
-    return Reply("none", np.empty((0, 2)), count, 0.0, False, rates=rates, **grid.counters)
+    rates = {
+        "state_checks_per_s": state_rate,
+        "iterations_per_s": counter() / solve_seconds,
+        "motion_checks_per_s": timed.checks / solve_seconds,
+        "motion_check_us": 1e6 * timed.seconds / max(1, timed.checks),
+        "motion_check_share": timed.seconds / solve_seconds,
+        "cost_evaluations_per_s": cost_rate,
+    }
+    return Reply("none", np.empty((0, 2)), counter(), solve_seconds, False, rates=rates, **grid.counters)
 
 
 def serve(inbox: Any, outbox: Any) -> None:

@@ -38,6 +38,17 @@ def test_round_trip_gives_the_same_network(saved):
     assert files.tensors_path.read_bytes()[8:9] == b"{"  # a safetensors header, not a pickle
 
 
+def test_negligible_weights_are_stored_as_zero(tmp_path):
+    """Weights below 1e-20 would make CPU arithmetic subnormal (many times slower); they are saved as 0."""
+    config = NetworkConfig("resnet")
+    state = build_network(config).state_dict()
+    name = next(iter(state))
+    state[name].view(-1)[:3] = torch.tensor([1e-30, -3e-21, 0.25])
+    files = save_weights(tmp_path / "tiny", state, "resnet", config)
+    loaded = network_from_weights(read_sidecar(files.sidecar_path)).state_dict()[name].view(-1)
+    assert loaded[:3].tolist() == [0.0, 0.0, 0.25]
+
+
 def test_a_flipped_byte_is_caught(saved):
     _, files = saved
     data = bytearray(files.tensors_path.read_bytes())

@@ -1,6 +1,6 @@
 """Learned planners: epoch time (DB-CNN vs VIN, K = 80), all-cells Q for one map, and 1000 rovers planned at once.
 
-    python benchmarks/learned.py --threads 1 --repeats 5 --dataset data/paper-grid64 --json learned.json
+    python benchmarks/learned_planners.py --threads 1 --repeats 5 --dataset data/paper-grid64 --json learned.json
 
 1. Epoch time: every network trains one epoch (the training pass only, the
    paper's ET) on the same 64x64 ``grid-rects-v1`` samples, same batch size,
@@ -36,7 +36,7 @@ import planners
 import terrain
 from learned.datasets import largest_region
 from learned.models import MODELS, model_config
-from learned.networks import build_network, resolve_device
+from learned.networks import build_network, memory_format, resolve_device
 from learned.training import Step, train_one_epoch
 from learned.trainset import from_maps
 
@@ -62,7 +62,7 @@ def epoch_times(samples, device: torch.device, repeats: int, batch_size: int, vi
     for model in MODELS:
         config = model_config(model, data.image_channels, data.cell_px, vin_iterations)
         torch.manual_seed(0)
-        network = build_network(config).to(device, memory_format=torch.channels_last)
+        network = build_network(config).to(device, memory_format=memory_format(config))
         step = Step(network, torch.optim.Adam(network.parameters(), lr=1e-3), config, device, 1e-5)
         train_one_epoch(step, data.subset(slice(0, batch_size)), cells[:batch_size], np.arange(batch_size), batch_size)  # warm up
         times[model] = []
