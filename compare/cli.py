@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .dataset_cli import dataset
+from .reproduce_cli import reproduce_group
 from .run_cli import export_command, report_command, run_command
 from .train_cli import train_command
 
@@ -65,6 +66,7 @@ cli.add_command(dataset)
 cli.add_command(run_command)
 cli.add_command(report_command)
 cli.add_command(export_command)
+cli.add_command(reproduce_group)
 
 
 def main(prog_name: str | None = None) -> None:

@@ -51,3 +51,27 @@ def plot_value_map(value: np.ndarray, obstacles: np.ndarray, goal: tuple[int, in
     figure.colorbar(image, ax=axis, shrink=0.8)
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: str = "") -> None:
+    """Several runs' training loss, training accuracy and test accuracy per epoch in one PNG (Fig. 4.1's layout)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    panels = [("loss", "training loss"), ("train_accuracy", "training accuracy (ties count)"), ("test_accuracy", "test accuracy (ties count)")]
+    for axis, (key, name) in zip(axes, panels):
+        for label, history in histories.items():
+            axis.plot([row["epoch"] for row in history], [row[key] for row in history], marker="o", markersize=3, label=label)
+        axis.set_title(name)
+        axis.set_xlabel("epoch")
+        axis.grid(alpha=0.3)
+    for axis in axes[1:]:
+        axis.set_ylim(0.0, 1.02)
+    axes[0].legend(fontsize=8)
+    if title:
+        figure.suptitle(title)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)

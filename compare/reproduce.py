@@ -1,0 +1,434 @@
+"""``compare reproduce paper``: the paper's Table 4.1 and Figures 4.1, 5.1, 5.2 rebuilt with this project's pieces.
+
+The run is a fixed list of steps (build two datasets, train five networks on
+each, score them, run the classical reference, draw the figures, write the
+table).  Each step writes its artefact atomically and then a line in
+``steps.json``; a later invocation skips every step already logged whose
+artefact still exists, and training steps resume from their last epoch
+checkpoint.  Nothing here trains, scores or draws by itself: it calls
+:mod:`learned.datasets`, :mod:`learned.training`, :mod:`learned.evaluation`,
+:mod:`learned.plots` and :mod:`compare.figures`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from planners.plan import Status
+
+#: Networks trained on each dataset, in the table's column order; ``dbcnn-coord`` sits beside ``dbcnn``.
+MODELS = ("dbcnn", "dbcnn-coord", "vin", "resnet", "dcnn")
+#: Networks whose value maps the paper shows in Fig. 5.2 (plus the coordinate variant).
+VALUE_MAP_MODELS = ("dbcnn", "dbcnn-coord", "resnet", "vin")
+CLASSICAL = ("astar", "dijkstra")
+SUITES = ("grid", "mars")
+STEP_LOG = "steps.json"
+RUN_RECORD = "reproduce.json"
+
+#: The paper's Table 4.1 (its Acc, SR as percent, ET in seconds per epoch); it reports no dbcnn-coord.
+PAPER_TABLE = {
+    "grid": {
+        "dbcnn": {"Acc1": 93.8, "Acc2": 88.5, "SR1": 94.7, "SR2": 80.2, "ET": 25.0},
+        "vin": {"Acc1": 80.3, "Acc2": 80.8, "SR1": 47.5, "SR2": 49.5, "ET": 56.4},
+        "resnet": {"Acc1": 83.6, "Acc2": 73.1, "SR1": 40.0, "SR2": 33.8, "ET": 19.9},
+        "dcnn": {"Acc1": 80.3, "Acc2": 76.4, "SR1": 39.9, "SR2": 37.5, "ET": 19.2},
+    },
+    "mars": {
+        "dbcnn": {"Acc1": 96.5, "Acc2": 96.5, "SR1": 96.3, "SR2": 92.3, "ET": 53.4},
+        "vin": {"Acc1": 93.1, "Acc2": 93.0, "SR1": 83.7, "SR2": 83.8, "ET": 151.6},
+        "resnet": {"Acc1": 87.4, "Acc2": 86.1, "SR1": 69.0, "SR2": 67.5, "ET": 41.0},
+        "dcnn": {"Acc1": 13.0, "Acc2": 12.7, "SR1": 1.1, "SR2": 1.3, "ET": 40.8},
+    },
+}
+PAPER_NAMES = {"dbcnn": "DB-CNN", "dbcnn-coord": "DB-CNN + coords", "vin": "VIN", "resnet": "ResNet", "dcnn": "DCNN"}
+SUITE_TITLES = {"grid": "Grid maps", "mars": "Martian images"}
+
+
+class ReproduceError(ValueError):
+    """A reproduction that cannot start or continue as asked (the CLI prints it on one line)."""
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Every parameter of one scale of the reproduction (docs/reproduction.md lists them)."""
+
+    name: str
+    grid_preset: str
+    mars_preset: str
+    grid_maps: int
+    mars_maps: int
+    epochs: int
+    vin_iterations: int
+    batch_size: int
+    lr: float
+    lr_decay: float
+    l2: float
+    #: samples per split scored after each epoch (the curves)
+    curve_samples: int
+    #: training samples scored for Acc1/SR1 at the end (None: the whole split); Acc2/SR2 use the whole test split
+    final_train_samples: int | None
+    seed: int = 0
+
+    def dataset_preset(self, suite: str) -> tuple[str, int]:
+        return (self.grid_preset, self.grid_maps) if suite == "grid" else (self.mars_preset, self.mars_maps)
+
+
+SCALES: dict[str, Scale] = {
+    "tiny": Scale("tiny", "tiny-grid16", "tiny-mars64", grid_maps=14, mars_maps=7, epochs=1, vin_iterations=10,
+                  batch_size=8, lr=2e-3, lr_decay=1.0, l2=1e-5, curve_samples=4, final_train_samples=None),
+    "small": Scale("small", "paper-grid64", "paper-mars128", grid_maps=1400, mars_maps=1400, epochs=4, vin_iterations=80,
+                   batch_size=8, lr=2e-3, lr_decay=0.8, l2=1e-5, curve_samples=128, final_train_samples=400),
+    "full": Scale("full", "paper-grid64", "paper-mars128", grid_maps=10_000, mars_maps=10_000, epochs=100,
+                  vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
+                  final_train_samples=2000),
+}  # fmt: skip
+
+
+# ------------------------------------------------------------------ bookkeeping
+
+
+def write_json(path: Path, data: object) -> None:
+    """Write JSON atomically: a killed run leaves either the old file or the new one, never half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(json.dumps(data, indent=1) + "\n")
+    os.replace(temporary, path)
+
+
+class StepLog:
+    """``steps.json``: which steps finished, when, and the artefact each left."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out / STEP_LOG
+        self.steps: dict[str, dict] = json.loads(self.path.read_text()) if self.path.exists() else {}
+
+    def done(self, name: str, artefact: Path) -> bool:
+        return name in self.steps and artefact.exists()
+
+    def finish(self, name: str, artefact: Path, seconds: float) -> None:
+        self.steps[name] = {"artefact": str(artefact), "seconds": round(seconds, 3), "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        write_json(self.path, self.steps)
+
+
+def _check_record(out: Path, scale: Scale) -> None:
+    """Refuse to mix scales in one directory; record the scale on first use."""
+    path = out / RUN_RECORD
+    record = {"format": "roverbench-reproduction", "paper": "DB-CNN, Table 4.1 / Figs. 4.1, 5.1, 5.2", "scale": asdict(scale)}
+    if path.exists():
+        found = json.loads(path.read_text()).get("scale")
+        if found != record["scale"]:
+            raise ReproduceError(f"{out}: holds a reproduction at another scale ({found.get('name') if found else '?'}); use another --out")
+        return
+    write_json(path, record)
+
+
+# ------------------------------------------------------------------ steps
+
+
+def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: bool) -> Path:
+    """Build the suite's dataset into a scratch directory and rename it, so a killed build leaves no half dataset."""
+    from learned.datasets import build_dataset, preset
+
+    name, maps = scale.dataset_preset(suite)
+    scratch = directory.with_name(directory.name + ".partial")
+    shutil.rmtree(scratch, ignore_errors=True)
+    build_dataset(preset(name, maps=maps, seed=scale.seed), scratch, workers=workers, progress=progress, preset_name=name)
+    os.replace(scratch, directory)
+    return directory / "manifest.json"
+
+
+def train_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, progress: bool) -> Path:
+    """Train (or continue training) one network to ``scale.epochs``; returns its weights sidecar."""
+    from learned import checkpoint
+    from learned.training import TrainConfig, train
+
+    config = TrainConfig(model=model, epochs=scale.epochs, batch_size=scale.batch_size, lr=scale.lr, lr_decay=scale.lr_decay,
+                         l2=scale.l2, seed=scale.seed, eval_maps=scale.curve_samples, vin_iterations=scale.vin_iterations,
+                         device=device)  # fmt: skip
+    resume = (run / checkpoint.STATE).exists()
+    train(config, dataset, run, resume=resume, progress=progress, command=f"compare reproduce paper --scale {scale.name}")
+    return run / "weights.json"
+
+
+def _load(model: str, run: Path, data, device: str):
+    """(network, network config, torch device) of a finished run."""
+    from learned.networks import network_from_weights, resolve_device
+    from learned.weights import resolve
+
+    found = resolve(run / "weights.safetensors", model, data.image_channels, data.cell_px)
+    torch_device = resolve_device(device)
+    return network_from_weights(found).to(torch_device), found.config, torch_device
+
+
+def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, out: Path) -> Path:
+    """Acc/SR/%Opt on the train split (Acc1, SR1) and the whole test split (Acc2, SR2), plus ET from the history."""
+    from learned.datasets import open_dataset
+    from learned.evaluation import evaluate
+    from learned.trainset import from_dataset
+
+    data = open_dataset(dataset)
+    train_set = from_dataset(data, "train")
+    if scale.final_train_samples is not None:
+        train_set = train_set.subset(slice(0, scale.final_train_samples))
+    test_set = from_dataset(data, "test")
+    network, config, torch_device = _load(model, run, test_set, device)
+    history = json.loads((run / "metrics.json").read_text())
+    scores = {"train": evaluate(network, config, train_set, torch_device), "test": evaluate(network, config, test_set, torch_device)}
+    sidecar = json.loads((run / "weights.json").read_text())
+    result = {
+        "model": model,
+        "epochs": len(history),
+        "epoch_seconds": float(np.mean([row["epoch_seconds"] for row in history])),
+        "device": sidecar["training"]["device"],
+        "train": scores["train"],
+        "test": scores["test"],
+    }
+    write_json(out, result)
+    return out
+
+
+def _true_outcome(plan, truth_cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(solved, cost on the true map) of each rover: a path planned on another map counts only if it is legal here."""
+    from terrain.moves import path_cost, path_violation
+
+    solved, costs = [], []
+    for rover in plan.rovers:
+        ok = rover.status is Status.SOLVED and path_violation(truth_cost, rover.path) is None
+        solved.append(ok)
+        costs.append(path_cost(truth_cost, rover.path) if ok else np.inf)
+    return np.array(solved), np.array(costs)
+
+
+def classical_step(dataset: Path, out: Path, perceived: bool) -> Path:
+    """A* and Dijkstra on the test queries: on the true map (the reference) and, for images, on the perceived map."""
+    import planners
+    import terrain
+    from learned import metrics
+    from learned.datasets import open_dataset
+    from learned.trainset import from_dataset
+
+    data = open_dataset(dataset)
+    test = from_dataset(data, "test")
+    slope = data.manifest["generator"]["params"].get("max_slope_deg")
+    modes = ["oracle"] + (["perceived"] if perceived else [])
+    result: dict[str, dict] = {}
+    for name in CLASSICAL:
+        planner = planners.make(name)
+        for mode in modes:
+            solved = optimal = rollouts = 0
+            seconds = 0.0
+            for i in range(len(test)):
+                truth = terrain.Terrain(test.cost[i], test.images[i], test.cell_px)
+                seen = truth
+                if mode == "perceived":
+                    seen = terrain.perceive(test.images[i], cell_px=test.cell_px, **({"max_slope_deg": slope} if slope else {}))
+                starts = [tuple(int(v) for v in s) for s in test.starts[i]]
+                plan = planner.plan(seen, tuple(int(v) for v in test.goals[i]), starts)
+                ok, costs = _true_outcome(plan, test.cost[i])
+                solved += int(ok.sum())
+                optimal += metrics.optimal_counts(costs, test.optimal[i])[0]
+                rollouts += len(ok)
+                seconds += plan.setup_seconds + plan.planning_seconds
+            result[f"{name}/{mode}"] = {"success": solved / max(rollouts, 1), "optimal": optimal / max(rollouts, 1),
+                                        "rollouts": rollouts, "seconds": seconds, "maps": len(test)}  # fmt: skip
+    write_json(out, result)
+    return out
+
+
+def curves_step(suite: str, runs: Path, out: Path) -> Path:
+    """Fig. 4.1 analogue: every network's loss and accuracy per epoch on one dataset."""
+    from learned.plots import plot_histories
+
+    histories = {PAPER_NAMES[m]: json.loads((runs / m / "metrics.json").read_text()) for m in MODELS}
+    scratch = out.with_name(f".{out.stem}.tmp.png")
+    plot_histories(histories, scratch, f"Training curves, {SUITE_TITLES[suite].lower()} (analogue of the paper's Fig. 4.1)")
+    os.replace(scratch, out)
+    return out
+
+
+def _test_sample(dataset: Path, index: int = 0):
+    from learned.datasets import open_dataset
+    from learned.trainset import from_dataset
+
+    test = from_dataset(open_dataset(dataset), "test")
+    return test.subset(slice(index, index + 1))
+
+
+def _save(figure, out: Path) -> Path:
+    from matplotlib import pyplot as plt
+
+    scratch = out.with_name(f".{out.stem}.tmp.png")
+    figure.savefig(scratch, dpi=110)
+    plt.close(figure)
+    os.replace(scratch, out)
+    return out
+
+
+def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
+    """Fig. 5.1 analogue: each network's and A*'s paths from the stored starts of the first test Mars image."""
+    import planners
+    import terrain
+    from compare.figures import sample_paths
+    from learned.evaluation import greedy_action_maps
+    from learned.rollout import SOLVED, rollout
+
+    sample = _test_sample(dataset)
+    cost, goal, starts = sample.cost[0], tuple(int(v) for v in sample.goals[0]), sample.starts[0]
+    paths: dict[str, dict] = {}
+    solved: dict[str, set[int]] = {}
+    for model in MODELS:
+        network, config, torch_device = _load(model, runs / model, sample, device)
+        result = rollout(cost, greedy_action_maps(network, config, sample, torch_device)[0], goal, starts)
+        label = PAPER_NAMES[model]
+        paths[label] = {k: ("cells", result.path(k)) for k in range(len(starts))}
+        solved[label] = {k for k in range(len(starts)) if result.codes[k] == SOLVED}
+    plan = planners.make("astar").plan(terrain.Terrain(cost), goal, [tuple(int(v) for v in s) for s in starts])
+    paths["A* (true map)"] = {k: ("cells", r.path) for k, r in enumerate(plan.rovers) if len(r.path)}
+    solved["A* (true map)"] = {k for k, r in enumerate(plan.rovers) if r.status is Status.SOLVED}
+    labels = list(paths)
+    # sample_paths reads only the planner order from its summary argument
+    figure = sample_paths(SimpleNamespace(planners=labels), {"cost": cost, "image": sample.images[0, 0]}, starts, goal,
+                          paths, solved, "Sample paths on a test Mars image (analogue of the paper's Fig. 5.1)")  # fmt: skip
+    return _save(figure, out)
+
+
+def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
+    """Fig. 5.2 analogue: max-over-actions Q of DB-CNN, ResNet and VIN next to the exact value."""
+    import torch
+
+    from compare.figures import value_maps
+    from learned.evaluation import to_device
+    from learned.inputs import batch_inputs
+
+    sample = _test_sample(dataset)
+    goal = tuple(int(v) for v in sample.goals[0])
+    entries = []
+    for model in VALUE_MAP_MODELS:
+        network, config, torch_device = _load(model, runs / model, sample, device)
+        x = to_device(batch_inputs(sample.images, sample.goals, sample.cell_px, config.coords), torch_device, config)
+        with torch.inference_mode():
+            entries.append((PAPER_NAMES[model], network(x)[0].float().cpu().numpy().max(axis=0)))
+    arrays = {"cost": sample.cost[0], "image": sample.images[0, 0]}
+    return _save(value_maps(entries, arrays, goal, "Value maps on a test Mars image (analogue of Fig. 5.2)"), out)
+
+
+# ------------------------------------------------------------------ table
+
+
+def _percent(value: float) -> str:
+    return f"{100 * value:.1f} %"
+
+
+def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]], classical: dict[str, dict]) -> str:
+    """Table 4.1 analogue: each cell 'ours (paper)'; then %Opt, strict accuracy and the classical reference."""
+    lines = [f"Scale `{scale.name}`; each cell: this run (the paper's Table 4.1 value).", ""]
+    lines.append("| dataset | metric | " + " | ".join(PAPER_NAMES[m] for m in MODELS) + " |")
+    lines.append("|---|---|" + "---:|" * len(MODELS))
+    rows = [("Acc1", "train", "accuracy"), ("Acc2", "test", "accuracy"), ("SR1", "train", "success"), ("SR2", "test", "success")]
+    for suite in SUITES:
+        paper = PAPER_TABLE[suite]
+        for metric, split, key in rows:
+            cells = []
+            for m in MODELS:
+                mine = _percent(scores[suite][m][split][key])
+                cells.append(f"{mine} ({paper[m][metric]:.1f} %)" if m in paper else mine)
+            lines.append(f"| {SUITE_TITLES[suite]} | {metric} | " + " | ".join(cells) + " |")
+        cells = [f"{scores[suite][m]['epoch_seconds']:.2f} s" + (f" ({paper[m]['ET']:.1f} s)" if m in paper else "") for m in MODELS]
+        lines.append(f"| {SUITE_TITLES[suite]} | ET | " + " | ".join(cells) + " |")
+        for label, split, key in [("%Opt (test)", "test", "optimal"), ("strict Acc2", "test", "strict_accuracy")]:
+            cells = [_percent(scores[suite][m][split][key]) for m in MODELS]
+            lines.append(f"| {SUITE_TITLES[suite]} | {label} | " + " | ".join(cells) + " |")
+    lines += ["", "Classical planners on the same test queries (success and %Opt judged on the true map):", ""]
+    lines.append("| dataset | planner | map | success | %Opt | rollouts | planning s (all queries) |")
+    lines.append("|---|---|---|---:|---:|---:|---:|")
+    for suite in SUITES:
+        for key, entry in classical[suite].items():
+            name, mode = key.split("/")
+            lines.append(f"| {SUITE_TITLES[suite]} | {name} | {mode} | {_percent(entry['success'])} | "
+                         f"{_percent(entry['optimal'])} | {entry['rollouts']} | {entry['seconds']:.3f} |")  # fmt: skip
+    devices = sorted({scores[s][m]["device"] for s in SUITES for m in MODELS})
+    epochs = sorted({scores[s][m]["epochs"] for s in SUITES for m in MODELS})
+    lines += ["", f"Trained for {', '.join(map(str, epochs))} epoch(s) on {', '.join(devices)}; "
+              f"Acc1/SR1 on {'all' if scale.final_train_samples is None else f'the first {scale.final_train_samples}'} "
+              "training samples, Acc2/SR2 on the whole test split; accuracy counts every tied optimal action.", ""]  # fmt: skip
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ orchestration
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What one invocation did."""
+
+    out: Path
+    ran: tuple[str, ...]
+    skipped: tuple[str, ...]
+
+
+def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers: int | None = None, progress: bool = True,
+              say: Callable[[str], None] = lambda text: None) -> Outcome:  # fmt: skip
+    """Run (or continue) the whole reproduction at ``scale_name`` in ``out``."""
+    if scale_name not in SCALES:
+        raise ReproduceError(f"unknown scale {scale_name!r}; known: {', '.join(SCALES)}")
+    scale = SCALES[scale_name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_record(out, scale)
+    log = StepLog(out)
+    ran: list[str] = []
+    skipped: list[str] = []
+
+    def step(name: str, artefact: Path, action: Callable[[], Path]) -> None:
+        if log.done(name, artefact):
+            skipped.append(name)
+            return
+        say(f"step {name}")
+        started = time.perf_counter()
+        action()
+        log.finish(name, artefact, time.perf_counter() - started)
+        ran.append(name)
+
+    scores: dict[str, dict[str, dict]] = {}
+    classical: dict[str, dict] = {}
+    for suite in SUITES:
+        dataset = out / "datasets" / suite
+        runs = out / "runs" / suite
+        step(f"dataset/{suite}", dataset / "manifest.json", lambda: build_dataset_step(scale, suite, dataset, workers, progress))
+        scores[suite] = {}
+        for model in MODELS:
+            run = runs / model
+            step(f"train/{suite}/{model}", run / "weights.json", lambda: train_step(scale, model, dataset, run, device, progress))
+            result = out / "eval" / suite / f"{model}.json"
+            step(f"eval/{suite}/{model}", result, lambda: evaluate_step(scale, model, dataset, run, device, result))
+            scores[suite][model] = json.loads(result.read_text())
+        reference = out / "eval" / suite / "classical.json"
+        step(f"classical/{suite}", reference, lambda: classical_step(dataset, reference, perceived=suite == "mars"))
+        classical[suite] = json.loads(reference.read_text())
+        curves = out / "figures" / f"curves-{suite}.png"
+        curves.parent.mkdir(parents=True, exist_ok=True)
+        step(f"figure/curves-{suite}", curves, lambda: curves_step(suite, runs, curves))
+    mars, mars_runs = out / "datasets" / "mars", out / "runs" / "mars"
+    figure_paths = out / "figures" / "paths-mars.png"
+    step("figure/paths-mars", figure_paths, lambda: paths_step(mars, mars_runs, device, figure_paths))
+    figure_values = out / "figures" / "value-maps-mars.png"
+    step("figure/value-maps-mars", figure_values, lambda: value_maps_step(mars, mars_runs, device, figure_values))
+    table = out / "table.md"
+
+    def write_table() -> Path:
+        scratch = out / ".table.md.tmp"
+        scratch.write_text(table_markdown(scale, scores, classical))
+        os.replace(scratch, table)
+        return table
+
+    step("table", table, write_table)
+    return Outcome(out, tuple(ran), tuple(skipped))
