@@ -28,3 +28,9 @@ def test_contract_example_planner_passes_the_suite():
     example = as_module("contract_example", python_blocks("contract.md")[0])
     for rows_first in (True, False):
         assert "check_unreachable_goal" in planners.check_planner(example.StraightDown(rows_first=rows_first))
+
+
+def test_readme_python_example_runs(capsys):
+    block = re.findall(r"```python\n(.*?)```", (DOCS.parent / "README.md").read_text(), flags=re.S)[0]
+    exec(compile(block, "<README>", "exec"), {})
+    assert "solved" in capsys.readouterr().out
