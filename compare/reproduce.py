@@ -115,7 +115,11 @@ class StepLog:
         return name in self.steps and artefact.exists()
 
     def finish(self, name: str, artefact: Path, seconds: float) -> None:
-        self.steps[name] = {"artefact": str(artefact), "seconds": round(seconds, 3), "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        self.steps[name] = {
+            "artefact": str(artefact),
+            "seconds": round(seconds, 3),
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
         write_json(self.path, self.steps)
 
 
@@ -126,7 +130,9 @@ def _check_record(out: Path, scale: Scale) -> None:
     if path.exists():
         found = json.loads(path.read_text()).get("scale")
         if found != record["scale"]:
-            raise ReproduceError(f"{out}: holds a reproduction at another scale ({found.get('name') if found else '?'}); use another --out")
+            raise ReproduceError(
+                f"{out}: holds a reproduction at another scale ({found.get('name') if found else '?'}); use another --out"
+            )
         return
     write_json(path, record)
 
@@ -135,9 +141,14 @@ def _check_record(out: Path, scale: Scale) -> None:
 
 
 def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: bool) -> Path:
-    """Build the suite's dataset into a scratch directory and rename it, so a killed build leaves no half dataset."""
+    """Build the suite's dataset into a scratch directory and rename it, so a killed build leaves no half dataset.
+
+    A complete dataset already in ``directory`` (a run killed before logging this step) is reused.
+    """
     from learned.datasets import build_dataset, preset
 
+    if (directory / "manifest.json").exists():
+        return directory / "manifest.json"
     name, maps = scale.dataset_preset(suite)
     scratch = directory.with_name(directory.name + ".partial")
     shutil.rmtree(scratch, ignore_errors=True)
@@ -182,7 +193,10 @@ def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: st
     test_set = from_dataset(data, "test")
     network, config, torch_device = _load(model, run, test_set, device)
     history = json.loads((run / "metrics.json").read_text())
-    scores = {"train": evaluate(network, config, train_set, torch_device), "test": evaluate(network, config, test_set, torch_device)}
+    scores = {
+        "train": evaluate(network, config, train_set, torch_device),
+        "test": evaluate(network, config, test_set, torch_device),
+    }
     sidecar = json.loads((run / "weights.json").read_text())
     result = {
         "model": model,
@@ -250,7 +264,7 @@ def curves_step(suite: str, runs: Path, out: Path) -> Path:
 
     histories = {PAPER_NAMES[m]: json.loads((runs / m / "metrics.json").read_text()) for m in MODELS}
     scratch = out.with_name(f".{out.stem}.tmp.png")
-    plot_histories(histories, scratch, f"Training curves, {SUITE_TITLES[suite].lower()} (analogue of the paper's Fig. 4.1)")
+    plot_histories(histories, scratch, f"Training curves on {SUITE_TITLES[suite]} (analogue of the paper's Fig. 4.1)")
     os.replace(scratch, out)
     return out
 
@@ -298,6 +312,10 @@ def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     # sample_paths reads only the planner order from its summary argument
     figure = sample_paths(SimpleNamespace(planners=labels), {"cost": cost, "image": sample.images[0, 0]}, starts, goal,
                           paths, solved, "Sample paths on a test Mars image (analogue of the paper's Fig. 5.1)")  # fmt: skip
+    # room for the panel titles of the second row, which the default height lets overlap the first
+    width, height = figure.get_size_inches()
+    figure.set_size_inches(width, height + 0.4 * -(-len(labels) // 4))
+    figure.tight_layout(rect=(0, 0.07, 1, 0.95))
     return _save(figure, out)
 
 
@@ -342,7 +360,9 @@ def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]], classical: 
                 mine = _percent(scores[suite][m][split][key])
                 cells.append(f"{mine} ({paper[m][metric]:.1f} %)" if m in paper else mine)
             lines.append(f"| {SUITE_TITLES[suite]} | {metric} | " + " | ".join(cells) + " |")
-        cells = [f"{scores[suite][m]['epoch_seconds']:.2f} s" + (f" ({paper[m]['ET']:.1f} s)" if m in paper else "") for m in MODELS]
+        cells = [
+            f"{scores[suite][m]['epoch_seconds']:.2f} s" + (f" ({paper[m]['ET']:.1f} s)" if m in paper else "") for m in MODELS
+        ]
         lines.append(f"| {SUITE_TITLES[suite]} | ET | " + " | ".join(cells) + " |")
         for label, split, key in [("%Opt (test)", "test", "optimal"), ("strict Acc2", "test", "strict_accuracy")]:
             cells = [_percent(scores[suite][m][split][key]) for m in MODELS]
@@ -388,13 +408,13 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
     ran: list[str] = []
     skipped: list[str] = []
 
-    def step(name: str, artefact: Path, action: Callable[[], Path]) -> None:
+    def step(name: str, artefact: Path, action: Callable[..., Path], *args: object) -> None:
         if log.done(name, artefact):
             skipped.append(name)
             return
         say(f"step {name}")
         started = time.perf_counter()
-        action()
+        action(*args)
         log.finish(name, artefact, time.perf_counter() - started)
         ran.append(name)
 
@@ -403,25 +423,25 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
     for suite in SUITES:
         dataset = out / "datasets" / suite
         runs = out / "runs" / suite
-        step(f"dataset/{suite}", dataset / "manifest.json", lambda: build_dataset_step(scale, suite, dataset, workers, progress))
+        step(f"dataset/{suite}", dataset / "manifest.json", build_dataset_step, scale, suite, dataset, workers, progress)
         scores[suite] = {}
         for model in MODELS:
             run = runs / model
-            step(f"train/{suite}/{model}", run / "weights.json", lambda: train_step(scale, model, dataset, run, device, progress))
+            step(f"train/{suite}/{model}", run / "weights.json", train_step, scale, model, dataset, run, device, progress)
             result = out / "eval" / suite / f"{model}.json"
-            step(f"eval/{suite}/{model}", result, lambda: evaluate_step(scale, model, dataset, run, device, result))
+            step(f"eval/{suite}/{model}", result, evaluate_step, scale, model, dataset, run, device, result)
             scores[suite][model] = json.loads(result.read_text())
         reference = out / "eval" / suite / "classical.json"
-        step(f"classical/{suite}", reference, lambda: classical_step(dataset, reference, perceived=suite == "mars"))
+        step(f"classical/{suite}", reference, classical_step, dataset, reference, suite == "mars")
         classical[suite] = json.loads(reference.read_text())
         curves = out / "figures" / f"curves-{suite}.png"
         curves.parent.mkdir(parents=True, exist_ok=True)
-        step(f"figure/curves-{suite}", curves, lambda: curves_step(suite, runs, curves))
+        step(f"figure/curves-{suite}", curves, curves_step, suite, runs, curves)
     mars, mars_runs = out / "datasets" / "mars", out / "runs" / "mars"
     figure_paths = out / "figures" / "paths-mars.png"
-    step("figure/paths-mars", figure_paths, lambda: paths_step(mars, mars_runs, device, figure_paths))
+    step("figure/paths-mars", figure_paths, paths_step, mars, mars_runs, device, figure_paths)
     figure_values = out / "figures" / "value-maps-mars.png"
-    step("figure/value-maps-mars", figure_values, lambda: value_maps_step(mars, mars_runs, device, figure_values))
+    step("figure/value-maps-mars", figure_values, value_maps_step, mars, mars_runs, device, figure_values)
     table = out / "table.md"
 
     def write_table() -> Path:

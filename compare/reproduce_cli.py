@@ -19,9 +19,16 @@ def reproduce_group() -> None:
 
 
 @reproduce_group.command("paper")
-@click.option("--scale", required=True, type=click.Choice(list(SCALES)), help="tiny (CI smoke test), small (CPU, ~1 h), full (the paper's protocol, GPU).")
+@click.option(
+    "--scale",
+    required=True,
+    type=click.Choice(list(SCALES)),
+    help="tiny (CI smoke test), small (CPU, ~1 h), full (the paper's protocol, GPU).",
+)
 @click.option("--device", default="auto", show_default=True, help="Torch device for training and scoring: auto, cpu, cuda ...")
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False), help="Output directory [default: reproduction/<scale>].")
+@click.option(
+    "--out", "out", default=None, type=click.Path(file_okay=False), help="Output directory [default: reproduction/<scale>]."
+)
 @click.option("--workers", default=None, type=click.IntRange(min=1), help="Dataset-build worker processes [all CPUs].")
 @click.option("--progress/--no-progress", default=True, help="Show progress bars.")
 def paper_command(scale: str, device: str, out: str | None, workers: int | None, progress: bool) -> None:
@@ -41,4 +48,6 @@ def paper_command(scale: str, device: str, out: str | None, workers: int | None,
         outcome = reproduce(scale, out, device=device, workers=workers, progress=progress, say=click.echo)
     except (ReproduceError, TrainingError, DatasetError, CheckpointError, WeightsError) as error:
         raise _UserError(str(error)) from None
-    click.echo(f"{len(outcome.ran)} steps run, {len(outcome.skipped)} already done; table in {outcome.out}/table.md, figures in {outcome.out}/figures")
+    click.echo(
+        f"{len(outcome.ran)} steps run, {len(outcome.skipped)} already done; table in {outcome.out}/table.md, figures in {outcome.out}/figures"
+    )

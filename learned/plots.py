@@ -60,13 +60,19 @@ def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: st
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
+    last = max(row["epoch"] for history in histories.values() for row in history)
     figure, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
-    panels = [("loss", "training loss"), ("train_accuracy", "training accuracy (ties count)"), ("test_accuracy", "test accuracy (ties count)")]
+    panels = [
+        ("loss", "training loss"),
+        ("train_accuracy", "training accuracy (ties count)"),
+        ("test_accuracy", "test accuracy (ties count)"),
+    ]
     for axis, (key, name) in zip(axes, panels):
         for label, history in histories.items():
             axis.plot([row["epoch"] for row in history], [row[key] for row in history], marker="o", markersize=3, label=label)
         axis.set_title(name)
         axis.set_xlabel("epoch")
+        axis.set_xticks(range(1, last + 1, max(1, last // 10)))
         axis.grid(alpha=0.3)
     for axis in axes[1:]:
         axis.set_ylim(0.0, 1.02)
