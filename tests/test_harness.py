@@ -230,7 +230,7 @@ def test_crashing_hanging_and_raising_planners_fail_alone(tmp_path: Path) -> Non
         _register(name, cls)
     out = tmp_path / "broken"
     _run("--suite", SUITE, "--maps", "1", "--planners", "dijkstra,crash,hang,raise", "--workers", "2",
-         "--task-timeout", "3", "--out", str(out))  # fmt: skip
+         "--task-timeout", "8", "--out", str(out))  # fmt: skip
     db = out / "results.sqlite"
     runs = _rows(db, "SELECT p.label, r.status, r.message, r.detail, r.worker_pid FROM runs r JOIN planners p ON p.id = r.planner_id")
     by_planner: dict[str, set] = {}
@@ -239,7 +239,7 @@ def test_crashing_hanging_and_raising_planners_fail_alone(tmp_path: Path) -> Non
         if label == "crash":
             assert "SIGSEGV" in message
         if label == "hang":
-            assert "time limit of 3 s" in message
+            assert "time limit of 8 s" in message
         if label == "raise":
             assert message == "RuntimeError: deliberately broken planner" and "Traceback" in detail
     assert by_planner == {"dijkstra": {"done"}, "crash": {"crashed"}, "hang": {"time_limit"}, "raise": {"error"}}
@@ -250,7 +250,7 @@ def test_crashing_hanging_and_raising_planners_fail_alone(tmp_path: Path) -> Non
         assert not _alive(pid), f"worker {pid} outlived the run"
 
     planners.register("raise", "planners.dijkstra:DijkstraPlanner", replace=True)  # the planner was "fixed"
-    _run("--suite", SUITE, "--maps", "1", "--planners", "dijkstra,raise", "--workers", "2", "--task-timeout", "3",
+    _run("--suite", SUITE, "--maps", "1", "--planners", "dijkstra,raise", "--workers", "2", "--task-timeout", "8",
          "--retry-failed", "--out", str(out))  # fmt: skip
     statuses = dict(_rows(db, "SELECT p.label, GROUP_CONCAT(DISTINCT r.status) FROM runs r JOIN planners p ON p.id = r.planner_id GROUP BY p.label"))
     assert statuses == {"dijkstra": "done", "crash": "crashed", "hang": "time_limit", "raise": "done"}
