@@ -34,3 +34,22 @@ def test_readme_python_example_runs(capsys):
     block = re.findall(r"```python\n(.*?)```", (DOCS.parent / "README.md").read_text(), flags=re.S)[0]
     exec(compile(block, "<README>", "exec"), {})
     assert "solved" in capsys.readouterr().out
+
+
+def test_cli_reference_matches_the_commands():
+    from compare.cli_reference import PAGE, current_block, reference_markdown
+
+    assert current_block(PAGE.read_text()) == reference_markdown(), "docs/cli.md is stale: run python -m compare.cli_reference --write"
+
+
+def test_suites_page_lists_every_suite_as_registered():
+    from compare.suites import available_suites
+
+    page = (DOCS / "suites.md").read_text()
+    for suite in available_suites().values():
+        row = next((line for line in page.splitlines() if line.startswith(f"| `{suite.id}` |")), None)
+        assert row is not None, f"docs/suites.md does not list {suite.id}"
+        cells = [cell.strip() for cell in row.strip("|").split("|")]
+        assert cells[3:6] == [str(suite.default_maps), str(suite.goals_per_map), str(suite.rovers_per_goal)], row
+        assert all(f"`{family.generator}`" in cells[2] for family in suite.families), row
+        assert cells[7] == suite.default_map_mode, row
