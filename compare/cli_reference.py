@@ -1,6 +1,6 @@
 """The option reference of docs/cli.md, generated from the click commands themselves.
 
-    python -m compare.cli_reference --write    # refresh docs/cli.md
+    python -m compare.cli_reference --write    # refresh docs/cli.md (run from the repository root)
 
 A test regenerates it and compares, so the page cannot drift from the CLI.
 """
@@ -15,7 +15,7 @@ import click
 
 BEGIN = "<!-- BEGIN GENERATED REFERENCE (python -m compare.cli_reference --write) -->"
 END = "<!-- END GENERATED REFERENCE -->"
-PAGE = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
+PAGE = Path("docs") / "cli.md"
 
 
 def _commands(command: click.Command, path: list[str]) -> Iterator[tuple[list[str], click.Command]]:

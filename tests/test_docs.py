@@ -37,9 +37,10 @@ def test_readme_python_example_runs(capsys):
 
 
 def test_cli_reference_matches_the_commands():
-    from compare.cli_reference import PAGE, current_block, reference_markdown
+    from compare.cli_reference import current_block, reference_markdown
 
-    assert current_block(PAGE.read_text()) == reference_markdown(), "docs/cli.md is stale: run python -m compare.cli_reference --write"
+    page = (DOCS / "cli.md").read_text()
+    assert current_block(page) == reference_markdown(), "docs/cli.md is stale: run python -m compare.cli_reference --write"
 
 
 def test_suites_page_lists_every_suite_as_registered():
