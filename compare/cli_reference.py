@@ -42,7 +42,6 @@ def reference_markdown() -> str:
     """One section per command: its help line, its arguments and every option with its default."""
     from .cli import cli
 
-    context = click.Context(cli, info_name="compare")
     parts = [BEGIN, "", "## Reference", ""]
     for path, command in _commands(cli, ["compare"]):
         if isinstance(command, click.Group) and path != ["compare"]:
