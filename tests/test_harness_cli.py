@@ -31,7 +31,7 @@ def _fails(args: list[str], *expected: str) -> str:
         (["--planners", "astr"], ("unknown planner 'astr'", "did you mean astar")),
         (["--suite", "grid46-v1"], ("unknown suite 'grid46-v1'", "did you mean grid64-v1")),
         (["--planners", "astar:weight=2"], ("planner 'astar' has no parameter 'weight'", "it takes no parameters")),
-        (["--planners", "weighted_astar:wieght=2"], ("has no parameter 'wieght'", "it takes weight")),
+        (["--planners", "rrtstar:rnage=2"], ("has no parameter 'rnage'", "it takes range")),
         (["--planners", "astar:weight"], ("parameter 'weight' must look like name=value",)),
         (["--planners", "astar,,dijkstra"], ("empty entry",)),
         (["--planners", "astar,astar"], ("'astar' is listed twice",)),
