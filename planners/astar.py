@@ -100,5 +100,5 @@ class AStarPlanner(Planner):
             return RoverPlan(start, Status.TIMEOUT, expansions=expansions, message="budget ended before the goal")
         if outcome == EXHAUSTED:
             return RoverPlan(start, Status.NO_PATH, expansions=expansions, message="search exhausted: goal unreachable")
-        path = trace_parents(state.parent, start_index, state.goal, int(state.offsets[1]))
+        path = trace_parents(state.parent, start_index, state.goal, int(state.offsets[1]), 1)
         return RoverPlan(start, Status.SOLVED, path, path_cost(state.terrain.cost, path), expansions=expansions)

@@ -24,8 +24,8 @@ from terrain.moves import fixed_point_scale
 
 from .base import Planner
 from .kernels import run_budgeted
-from .kernels.search import FOUND, OUT_OF_BUDGET, UNREACHED
-from .kernels.theta import euclidean_bound, polyline_cost, theta_expand, trace_waypoints
+from .kernels.search import FOUND, OUT_OF_BUDGET, UNREACHED, trace_parents
+from .kernels.theta import euclidean_bound, polyline_cost, theta_expand
 from .plan import Budget, RoverPlan, Status
 
 
@@ -106,5 +106,6 @@ class ThetaStarPlanner(Planner):
             return RoverPlan(start, Status.TIMEOUT, expansions=expansions, message="budget ended before the goal")
         if outcome != FOUND:
             return RoverPlan(start, Status.NO_PATH, expansions=expansions, message="search exhausted: goal unreachable")
-        points = trace_waypoints(state.parent, start_index, state.goal, w)
+        cells = trace_parents(state.parent, start_index, state.goal, w, 0)
+        points = np.ascontiguousarray(cells[:, ::-1] + 0.5)  # (row, col) -> cell centres (x, y)
         return RoverPlan(start, Status.SOLVED, points, float(polyline_cost(cost, points)), expansions=expansions)

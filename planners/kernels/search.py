@@ -113,8 +113,12 @@ def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, 
 
 
 @njit(cache=True)
-def trace_parents(parent, start, goal, width):
-    """(row, col) cells from ``start`` to ``goal`` along ``parent`` links of a padded map."""
+def trace_parents(parent, start, goal, width, border):
+    """(row, col) cells from ``start`` to ``goal`` along ``parent`` links.
+
+    Cell indices are ``(r + border) * width + c + border``: ``border`` is 1 for
+    the padded maps of the search kernels, 0 for a plain flat map.
+    """
     length = 1
     cell = goal
     while cell != start:
@@ -123,8 +127,8 @@ def trace_parents(parent, start, goal, width):
     path = np.empty((length, 2), dtype=np.int64)
     cell = goal
     for i in range(length - 1, -1, -1):
-        path[i, 0] = cell // width - 1
-        path[i, 1] = cell % width - 1
+        path[i, 0] = cell // width - border
+        path[i, 1] = cell % width - border
         cell = parent[cell]
     return path
 

@@ -147,24 +147,6 @@ def theta_expand(cost, scale, goal, unit, g, f, neg_g, parent, closed, heap, pos
 
 
 @njit(cache=True)
-def trace_waypoints(parent, start, goal, width):
-    """(x, y) cell centres from start to goal along the parent links."""
-    length = 1
-    cell = goal
-    while cell != start:
-        cell = parent[cell]
-        length += 1
-    points = np.empty((length, 2), dtype=np.float64)
-    cell = goal
-    for i in range(length - 1, -1, -1):
-        row = cell // width
-        points[i, 0] = cell - row * width + 0.5
-        points[i, 1] = row + 0.5
-        cell = parent[cell]
-    return points
-
-
-@njit(cache=True)
 def polyline_cost(cost, points):
     """Sum of :func:`segment_cost` over an (n, 2) polyline of (x, y) points."""
     total = 0.0
