@@ -201,6 +201,16 @@ def termination(planner: Any, job: Job) -> tuple[ob.PlannerTerminationCondition,
     return ptc, counter
 
 
+def run_planner(grid: GridSpace, pdef: ob.ProblemDefinition, job: Job) -> int:
+    """Build the job's planner on ``pdef``, solve until its termination condition; returns its count."""
+    planner = make_planner(grid, job)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    ptc, counter = termination(planner, job)
+    planner.solve(ptc)
+    return counter()
+
+
 def _waypoints(path: Any) -> np.ndarray:
     return np.array([(path.getState(i)[0], path.getState(i)[1]) for i in range(path.getStateCount())], dtype=np.float64)
 
@@ -269,15 +279,11 @@ class Session:
         """One single-query solve from a fresh planner."""
         grid = GridSpace(job.cost, job.margin)
         pdef = grid.problem(job.start, job.goal)
-        planner = make_planner(grid, job)
-        planner.setProblemDefinition(pdef)
-        planner.setup()
-        ptc, counter = termination(planner, job)
         started = time.perf_counter()
-        planner.solve(ptc)
+        count = run_planner(grid, pdef, job)
         outcome, points, simplified = _outcome(grid, pdef, job, job.start, job.goal, accept_zero_gap=False)
         seconds = time.perf_counter() - started
-        return Reply(outcome, points, counter(), seconds, simplified, **grid.counters)
+        return Reply(outcome, points, count, seconds, simplified, **grid.counters)
 
     def build_roadmap(self, job: Job) -> Reply:
         """Grow a PRM* roadmap (with the goal in it) for the budget; later queries reuse it."""
@@ -348,12 +354,8 @@ def measure_rates(job: Job) -> Reply:
     grid.si.setMotionValidator(timed)
     grid.si.setup()
     pdef = grid.problem(job.start, job.goal)
-    planner = make_planner(grid, job)
-    planner.setProblemDefinition(pdef)
-    planner.setup()
-    ptc, counter = termination(planner, job)
     started = time.perf_counter()
-    planner.solve(ptc)
+    iterations = run_planner(grid, pdef, job)
     solve_seconds = time.perf_counter() - started
     h, w = job.cost.shape
     rng = np.random.default_rng(job.seed)
@@ -367,13 +369,13 @@ def measure_rates(job: Job) -> Reply:
     cost_rate = (count - 1) / (time.perf_counter() - started)
     rates = {
         "state_checks_per_s": state_rate,
-        "iterations_per_s": counter() / solve_seconds,
+        "iterations_per_s": iterations / solve_seconds,
         "motion_checks_per_s": timed.checks / solve_seconds,
         "motion_check_us": 1e6 * timed.seconds / max(1, timed.checks),
         "motion_check_share": timed.seconds / solve_seconds,
         "cost_evaluations_per_s": cost_rate,
     }
-    return Reply("none", np.empty((0, 2)), counter(), solve_seconds, False, rates=rates, **grid.counters)
+    return Reply("none", np.empty((0, 2)), iterations, solve_seconds, False, rates=rates, **grid.counters)
 
 
 def serve(inbox: Any, outbox: Any) -> None:
