@@ -139,7 +139,9 @@ def perceived_terrain(truth: Terrain) -> Terrain:
     perceive = getattr(terrain, "perceive", None)
     if perceive is None:
         raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
-    estimate = perceive(truth.image, cell_px=truth.cell_px)
+    # The slope limit is the rover's, recorded with the map; perception uses the same one.
+    limit = truth.spec.get("params", {}).get("max_slope_deg")
+    estimate = perceive(truth.image, cell_px=truth.cell_px, **({"max_slope_deg": limit} if limit else {}))
     cost = np.asarray(estimate.cost if isinstance(estimate, Terrain) else estimate, dtype=np.float64)
     if cost.shape != truth.shape:
         raise HarnessError(f"terrain.perceive returned a {cost.shape} grid for a {truth.shape} map")

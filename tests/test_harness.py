@@ -344,7 +344,7 @@ def test_interrupted_and_killed_runs_resume_and_same_seed_gives_identical_metric
 
 
 def test_perceived_map_is_planned_on_but_paths_are_scored_on_the_truth(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    def blind(image: np.ndarray, cell_px: int) -> np.ndarray:  # sees no obstacle at all
+    def blind(image: np.ndarray, cell_px: int, **limits: float) -> np.ndarray:  # sees no obstacle at all
         return np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px))
 
     monkeypatch.setattr(terrain, "perceive", blind)
@@ -357,3 +357,20 @@ def test_perceived_map_is_planned_on_but_paths_are_scored_on_the_truth(tmp_path:
     assert _rows(db, "SELECT map_mode FROM experiment")[0][0] == "perceived"
     data = _rows(db, "SELECT dtype, shape_json, data FROM map_arrays WHERE map_index = 0 AND name = 'perceived_cost'")[0]
     assert (np.frombuffer(data[2], dtype=data[0]) == 1.0).all()
+
+
+def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pytest.MonkeyPatch) -> None:
+    from compare.runner import perceived_terrain
+
+    seen: dict = {}
+
+    def recording(image: np.ndarray, cell_px: int, **limits: float) -> np.ndarray:
+        seen.update(limits)
+        return np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px))
+
+    monkeypatch.setattr(terrain, "perceive", recording)
+    perceived_terrain(terrain.make("mars-synth-v1", size=64, max_slope_deg=10.0, seed=0))
+    assert seen == {"max_slope_deg": 10.0}
+    seen.clear()
+    perceived_terrain(terrain.make("grid-random-v1", size=8, seed=0))  # a grid map has no slope limit
+    assert seen == {}
