@@ -1,8 +1,9 @@
 """``compare reproduce paper``: the paper's Table 4.1 and Figures 4.1, 5.1, 5.2 rebuilt with this project's pieces.
 
 The run is a fixed list of steps (build two datasets, train five networks on
-each, score them, run the classical reference, draw the figures, write the
-table).  Each step writes its artefact atomically and then a line in
+each, score them, run the classical reference, run every planner through the
+harness on the test queries into a results store, draw the figures, write
+the table).  Each step writes its artefact atomically and then a line in
 ``steps.json``; a later invocation skips every step already logged whose
 artefact still exists, and training steps resume from their last epoch
 checkpoint.  Nothing here trains, scores or draws by itself: it calls
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -31,6 +31,10 @@ MODELS = ("dbcnn", "dbcnn-coord", "vin", "resnet", "dcnn")
 VALUE_MAP_MODELS = ("dbcnn", "dbcnn-coord", "resnet", "vin")
 CLASSICAL = ("astar", "dijkstra")
 SUITES = ("grid", "mars")
+#: Map modes of the harness runs per suite: Mars rovers are also scored planning on the perceived map.
+HARNESS_MODES = {"grid": ("oracle",), "mars": ("oracle", "perceived")}
+#: Seconds per rover query in the harness runs (compare run's default).
+HARNESS_BUDGET_S = 5.0
 STEP_LOG = "steps.json"
 RUN_RECORD = "reproduce.json"
 
@@ -141,19 +145,16 @@ def _check_record(out: Path, scale: Scale) -> None:
 
 
 def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: bool) -> Path:
-    """Build the suite's dataset into a scratch directory and rename it, so a killed build leaves no half dataset.
+    """Build the suite's dataset; a complete one already there (a run killed before logging this step) is reused.
 
-    A complete dataset already in ``directory`` (a run killed before logging this step) is reused.
+    ``build_dataset`` writes into a scratch directory and renames it when
+    complete, so a killed build leaves nothing here that could be mistaken for a dataset.
     """
     from learned.datasets import build_dataset, preset
 
-    if (directory / "manifest.json").exists():
-        return directory / "manifest.json"
-    name, maps = scale.dataset_preset(suite)
-    scratch = directory.with_name(directory.name + ".partial")
-    shutil.rmtree(scratch, ignore_errors=True)
-    build_dataset(preset(name, maps=maps, seed=scale.seed), scratch, workers=workers, progress=progress, preset_name=name)
-    os.replace(scratch, directory)
+    if not (directory / "manifest.json").exists():
+        name, maps = scale.dataset_preset(suite)
+        build_dataset(preset(name, maps=maps, seed=scale.seed), directory, workers=workers, progress=progress, preset_name=name)
     return directory / "manifest.json"
 
 
@@ -254,6 +255,46 @@ def classical_step(dataset: Path, out: Path, perceived: bool) -> Path:
                 seconds += plan.setup_seconds + plan.planning_seconds
             result[f"{name}/{mode}"] = {"success": solved / max(rollouts, 1), "optimal": optimal / max(rollouts, 1),
                                         "rollouts": rollouts, "seconds": seconds, "maps": len(test)}  # fmt: skip
+    write_json(out, result)
+    return out
+
+
+def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers: int | None, out: Path) -> Path:
+    """Every planner through ``compare run`` on the dataset's test queries; the store lands beside ``out``.
+
+    The store (``results.sqlite`` in ``out``'s directory) is the harness's own,
+    resumable task by task, so ``compare report`` and ``compare export`` read
+    it; ``out`` is the summary the table quotes, written once the run is complete.
+    """
+    import shlex
+    from dataclasses import replace
+
+    from .dataset_suite import DatasetSuite
+    from .runner import RunConfig, Runner, default_workers
+    from .specs import resolve
+    from .summary import summarize
+
+    suite = DatasetSuite(dataset)
+    specs = [resolve(name, {}) for name in CLASSICAL] + [
+        replace(resolve(model, {"weights": str(runs / model / "weights.safetensors"), "device": device}), alias=model)
+        for model in MODELS
+    ]
+    store_dir = out.parent
+    planner_list = ",".join(CLASSICAL) + "," + ",".join(f"{s.name}:weights={s.params['weights']},device={device}" for s in specs[2:])
+    command = shlex.join(["compare", "run", "--planners", planner_list, "--suite", str(dataset), "--maps", str(suite.max_maps),
+                          "--rovers", str(suite.max_rovers), "--seed", "0", "--budget", f"{HARNESS_BUDGET_S:g}", "--map", map_mode,
+                          "--out", str(store_dir)])  # fmt: skip
+    config = RunConfig(suite, tuple(specs), suite.max_maps, (suite.max_rovers,), 0, HARNESS_BUDGET_S, map_mode,
+                       workers or default_workers(), store_dir, command)  # fmt: skip
+    outcome = Runner(config).run()
+    summary = summarize(outcome.store)
+    outcome.store.close()
+    k = suite.max_rovers
+    result = {"store": str(store_dir / "results.sqlite"), "map_mode": map_mode, "k": k, "maps": suite.max_maps, "planners": {}}
+    for spec in specs:
+        values = {m: summary.get(spec.label, k, m) for m in ("success_rate", "optimal_rate", "total_ms")}
+        result["planners"][spec.label] = {m: (None if e is None else e.value) for m, e in values.items()}
+        result["planners"][spec.label]["failed_tasks"] = sum(n for status, n in summary.tasks.get((spec.label, k), {}).items() if status != "done")
     write_json(out, result)
     return out
 
@@ -383,6 +424,22 @@ def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]], classical: 
     return "\n".join(lines)
 
 
+def harness_markdown(harness: dict[str, dict]) -> str:
+    """Every planner as ``compare run`` scored it on the test queries, one row per (suite, map mode, planner)."""
+    stores = ", ".join(f"`harness/{Path(e['store']).parent.name}/`" for e in harness.values())
+    lines = ["", f"Every planner through the harness (`compare run` on the test split, all stored starts of a goal as one "
+             f"task of K rovers; stores {stores}, which `compare report` reads):", "",
+             "| dataset | map | planner | K | success | %Opt | ms per task, median (setup + K rovers) | failed tasks |",
+             "|---|---|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for key, entry in harness.items():
+        suite, mode = key.split("/")
+        for label, v in entry["planners"].items():
+            cells = [_percent(v[m]) if v[m] is not None else "-" for m in ("success_rate", "optimal_rate")]
+            ms = f"{v['total_ms']:.2f}" if v["total_ms"] is not None else "-"
+            lines.append(f"| {SUITE_TITLES[suite]} | {mode} | {label} | {entry['k']} | {' | '.join(cells)} | {ms} | {v['failed_tasks']} |")
+    return "\n".join(lines) + "\n"
+
+
 # ------------------------------------------------------------------ orchestration
 
 
@@ -420,6 +477,7 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
 
     scores: dict[str, dict[str, dict]] = {}
     classical: dict[str, dict] = {}
+    harness: dict[str, dict] = {}
     for suite in SUITES:
         dataset = out / "datasets" / suite
         runs = out / "runs" / suite
@@ -434,6 +492,10 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
         reference = out / "eval" / suite / "classical.json"
         step(f"classical/{suite}", reference, classical_step, dataset, reference, suite == "mars")
         classical[suite] = json.loads(reference.read_text())
+        for mode in HARNESS_MODES[suite]:
+            summary = out / "harness" / f"{suite}-{mode}" / "summary.json"
+            step(f"harness/{suite}-{mode}", summary, harness_step, dataset, runs, mode, device, workers, summary)
+            harness[f"{suite}/{mode}"] = json.loads(summary.read_text())
         curves = out / "figures" / f"curves-{suite}.png"
         curves.parent.mkdir(parents=True, exist_ok=True)
         step(f"figure/curves-{suite}", curves, curves_step, suite, runs, curves)
@@ -446,7 +508,7 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
 
     def write_table() -> Path:
         scratch = out / ".table.md.tmp"
-        scratch.write_text(table_markdown(scale, scores, classical))
+        scratch.write_text(table_markdown(scale, scores, classical) + harness_markdown(harness))
         os.replace(scratch, table)
         return table
 

@@ -99,7 +99,7 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.command("run", cls=OneLineCommand)
 @click.option("--planners", "planner_list", default=DEFAULT_PLANNERS, show_default=True,
               help="Comma-separated planners, each with optional parameters: astar,rrtstar:budget=1.0,range=2.")  # fmt: skip
-@click.option("--suite", "suite_name", default=DEFAULT_SUITE, show_default=True, help="Suite id (see `compare list --suites`).")
+@click.option("--suite", "suite_name", default=DEFAULT_SUITE, show_default=True, help="Suite id (see `compare list --suites`) or an expert dataset directory (its test split).")
 @click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps [default: the suite's].")
 @click.option("--rovers", callback=_rovers, default=None,
               help="Rovers per goal; a list (1,10,100,1000) runs the multi-rover sweep [default: the suite's].")  # fmt: skip
@@ -161,7 +161,7 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     map_mode = map_mode or suite.default_map_mode
     out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode)
     command = shlex.join([
-        "compare", "run", "--planners", planner_list, "--suite", suite.id, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
+        "compare", "run", "--planners", planner_list, "--suite", suite_name, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
         "--seed", str(seed), "--budget", f"{budget:g}", "--map", map_mode, "--out", str(out),
     ])  # fmt: skip
     return RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)

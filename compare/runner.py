@@ -191,6 +191,17 @@ def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> tuple[TaskRe
     ]
 
 
+def _check_limits(config: RunConfig) -> None:
+    """A suite with a finite store of maps or starts (an expert dataset) refuses a larger request up front."""
+    suite = config.suite
+    if suite.max_maps is not None and config.maps > suite.max_maps:
+        raise HarnessError(f"suite {suite.id} has {suite.max_maps} maps; --maps {config.maps} asks for more")
+    if suite.max_rovers is not None and max(config.rovers) > suite.max_rovers:
+        raise HarnessError(
+            f"suite {suite.id} stores {suite.max_rovers} rover starts per goal; --rovers {max(config.rovers)} asks for more"
+        )
+
+
 class Runner:
     """Runs one configuration to completion (or interruption) against its store."""
 
@@ -198,6 +209,7 @@ class Runner:
         reason = config.suite.unavailable_reason()
         if reason:
             raise HarnessError(f"suite {config.suite.id} cannot run here: {reason}")
+        _check_limits(config)
         if config.map_mode == PERCEIVED and getattr(terrain, "perceive", None) is None:
             raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
         self.config = config

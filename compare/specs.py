@@ -33,10 +33,14 @@ class PlannerSpec:
     target: str = ""
     tags: frozenset[str] = frozenset()
     description: str = ""
+    #: a short name for tables in place of the parameters (``compare reproduce`` names its trained weights so)
+    alias: str = ""
 
     @property
     def label(self) -> str:
-        """The name shown in tables: the planner name plus its parameters, if any."""
+        """The name shown in tables: the alias, else the planner name plus its parameters, if any."""
+        if self.alias:
+            return self.alias
         if not self.params:
             return self.name
         return self.name + ":" + ",".join(f"{k}={_show(v)}" for k, v in sorted(self.params.items()))

@@ -7,9 +7,10 @@ of these changes what an id produces, the id's version goes up, so results
 stored under an id stay comparable.
 
 :class:`Suite` is the protocol the runner needs; :class:`GeneratedSuite`
-implements it with ``terrain.make``.  Another source of maps (an expert
-dataset's test split, a folder of orbital images) joins by implementing the
-same protocol and calling :func:`register_suite`.
+implements it with ``terrain.make``; :class:`compare.dataset_suite.DatasetSuite`
+serves an expert dataset's split (``--suite DATASET_DIR``).  Another source of
+maps (a folder of orbital images) joins by implementing the same protocol and
+calling :func:`register_suite`.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -54,6 +55,9 @@ class Suite(Protocol):
     rovers_per_goal: int
     default_seed: int
     default_map_mode: str
+    #: the most maps / rovers per goal the suite can serve (None: no limit)
+    max_maps: int | None
+    max_rovers: int | None
 
     def unavailable_reason(self) -> str:
         """Why the suite cannot be used here, or '' when it can."""
@@ -98,6 +102,8 @@ class GeneratedSuite:
     sampling: Sampling = field(default_factory=Sampling)
     default_seed: int = 0
     default_map_mode: str = ORACLE
+    max_maps: ClassVar[None] = None
+    max_rovers: ClassVar[None] = None
 
     def __post_init__(self) -> None:
         if not self.id.rsplit("-v", 1)[-1].isdigit():
@@ -154,14 +160,21 @@ def available_suites() -> dict[str, Suite]:
 
 
 def get_suite(name: str) -> Suite:
-    """The suite registered as ``name``; unknown names fail with close matches."""
+    """The suite registered as ``name``, or the test split of the expert dataset in directory ``name``.
+
+    Unknown names fail with close matches.
+    """
     if name in _SUITES:
         return _SUITES[name]
     if Path(name).is_dir():
-        raise UnknownSuiteError(
-            f"{name!r} is a directory, but dataset directories cannot serve as suites yet; "
-            f"pass a suite id ({', '.join(_SUITES)})"
-        )
+        from learned.storage import DatasetError
+
+        from .dataset_suite import DatasetSuite
+
+        try:
+            return DatasetSuite(name)
+        except DatasetError as error:
+            raise UnknownSuiteError(f"{name!r} is a directory but not a usable expert dataset: {error}") from None
     close = difflib.get_close_matches(name, list(_SUITES), n=3, cutoff=0.5)
     hint = f"; did you mean {', '.join(close)}?" if close else f"; available: {', '.join(sorted(_SUITES))}"
     raise UnknownSuiteError(f"unknown suite {name!r}{hint}")

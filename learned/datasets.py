@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -251,6 +252,8 @@ class _Writer:
         return len(indices)
 
 
+#: Suffix of the scratch directory a build writes into before renaming it to its output.
+PARTIAL_SUFFIX = ".partial"
 _PER_MAP = ("map_seed", "cost", "image", "goal", "start", "cost_to_go", "action_mask", "label", "reachable")
 _worker: _Writer | None = None
 
@@ -338,24 +341,34 @@ def build_dataset(
     progress: bool = True,
     preset_name: str | None = None,
 ) -> Dataset:
-    """Generate, label and store a dataset in the new directory ``out``; returns it opened."""
+    """Generate, label and store a dataset in the new directory ``out``; returns it opened.
+
+    The arrays are written into ``<out>.partial`` and the directory is renamed
+    to ``out`` once its manifest is written, so a build that is killed (even
+    with SIGKILL) leaves no half dataset under ``out``; the next build removes
+    the stale ``.partial`` and starts again.
+    """
     workers = default_workers() if workers is None else workers
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise DatasetError(f"workers must be a positive integer; got {workers!r}")
     workers = min(workers, config.maps)
     started = time.perf_counter()
-    probe = label_map(config, 0).terrain
     directory = Path(out)
+    if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
+        raise DatasetError(f"{directory}: already exists and is not an empty directory; choose a new output directory")
+    scratch = directory.with_name(directory.name + PARTIAL_SUFFIX)
+    shutil.rmtree(scratch, ignore_errors=True)
+    probe = label_map(config, 0).terrain
     layout = _array_layout(config, probe)
     split = split_assignment(config.maps, config.seed)
-    arrays = storage.allocate(directory, layout)
+    arrays = storage.allocate(scratch, layout)
     arrays["split"][:] = split
     del arrays
     expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
     try:
-        _run(directory, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
+        _run(scratch, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
     except BaseException:
-        storage.discard(directory, layout)  # no half-built dataset is left behind
+        shutil.rmtree(scratch, ignore_errors=True)  # no half-built dataset is left behind
         raise
     manifest = {
         "format": FORMAT,
@@ -394,7 +407,10 @@ def build_dataset(
         "build_seconds": round(time.perf_counter() - started, 3),
         "workers": workers,
     }
-    storage.finalize(directory, layout, manifest)
+    storage.finalize(scratch, layout, manifest)
+    if directory.is_dir():
+        directory.rmdir()  # empty (checked above); os.replace needs it gone
+    os.replace(scratch, directory)
     return Dataset(directory)
 
 

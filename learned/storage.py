@@ -93,15 +93,6 @@ def allocate(directory: str | Path, arrays: dict[str, tuple[tuple[int, ...], Any
     return out
 
 
-def discard(directory: str | Path, names: Iterable[str]) -> None:
-    """Remove the array files :func:`allocate` made (after a failed build), and the directory if then empty."""
-    directory = Path(directory)
-    for name in names:
-        (directory / f"{name}.npy").unlink(missing_ok=True)
-    if directory.is_dir() and not any(directory.iterdir()):
-        directory.rmdir()
-
-
 def finalize(directory: str | Path, names: Iterable[str], manifest: dict) -> dict:
     """Checksum the written arrays and write ``manifest.json`` (last, atomically): the store is complete."""
     directory = Path(directory)

@@ -8,7 +8,7 @@
 from .base import KNOWN_TAGS, BudgetExhausted, Planner
 from .checks import PlannerCheckError, check_planner, planner_checks
 from .plan import Budget, Plan, RoverPlan, Status
-from .registry import ENTRY_POINT_GROUP, PlannerInfo, UnknownPlannerError, available, make, planner_class, register
+from .registry import ENTRY_POINT_GROUP, PlannerInfo, UnknownPlannerError, available, make, planner_class, register, unregister
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -28,4 +28,5 @@ __all__ = [
     "planner_checks",
     "planner_class",
     "register",
+    "unregister",
 ]

@@ -36,12 +36,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from terrain import Cell, Terrain
-from terrain.geometry import cell_centre, polyline_blocked
+from terrain.geometry import cell_centre, polyline_blocked, polyline_cost
 
 from . import ompl_process
 from .base import Planner
 from .dijkstra import cost_to_go
-from .kernels.continuous import polyline_cost
 from .ompl_process import Job, OMPLUnavailable, Reply, ompl_problem
 from .plan import Budget, RoverPlan, Status
 

@@ -24,9 +24,9 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from terrain.geometry import polyline_blocked
+from terrain.geometry import polyline_blocked, polyline_cost, segment_cost
 
-from .kernels.continuous import motion_clear, point_clear, polyline_cost, segment_cost
+from .kernels.continuous import motion_clear, point_clear
 from .ompl_process import Job, Reply, error_reply
 
 ou.setLogLevel(ou.LOG_ERROR)

@@ -68,6 +68,17 @@ def register(name: str, target: str | type[Planner], *, replace: bool = False) -
     _extra[name] = (target, "registered")
 
 
+def unregister(name: str) -> None:
+    """Undo :func:`register` for ``name``; built-in and plugin planners cannot be removed.
+
+    If ``register(..., replace=True)`` shadowed a built-in or plugin planner, that one is visible again.
+    """
+    if name not in _extra:
+        origin = _targets().get(name, (None, "unknown"))[1]
+        raise ValueError(f"planner {name!r} was not registered in this process ({origin}); only those can be unregistered")
+    del _extra[name]
+
+
 def _targets() -> dict[str, tuple[str | type[Planner], str]]:
     targets: dict[str, tuple[str | type[Planner], str]] = {name: (path, "builtin") for name, path in _BUILTIN.items()}
     for point in entry_points(group=ENTRY_POINT_GROUP):

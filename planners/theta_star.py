@@ -20,12 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from terrain import Cell, Terrain
+from terrain.geometry import polyline_cost
 from terrain.moves import fixed_point_scale
 
 from .base import Planner
 from .kernels import run_budgeted
 from .kernels.search import FOUND, OUT_OF_BUDGET, UNREACHED, trace_parents
-from .kernels.theta import euclidean_bound, polyline_cost, theta_expand
+from .kernels.theta import euclidean_bound, theta_expand
 from .plan import Budget, RoverPlan, Status
 
 
@@ -108,4 +109,4 @@ class ThetaStarPlanner(Planner):
             return RoverPlan(start, Status.NO_PATH, expansions=expansions, message="search exhausted: goal unreachable")
         cells = trace_parents(state.parent, start_index, state.goal, w, 0)
         points = np.ascontiguousarray(cells[:, ::-1] + 0.5)  # (row, col) -> cell centres (x, y)
-        return RoverPlan(start, Status.SOLVED, points, float(polyline_cost(cost, points)), expansions=expansions)
+        return RoverPlan(start, Status.SOLVED, points, polyline_cost(cost, points), expansions=expansions)

@@ -102,6 +102,23 @@ def test_registering_a_class_in_process():
     with pytest.raises(TypeError, match="not a planners.Planner"):
         planners.register("not-a-planner", dict, replace=True)
         planners.make("not-a-planner")
+    for name in ("mine-test", "not-a-planner"):
+        planners.unregister(name)
+        assert name not in planners.available()
+    with pytest.raises(planners.UnknownPlannerError):
+        planners.make("mine-test")
+
+
+def test_unregistering_restores_what_a_replacement_shadowed():
+    class Shadow(planners.astar.AStarPlanner):
+        name = "astar"
+
+    planners.register("astar", Shadow, replace=True)
+    assert type(planners.make("astar")) is Shadow
+    planners.unregister("astar")
+    assert type(planners.make("astar")) is planners.astar.AStarPlanner
+    with pytest.raises(ValueError, match="only those can be unregistered"):
+        planners.unregister("astar")  # the built-in stays
 
 
 def test_unknown_tags_are_refused_at_class_definition():

@@ -346,3 +346,26 @@ def test_a_failing_build_reports_the_map_and_leaves_nothing_behind(tmp_path, sha
     with pytest.raises(DatasetError, match=r"test-shape-shifter-v1 map \d+ has layout"):
         build_dataset(DatasetConfig(shape_shifter, maps=40), out, workers=workers, progress=False)
     assert not out.exists()
+
+
+def test_a_killed_build_leaves_no_dataset_and_the_next_build_starts_clean(tmp_path, monkeypatch):
+    import learned.datasets as datasets
+
+    out = tmp_path / "grid"
+    stale = tmp_path / "grid.partial"  # what SIGKILL mid-build leaves behind
+    stale.mkdir()
+    (stale / "cost.npy").write_bytes(b"half written")
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(datasets, "_run", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        build_dataset(preset("tiny-grid16", maps=3), out, workers=1, progress=False)
+    assert not out.exists() and not stale.exists()
+    monkeypatch.undo()
+    stale.mkdir()
+    (stale / "cost.npy").write_bytes(b"half written")
+    data = build_dataset(preset("tiny-grid16", maps=3), out, workers=1, progress=False)
+    assert not stale.exists() and len(data) == 3
+    data.verify()

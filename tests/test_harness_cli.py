@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ import planners
 import terrain
 from compare import run_cli, suites
 from compare.cli import cli
-from compare.specs import PlannerSpecError, parse_planners
+from compare.specs import PlannerSpec, PlannerSpecError, parse_planners
 from planners import registry
 
 
@@ -88,10 +89,6 @@ def test_report_and_export_of_a_directory_without_results(tmp_path: Path) -> Non
     _fails(["report", str(tmp_path)], "is not a roverbench results file")
 
 
-def test_dataset_directory_is_not_passed_off_as_a_suite(tmp_path: Path) -> None:
-    _fails(["run", "--suite", str(tmp_path), "--out", str(tmp_path / "x")], "dataset directories cannot serve as suites yet")
-
-
 def test_list_suites_and_cli_defaults_match_the_registry() -> None:
     result = CliRunner().invoke(cli, ["list", "--suites"], terminal_width=250)
     assert result.exit_code == 0
@@ -108,5 +105,8 @@ def test_planner_list_grammar() -> None:
         ("dbcnn", {"device": "cuda:0", "weights": "run/w.safetensors", "max_steps": None}),
     ]
     assert parse_planners("x:flag=true") == [("x", {"flag": True})]
+    spec = PlannerSpec("dbcnn", {"weights": "runs/grid/dbcnn/weights.safetensors"})
+    assert spec.label == "dbcnn:weights=runs/grid/dbcnn/weights.safetensors"
+    assert replace(spec, alias="dbcnn-small").label == "dbcnn-small"
     with pytest.raises(PlannerSpecError, match="nothing follows"):
         parse_planners("astar:")

@@ -19,13 +19,12 @@ from compare.cli import cli
 from planners import Budget, Status
 from planners.astar import AStarPlanner
 from planners.dijkstra import cost_to_go
-from planners.kernels import theta
-from planners.kernels.continuous import motion_clear, point_clear, polyline_cost, segment_cost
+from planners.kernels.continuous import motion_clear, point_clear
 from planners.ompl_planners import OMPLUnavailable
 from planners.ompl_process import Job, run_jobs
 from planners.testing import parametrize_with_checks
 from terrain import Terrain, path_cost
-from terrain.geometry import TOUCH_EPS, cell_centre, polyline_blocked, polyline_length
+from terrain.geometry import TOUCH_EPS, cell_centre, polyline_blocked, polyline_cost, polyline_length, segment_cost
 
 NAMES = ["rrtstar", "informed_rrtstar", "bitstar", "prmstar", "fmt", "rrtconnect"]
 SMALL = Budget(expansions=1500)
@@ -108,7 +107,7 @@ def assert_valid_path(map_: Terrain, goal, rover, margin: float) -> None:
     if free.min() == free.max():
         assert rover.cost == pytest.approx(polyline_length(points) * free[0], rel=1e-12)
     else:
-        assert rover.cost == pytest.approx(theta.polyline_cost(map_.cost, points), rel=1e-9)
+        assert rover.cost == pytest.approx(polyline_cost(map_.cost, points), rel=1e-9)
         assert rover.cost >= polyline_length(points) * free.min() - 1e-9
 
 
@@ -266,7 +265,6 @@ def test_segment_cost_is_the_line_integral():
         cols = np.floor(x0 + (x1 - x0) * t).astype(int)
         sampled = cost[rows, cols].mean() * math.hypot(x1 - x0, y1 - y0)
         assert segment_cost(cost, x0, y0, x1, y1) == pytest.approx(sampled, rel=2e-3)
-        assert segment_cost(cost, x0, y0, x1, y1) == pytest.approx(theta.segment_cost(cost, x0, y0, x1, y1), rel=1e-12)
     # along a shared edge a segment costs the mean of the two cells
     assert segment_cost(cost, 3.0, 1.0, 3.0, 2.0) == pytest.approx((cost[1, 2] + cost[1, 3]) / 2)
 

@@ -96,12 +96,34 @@ def test_classical_reference_is_exact_on_the_true_map(tiny):
     assert re.search(r"\| Martian images \| astar \| perceived \|", table)
 
 
+def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny):
+    import sqlite3
+
+    from compare.dataset_suite import DatasetSuite
+    from compare.reproduce import CLASSICAL
+
+    out, _ = tiny
+    table = (out / "table.md").read_text()
+    for key in ("grid-oracle", "mars-oracle", "mars-perceived"):
+        summary = json.loads((out / "harness" / key / "summary.json").read_text())
+        assert list(summary["planners"]) == [*CLASSICAL, *MODELS]
+        db = sqlite3.connect(out / "harness" / key / "results.sqlite")
+        labels = {row[0] for row in db.execute("SELECT label FROM planners")}
+        assert labels == set(summary["planners"])
+        suite = DatasetSuite(out / "datasets" / key.split("-")[0])
+        assert db.execute("SELECT COUNT(*) FROM queries").fetchone()[0] == suite.max_maps * suite.goals_per_map * suite.max_rovers
+        assert db.execute("SELECT COUNT(*) FROM runs WHERE status != 'done'").fetchone()[0] == 0
+        if key.endswith("oracle"):
+            assert summary["planners"]["astar"]["success_rate"] == summary["planners"]["astar"]["optimal_rate"] == 1.0
+        assert f"`harness/{key}/`" in table
+
+
 def test_second_invocation_redoes_nothing(tiny):
     out, _ = tiny
     log_before = (out / STEP_LOG).read_text()
     times = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != STEP_LOG}
     output = _invoke(out)
-    assert re.search(r"^0 steps run, 29 already done", output, re.M), output
+    assert re.search(r"^0 steps run, 32 already done", output, re.M), output
     assert (out / STEP_LOG).read_text() == log_before
     assert {p: p.stat().st_mtime_ns for p in times} == times
 

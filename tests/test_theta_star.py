@@ -10,11 +10,10 @@ from reference import random_free_cell, random_map
 from scipy.sparse import csgraph
 
 import planners
-from planners.kernels.theta import segment_cost
 from planners.testing import parametrize_with_checks
 from planners.theta_star import ThetaStarPlanner
 from terrain import Terrain, move_graph
-from terrain.geometry import cell_centre, polyline_length, segment_blocked
+from terrain.geometry import cell_centre, polyline_length, segment_blocked, segment_cost
 from terrain.moves import move_cost
 
 
@@ -161,3 +160,16 @@ def test_segment_cost_matches_a_sorted_crossing_integral():
         b = (float(rng.uniform(0.01, 29.99)), float(rng.uniform(0.01, 19.99)))
         assert math.isclose(segment_cost(cost, *a, *b), line_integral(cost, a, b), rel_tol=1e-9)
     assert segment_cost(cost, 3.5, 4.5, 3.5, 4.5) == 0.0
+
+
+def test_segment_cost_from_grid_lines_and_the_border_charges_the_cells_crossed():
+    """End points on a grid line or the map's far border: every piece is charged to the cell it lies in."""
+    rng = np.random.default_rng(5)
+    cost = rng.uniform(1.0, 9.0, size=(8, 10))
+    for a, b in [((10.0, 7.5), (2.5, 0.5)),  # from the right border, leftwards
+                 ((4.5, 8.0), (7.5, 0.5)),  # from the bottom border, upwards
+                 ((6.0, 3.5), (1.5, 0.5)),  # from a vertical grid line, leftwards
+                 ((3.5, 5.0), (8.5, 1.0)),  # from a horizontal grid line, upwards
+                 ((10.0, 8.0), (0.0, 0.0))]:  # corner to corner
+        assert math.isclose(segment_cost(cost, *a, *b), line_integral(cost, a, b), rel_tol=1e-9), (a, b)
+        assert math.isclose(segment_cost(cost, *a, *b), segment_cost(cost, *b, *a), rel_tol=1e-12)

@@ -1,11 +1,9 @@
-"""Compiled tests of continuous points and segments against the grid, for any-angle planners.
+"""Compiled tests of continuous points and motions against the grid, for the sampling planners.
 
 Cell (r, c) is the closed square [c, c+1] x [r, r+1]; the exact
-segment-versus-obstacle test lives in :mod:`terrain.geometry`.  Here: the
-clearance of a single point, and the cost of a segment as the line integral
-of the cell-cost field, which on a centre-to-centre 8-connected move equals
-the move rule's cost (half the length in each cell, or the average of the two
-cells for a segment running along the shared edge).
+segment-versus-obstacle test and the cost of a segment live in
+:mod:`terrain.geometry`.  Here: the clearance of a single point, and of a
+motion between two points.
 """
 
 from __future__ import annotations
@@ -15,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from terrain.geometry import polyline_length, segment_blocked
+from terrain.geometry import segment_blocked
 
 
 @njit(cache=True)
@@ -44,68 +42,3 @@ def point_clear(cost: np.ndarray, x: float, y: float, margin: float) -> bool:
 def motion_clear(cost: np.ndarray, x0: float, y0: float, x1: float, y1: float, margin: float) -> bool:
     """True if both end points are clear by ``margin`` and the segment touches no obstacle square (exact test)."""
     return point_clear(cost, x1, y1, margin) and point_clear(cost, x0, y0, margin) and not segment_blocked(cost, x0, y0, x1, y1)
-
-
-@njit(cache=True)
-def _cost_at(cost: np.ndarray, x: float, y: float, on_vertical_line: bool, on_horizontal_line: bool) -> float:
-    """Cost of the cell containing (x, y); the mean of the two cells when the point runs along their shared edge."""
-    h, w = cost.shape
-    col = min(w - 1, max(0, int(math.floor(x))))
-    row = min(h - 1, max(0, int(math.floor(y))))
-    if on_vertical_line and 0 < x < w:
-        return 0.5 * (cost[row, int(x) - 1] + cost[row, int(x)])
-    if on_horizontal_line and 0 < y < h:
-        return 0.5 * (cost[int(y) - 1, col] + cost[int(y), col])
-    return cost[row, col]
-
-
-@njit(cache=True)
-def _next_line(origin: float, delta: float) -> float:
-    """Parameter t at which the segment first crosses a grid line after ``origin`` (inf if it never does)."""
-    if delta > 0.0:
-        return (math.floor(origin) + 1.0 - origin) / delta
-    if delta < 0.0:
-        return (math.ceil(origin) - 1.0 - origin) / delta
-    return math.inf
-
-
-@njit(cache=True)
-def segment_cost(cost: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> float:
-    """Line integral of the cell cost along the segment: the length inside each cell times its cost.
-
-    Walks the cells in order (no allocation); each piece's cell is read at the
-    piece's midpoint, which is robust to rounding at the crossings.
-    """
-    dx = x1 - x0
-    dy = y1 - y0
-    length = math.hypot(dx, dy)
-    if length == 0.0:
-        return 0.0
-    vertical = dx == 0.0 and x0 == math.floor(x0)
-    horizontal = dy == 0.0 and y0 == math.floor(y0)
-    next_x = _next_line(x0, dx)
-    next_y = _next_line(y0, dy)
-    step_x = math.inf if dx == 0.0 else 1.0 / abs(dx)
-    step_y = math.inf if dy == 0.0 else 1.0 / abs(dy)
-    t = 0.0
-    total = 0.0
-    while t < 1.0:
-        t_next = min(next_x, next_y, 1.0)
-        if t_next > t:
-            middle = 0.5 * (t + t_next)
-            total += (t_next - t) * _cost_at(cost, x0 + dx * middle, y0 + dy * middle, vertical, horizontal)
-        if next_x <= t_next:
-            next_x += step_x
-        if next_y <= t_next:
-            next_y += step_y
-        t = t_next
-    return total * length
-
-
-def polyline_cost(cost: np.ndarray, waypoints: np.ndarray) -> float:
-    """Cost of an (n, 2) (x, y) polyline: on a uniform map its length times the cell cost, else the line integral."""
-    points = np.asarray(waypoints, dtype=np.float64)
-    free = cost[np.isfinite(cost)]
-    if free.min() == free.max():
-        return polyline_length(points) * float(free[0])
-    return float(sum(segment_cost(cost, *points[i], *points[i + 1]) for i in range(len(points) - 1)))
