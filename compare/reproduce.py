@@ -89,8 +89,8 @@ class Scale:
 SCALES: dict[str, Scale] = {
     "tiny": Scale("tiny", "tiny-grid16", "tiny-mars64", grid_maps=14, mars_maps=7, epochs=1, vin_iterations=10,
                   batch_size=8, lr=2e-3, lr_decay=1.0, l2=1e-5, curve_samples=4, final_train_samples=None),
-    "small": Scale("small", "paper-grid64", "paper-mars128", grid_maps=1400, mars_maps=1400, epochs=4, vin_iterations=80,
-                   batch_size=8, lr=2e-3, lr_decay=0.8, l2=1e-5, curve_samples=128, final_train_samples=400),
+    "small": Scale("small", "paper-grid64", "paper-mars128", grid_maps=1400, mars_maps=1400, epochs=8, vin_iterations=80,
+                   batch_size=8, lr=2e-3, lr_decay=0.93, l2=1e-5, curve_samples=128, final_train_samples=400),
     "full": Scale("full", "paper-grid64", "paper-mars128", grid_maps=10_000, mars_maps=10_000, epochs=100,
                   vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
                   final_train_samples=2000),
