@@ -12,7 +12,7 @@
    planning: compiled rollouts), median of setup + planning, CPU; Dijkstra
    on the same query for reference (one backward search serves all rovers).
 
-4. With ``--dataset DIR``: every shipped model that fits the dataset, scored
+4. With ``--dataset DIR``: every shipped model trained on that dataset, scored
    on its whole test split (accuracy with ties, strict accuracy, success
    rate and %Opt of greedy rollouts from the stored starts).
 
@@ -108,19 +108,29 @@ def query_times(world, goal, starts, repeats: int) -> dict[str, dict[str, float]
 
 
 def held_out_scores(directory: str) -> dict[str, dict[str, float]]:
-    """Every learned planner whose shipped weights fit the dataset, scored on all of its test split."""
+    """Every shipped model trained on this very dataset, scored on all of its test split.
+
+    Weights trained on another dataset are skipped: two datasets of the same
+    generator and seed share their maps (map i is the same map) but split
+    them differently, so another dataset's training maps may be test maps here.
+    """
     from learned.datasets import open_dataset
     from learned.evaluation import score_actions
     from learned.rollout import greedy_actions
-    from learned.trainset import from_dataset
+    from learned.trainset import dataset_hash, from_dataset
     from learned.weights import WeightsError, resolve
 
-    data = from_dataset(open_dataset(directory), "test")
+    dataset = open_dataset(directory)
+    data = from_dataset(dataset, "test")
     scores = {}
     for model in MODELS:
         try:
-            resolve("auto", model, data.image_channels, data.cell_px)
+            weights = resolve("auto", model, data.image_channels, data.cell_px)
         except WeightsError:
+            continue
+        if weights.sidecar["dataset"]["sha256"] != dataset_hash(dataset):
+            print(f"  skipped {model}: its weights were trained on another dataset ({weights.sidecar['dataset']['id']}, "
+                  f"{weights.sidecar['dataset']['maps']} training maps)")  # fmt: skip
             continue
         planner = planners.make(model, device="cpu")
         actions = np.empty(data.label.shape, dtype=np.int64)
