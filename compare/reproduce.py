@@ -224,7 +224,12 @@ def _true_outcome(plan, truth_cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 
 def classical_step(dataset: Path, out: Path, perceived: bool) -> Path:
-    """A* and Dijkstra on the test queries: on the true map (the reference) and, for images, on the perceived map."""
+    """A* and Dijkstra on the test queries: on the true map (the reference) and, for images, on the perceived map.
+
+    Where the perceived map puts the goal on an obstacle the planners are not
+    called (the goal is the whole call's precondition) and every rover of that
+    query counts as failed, as in ``compare run``, where the task fails.
+    """
     import planners
     import terrain
     from learned import metrics
@@ -239,7 +244,7 @@ def classical_step(dataset: Path, out: Path, perceived: bool) -> Path:
     for name in CLASSICAL:
         planner = planners.make(name)
         for mode in modes:
-            solved = optimal = rollouts = 0
+            solved = optimal = rollouts = goals_blocked = 0
             seconds = 0.0
             for i in range(len(test)):
                 truth = terrain.Terrain(test.cost[i], test.images[i], test.cell_px)
@@ -247,14 +252,20 @@ def classical_step(dataset: Path, out: Path, perceived: bool) -> Path:
                 if mode == "perceived":
                     seen = terrain.perceive(test.images[i], cell_px=test.cell_px, **({"max_slope_deg": slope} if slope else {}))
                 starts = [tuple(int(v) for v in s) for s in test.starts[i]]
-                plan = planner.plan(seen, tuple(int(v) for v in test.goals[i]), starts)
+                goal = tuple(int(v) for v in test.goals[i])
+                if not seen.free[goal]:  # perception put the goal on an obstacle: no plan, every rover fails
+                    rollouts += len(starts)
+                    goals_blocked += 1
+                    continue
+                plan = planner.plan(seen, goal, starts)
                 ok, costs = _true_outcome(plan, test.cost[i])
                 solved += int(ok.sum())
                 optimal += metrics.optimal_counts(costs, test.optimal[i])[0]
                 rollouts += len(ok)
                 seconds += plan.setup_seconds + plan.planning_seconds
             result[f"{name}/{mode}"] = {"success": solved / max(rollouts, 1), "optimal": optimal / max(rollouts, 1),
-                                        "rollouts": rollouts, "seconds": seconds, "maps": len(test)}  # fmt: skip
+                                        "rollouts": rollouts, "seconds": seconds, "maps": len(test),
+                                        "goals_on_perceived_obstacles": goals_blocked}  # fmt: skip
     write_json(out, result)
     return out
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sqlite3
+from contextlib import closing
 from pathlib import Path
 
 import numpy as np
@@ -61,13 +62,14 @@ def test_compare_run_on_a_dataset_plans_its_queries_and_records_the_dataset(data
     args = ["run", "--planners", "astar,dijkstra", "--suite", str(dataset), "--workers", "1", "--out", str(out)]
     result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
-    db = sqlite3.connect(out / "results.sqlite")
+    with closing(sqlite3.connect(out / "results.sqlite")) as db:
+        stored = db.execute("SELECT start_row, start_col FROM queries ORDER BY map_index, goal_index, rover_index").fetchall()
+        solved = db.execute("SELECT COUNT(*) FROM results WHERE success = 1").fetchone()[0]
+        command = db.execute("SELECT command FROM experiment").fetchone()[0]
     suite = DatasetSuite(dataset)
-    stored = db.execute("SELECT start_row, start_col FROM queries ORDER BY map_index, goal_index, rover_index").fetchall()
     expected = [tuple(s) for i in range(suite.max_maps) for q in suite.queries(i, suite.terrain(i, 0), 0, suite.max_rovers) for s in q.starts]
     assert stored == expected
-    assert db.execute("SELECT COUNT(*) FROM results WHERE success = 1").fetchone()[0] == 2 * len(expected)
-    command = db.execute("SELECT command FROM experiment").fetchone()[0]
+    assert solved == 2 * len(expected)
     assert str(dataset) in command  # the recorded command runs again as written
     again = CliRunner().invoke(cli, args)
     assert again.exit_code == 0 and "0 tasks run" in again.output, again.output

@@ -91,10 +91,10 @@ def test_step_limit_and_bad_hyperparameters():
 
 
 def test_auto_weights_follow_the_map_kind():
-    """On a Mars image (2 channels, cell_px 4) the shipped Mars weights are picked; models without them say how to train."""
+    """On a Mars image (2 channels, cell_px 4) the shipped Mars weights are picked; a map no weights fit says how to train."""
     mars = terrain.make("mars-synth-v1", size=64, seed=1, max_slope_deg=10.0)
     goal, starts = _queries(mars, 5, seed=0)
-    for name in ("dbcnn", "dbcnn-coord"):
+    for name in LEARNED:
         planner = planners.make(name, device="cpu")
         assert planner.q_values(mars, goal).shape == (8, 16, 16)
         plan = planner.plan(mars, goal, starts)
@@ -102,6 +102,7 @@ def test_auto_weights_follow_the_map_kind():
         for rover in plan.rovers:
             if rover.solved:
                 assert path_violation(mars.cost, rover.path) is None
-    for name in ("resnet", "dcnn", "vin"):
+    coarse = terrain.Terrain(np.ones((8, 8)), np.zeros((1, 16, 16), dtype=np.float32), cell_px=2)  # no weights for 2-px cells
+    for name in LEARNED:
         with pytest.raises(WeightsError, match="compare train"):
-            planners.make(name, device="cpu").plan(mars, goal, starts)
+            planners.make(name, device="cpu").plan(coarse, (0, 0), [(7, 7)])

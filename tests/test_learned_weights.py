@@ -107,12 +107,14 @@ def test_auto_without_fitting_weights_says_how_to_train():
         resolve("auto", "dcnn", image_channels=7, cell_px=3)
 
 
-def test_shipped_weights_cover_every_model_on_grid_maps_and_load():
+def test_shipped_weights_cover_every_model_on_grid_and_mars_maps_and_load():
     found = shipped()
     grid = terrain.make("grid-rects-v1", size=16, seed=0)
-    for model in MODELS:
-        weights = resolve("auto", model, grid.image.shape[0], grid.cell_px)
-        assert weights.name in found
-        network_from_weights(weights)  # hash and shapes check out
-        assert weights.sidecar["training"]["command"].startswith("compare train")
-        assert weights.sidecar["dataset"]["sha256"]
+    mars = terrain.make("mars-synth-v1", size=64, seed=0)
+    for world in (grid, mars):
+        for model in MODELS:
+            weights = resolve("auto", model, world.image.shape[0], world.cell_px)
+            assert weights.name in found
+            network_from_weights(weights)  # hash and shapes check out
+            assert weights.sidecar["training"]["command"].startswith(("compare train", "compare reproduce paper"))
+            assert weights.sidecar["dataset"]["sha256"]

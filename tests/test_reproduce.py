@@ -98,6 +98,7 @@ def test_classical_reference_is_exact_on_the_true_map(tiny):
 
 def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny):
     import sqlite3
+    from contextlib import closing
 
     from compare.dataset_suite import DatasetSuite
     from compare.reproduce import CLASSICAL
@@ -107,12 +108,15 @@ def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny
     for key in ("grid-oracle", "mars-oracle", "mars-perceived"):
         summary = json.loads((out / "harness" / key / "summary.json").read_text())
         assert list(summary["planners"]) == [*CLASSICAL, *MODELS]
-        db = sqlite3.connect(out / "harness" / key / "results.sqlite")
-        labels = {row[0] for row in db.execute("SELECT label FROM planners")}
+        # closed at once: an open reader leaves WAL files that vanish later, under the next test's feet
+        with closing(sqlite3.connect(out / "harness" / key / "results.sqlite")) as db:
+            labels = {row[0] for row in db.execute("SELECT label FROM planners")}
+            queries = db.execute("SELECT COUNT(*) FROM queries").fetchone()[0]
+            not_done = db.execute("SELECT COUNT(*) FROM runs WHERE status != 'done'").fetchone()[0]
         assert labels == set(summary["planners"])
         suite = DatasetSuite(out / "datasets" / key.split("-")[0])
-        assert db.execute("SELECT COUNT(*) FROM queries").fetchone()[0] == suite.max_maps * suite.goals_per_map * suite.max_rovers
-        assert db.execute("SELECT COUNT(*) FROM runs WHERE status != 'done'").fetchone()[0] == 0
+        assert queries == suite.max_maps * suite.goals_per_map * suite.max_rovers
+        assert not_done == 0
         if key.endswith("oracle"):
             assert summary["planners"]["astar"]["success_rate"] == summary["planners"]["astar"]["optimal_rate"] == 1.0
         assert f"`harness/{key}/`" in table
@@ -169,3 +173,19 @@ def test_another_scale_in_the_same_directory_is_refused(tiny):
         reproduce("small", out)
     result = CliRunner().invoke(cli, ["reproduce", "paper", "--scale", "small", "--out", str(out)])
     assert result.exit_code == 2 and "another scale" in result.output
+
+
+def test_a_goal_perception_puts_on_an_obstacle_fails_its_rovers_instead_of_the_run(tiny, tmp_path, monkeypatch):
+    import terrain
+    from compare.reproduce import classical_step
+
+    out, _ = tiny
+    def blind(image, cell_px, **limits):  # sees obstacles everywhere, the goal included
+        return terrain.Terrain(np.full((image.shape[1] // cell_px, image.shape[2] // cell_px), np.inf), image, cell_px)
+
+    monkeypatch.setattr(terrain, "perceive", blind)
+    result = json.loads(classical_step(out / "datasets" / "mars", tmp_path / "classical.json", perceived=True).read_text())
+    for name in ("astar", "dijkstra"):
+        blind = result[f"{name}/perceived"]
+        assert blind["success"] == 0.0 and blind["rollouts"] > 0 and blind["goals_on_perceived_obstacles"] == blind["maps"]
+        assert result[f"{name}/oracle"]["success"] == 1.0
