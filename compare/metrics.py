@@ -26,7 +26,7 @@ from scipy import ndimage
 
 from planners import RoverPlan, Status
 from terrain import ACTION_DELTAS, Terrain, path_cost
-from terrain.geometry import cell_centre, segment_blocked
+from terrain.geometry import cell_centre, polyline_cost, segment_blocked
 from terrain.moves import move_allowed, path_violation
 
 #: Relative tolerance under which a path's cost counts as equal to the optimum.
@@ -76,63 +76,6 @@ def blocked_segments(cost: np.ndarray, points: np.ndarray) -> int:
         if segment_blocked(cost, points[i, 0], points[i, 1], points[i + 1, 0], points[i + 1, 1]):
             bad += 1
     return bad
-
-
-@njit(cache=True)
-def _cost_at(cost: np.ndarray, x: float, y: float, vertical: bool, horizontal: bool) -> float:
-    """Cell cost at a point; on a grid line the segment runs along, the mean of the cells on both sides."""
-    h, w = cost.shape
-    col = min(int(math.floor(x)), w - 1)
-    row = min(int(math.floor(y)), h - 1)
-    if vertical and x == math.floor(x):
-        line = int(x)
-        left = cost[row, line - 1] if line > 0 else cost[row, line]
-        right = cost[row, line] if line < w else cost[row, line - 1]
-        return 0.5 * (left + right)
-    if horizontal and y == math.floor(y):
-        line = int(y)
-        above = cost[line - 1, col] if line > 0 else cost[line, col]
-        below = cost[line, col] if line < h else cost[line - 1, col]
-        return 0.5 * (above + below)
-    return cost[row, col]
-
-
-@njit(cache=True)
-def segment_integral(cost: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> float:
-    """Line integral of the cell cost along one segment (points in (x, y), cell widths).
-
-    The segment is cut where it crosses a grid line; each piece lies in one
-    cell, whose cost is read at the piece's midpoint.
-    """
-    dx, dy = x1 - x0, y1 - y0
-    length = math.hypot(dx, dy)
-    if length == 0.0:
-        return 0.0
-    cuts = [0.0, 1.0]
-    if dx != 0.0:
-        for k in range(int(math.floor(min(x0, x1))) + 1, int(math.ceil(max(x0, x1)))):
-            cuts.append((k - x0) / dx)
-    if dy != 0.0:
-        for k in range(int(math.floor(min(y0, y1))) + 1, int(math.ceil(max(y0, y1)))):
-            cuts.append((k - y0) / dy)
-    cuts.sort()
-    total = 0.0
-    for i in range(len(cuts) - 1):
-        piece = cuts[i + 1] - cuts[i]
-        if piece <= 0.0:
-            continue
-        middle = 0.5 * (cuts[i] + cuts[i + 1])
-        total += piece * _cost_at(cost, x0 + middle * dx, y0 + middle * dy, dx == 0.0, dy == 0.0)
-    return total * length
-
-
-@njit(cache=True)
-def polyline_integral(cost: np.ndarray, points: np.ndarray) -> float:
-    """Sum of :func:`segment_integral` over an (n, 2) polyline."""
-    total = 0.0
-    for i in range(len(points) - 1):
-        total += segment_integral(cost, points[i, 0], points[i, 1], points[i + 1, 0], points[i + 1, 1])
-    return total
 
 
 @njit(cache=True)
@@ -271,7 +214,7 @@ def score_rover(context: MapContext, rover: RoverPlan, goal: tuple[int, int], op
     message = "; ".join(m for m in (rover.message, problem) if m)
     if not (valid and rover.status == Status.SOLVED):
         return QueryMetrics(status, False, valid, None, None, False, collisions, None, None, None, None, message=message, **base)
-    cost = float(polyline_integral(context.cost, points)) if any_angle else path_cost(context.cost, cells)
+    cost = polyline_cost(context.cost, points) if any_angle else path_cost(context.cost, cells)
     length, turning = length_and_turning(points)
     if any_angle:
         clearance = float(polyline_clearance(context.clearance, points, CLEARANCE_STEP))

@@ -15,15 +15,14 @@ from compare.metrics import (
     illegal_moves,
     length_and_turning,
     polyline_clearance,
-    polyline_integral,
     score_rover,
-    segment_integral,
 )
 from compare.queries import Sampling, largest_region, sample_queries
 from compare.stats import cluster_geometric_mean, cluster_mean, cluster_median, resample_weights
 from planners import RoverPlan, Status
 from planners.dijkstra import cost_to_go
 from terrain import path_cost, path_violation
+from terrain.geometry import polyline_cost, segment_cost
 
 
 def _reference_illegal(cost: np.ndarray, path: np.ndarray) -> int:
@@ -73,15 +72,15 @@ def test_line_integral_is_the_move_rule_on_grid_steps_and_a_fine_sum_elsewhere()
     for start in np.argwhere(field.reachable)[:40]:
         cells = field.path_from(tuple(start))
         points = cells[:, ::-1] + 0.5
-        assert math.isclose(polyline_integral(world.cost, points.astype(float)), path_cost(world.cost, cells), rel_tol=1e-12)
+        assert math.isclose(polyline_cost(world.cost, points.astype(float)), path_cost(world.cost, cells), rel_tol=1e-12)
     finite = np.where(np.isfinite(world.cost), world.cost, 1.0)
     for _ in range(50):
         points = rng.uniform(0.0, [27.0, 20.0], size=(int(rng.integers(2, 5)), 2))
-        assert math.isclose(polyline_integral(finite, points), _sampled_integral(finite, points), rel_tol=2e-3)
+        assert math.isclose(polyline_cost(finite, points), _sampled_integral(finite, points), rel_tol=2e-3)
     uniform = np.full((5, 5), 3.0)
-    assert math.isclose(segment_integral(uniform, 0.2, 0.3, 4.1, 3.9), 3.0 * math.hypot(3.9, 3.6), rel_tol=1e-12)
+    assert math.isclose(segment_cost(uniform, 0.2, 0.3, 4.1, 3.9), 3.0 * math.hypot(3.9, 3.6), rel_tol=1e-12)
     strip = np.array([[1.0, 5.0], [1.0, 5.0]])
-    assert segment_integral(strip, 1.0, 0.0, 1.0, 2.0) == pytest.approx(2 * 3.0)  # along the shared edge: the mean
+    assert segment_cost(strip, 1.0, 0.0, 1.0, 2.0) == pytest.approx(2 * 3.0)  # along the shared edge: the mean
 
 
 def test_waypoint_costs_agree_with_theta_star_own_account() -> None:
