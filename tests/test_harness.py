@@ -272,7 +272,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
-SLOW_RUN = ("--suite", SUITE, "--maps", "3", "--planners", "slow:delay=0.3,astar", "--workers", "1")
+SLOW_RUN = ("--suite", SUITE, "--maps", "3", "--planners", "slow:delay=0.6,astar", "--workers", "1")
 SLOW_TASKS = 3 * 2 * 2
 
 
