@@ -272,7 +272,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
-SLOW_RUN = ("--suite", SUITE, "--maps", "3", "--planners", "slow:delay=0.6,astar", "--workers", "1")
+SLOW_RUN = ("--suite", SUITE, "--maps", "3", "--planners", "slow:delay=0.3,astar", "--workers", "1")
 SLOW_TASKS = 3 * 2 * 2
 
 
@@ -310,7 +310,10 @@ def test_interrupted_and_killed_runs_resume_and_same_seed_gives_identical_metric
     out = tmp_path / "interrupted"
     db = out / "results.sqlite"
 
-    ctrl_c = subprocess.Popen(_cli_process(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C reaches Python only where SIGINT is not ignored at start-up, and a shell without job control (CI run
+    # in the background) starts its children with it ignored: give the CLI the default disposition, as a terminal does.
+    ctrl_c = subprocess.Popen(_cli_process(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     _wait_for_tasks(db, 2)
     ctrl_c.send_signal(signal.SIGINT)
     assert ctrl_c.wait(timeout=60) == 130
