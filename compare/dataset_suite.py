@@ -39,7 +39,7 @@ class DatasetSuite:
         manifest = self.dataset.manifest
         name = manifest.get("preset") or manifest["generator"]["id"]
         self.sha256 = dataset_hash(self.dataset)
-        self.id = f"dataset-{name}-{split}"
+        self.id = f"dataset-{name}-{split}-{self.sha256[:8]}"  # two builds of one preset get distinct default results dirs
         self.description = f"the {split} split of an expert dataset ({name}, {len(self.map_indices)} maps)"
         self.default_maps = self.max_maps = len(self.map_indices)
         self.goals_per_map = self.dataset.goals_per_map
