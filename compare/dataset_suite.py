@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from planners.dijkstra import cost_to_go
-from terrain import Terrain, path_cost
+from terrain import Terrain
 
-from .queries import GoalQueries, QuerySamplingError
+from .queries import GoalQueries, QuerySamplingError, exact_optima
 from .suites import ORACLE
 
 
@@ -64,8 +64,7 @@ class DatasetSuite:
             goal = (int(goal_cell[0]), int(goal_cell[1]))
             field = cost_to_go(world, goal)
             starts = np.asarray(starts[:rovers], dtype=np.int64)
-            optimum = np.array([path_cost(world.cost, field.path_from((int(r), int(c)))) for r, c in starts])
-            out.append(GoalQueries(goal, starts, optimum, np.zeros(len(starts), dtype=np.int64)))
+            out.append(GoalQueries(goal, starts, exact_optima(world, field, starts), np.zeros(len(starts), dtype=np.int64)))
         return out
 
     def record(self) -> dict:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from planners.dijkstra import cost_to_go
+from planners.dijkstra import CostToGo, cost_to_go
 from terrain import Terrain, path_cost
 
 UNIFORM = "uniform"
@@ -101,6 +101,11 @@ def _band_cells(cells: np.ndarray, costs: np.ndarray, sampling: Sampling) -> lis
     return groups
 
 
+def exact_optima(world: Terrain, field: CostToGo, starts: np.ndarray) -> np.ndarray:
+    """Each start's optimum: the true-map cost of the path the exact backward Dijkstra ``field`` gives."""
+    return np.array([path_cost(world.cost, field.path_from((int(r), int(c)))) for r, c in starts])
+
+
 def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, seed: int, map_index: int) -> list[GoalQueries]:
     """``goals`` goals on ``world``, each with ``rovers`` starts and their exact optima.
 
@@ -125,6 +130,5 @@ def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, 
         for b, group in enumerate(groups):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(map_index, 2, goal_index, b)))
             starts[band == b] = _stream(rng, group, int(np.count_nonzero(band == b)))
-        optimum = np.array([path_cost(world.cost, field.path_from((int(r), int(c)))) for r, c in starts])
-        out.append(GoalQueries(goal, starts, optimum, band.astype(np.int64)))
+        out.append(GoalQueries(goal, starts, exact_optima(world, field, starts), band.astype(np.int64)))
     return out

@@ -277,11 +277,10 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     resumable task by task, so ``compare report`` and ``compare export`` read
     it; ``out`` is the summary the table quotes, written once the run is complete.
     """
-    import shlex
     from dataclasses import replace
 
     from .dataset_suite import DatasetSuite
-    from .runner import RunConfig, Runner, default_workers
+    from .runner import RunConfig, Runner, command_line, default_workers
     from .specs import resolve
     from .summary import summarize
 
@@ -292,11 +291,10 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     ]
     store_dir = out.parent
     planner_list = ",".join(CLASSICAL) + "," + ",".join(f"{s.name}:weights={s.params['weights']},device={device}" for s in specs[2:])
-    command = shlex.join(["compare", "run", "--planners", planner_list, "--suite", str(dataset), "--maps", str(suite.max_maps),
-                          "--rovers", str(suite.max_rovers), "--seed", "0", "--budget", f"{HARNESS_BUDGET_S:g}", "--map", map_mode,
-                          "--out", str(store_dir)])  # fmt: skip
-    config = RunConfig(suite, tuple(specs), suite.max_maps, (suite.max_rovers,), 0, HARNESS_BUDGET_S, map_mode,
-                       workers or default_workers(), store_dir, command)  # fmt: skip
+    rovers = (suite.max_rovers,)
+    command = command_line(planner_list, str(dataset), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, store_dir)
+    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, workers or default_workers(),
+                       store_dir, command)  # fmt: skip
     outcome = Runner(config).run()
     summary = summarize(outcome.store)
     outcome.store.close()

@@ -142,7 +142,7 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     """The run's configuration, with the suite's defaults filled in; bad names and parameters stop here."""
     import planners
 
-    from .runner import RunConfig, default_workers
+    from .runner import RunConfig, command_line, default_workers
     from .specs import PlannerSpecError, resolve_all
     from .suites import UnknownSuiteError, get_suite
 
@@ -160,10 +160,7 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     seed = suite.default_seed if seed is None else seed
     map_mode = map_mode or suite.default_map_mode
     out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode)
-    command = shlex.join([
-        "compare", "run", "--planners", planner_list, "--suite", suite_name, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
-        "--seed", str(seed), "--budget", f"{budget:g}", "--map", map_mode, "--out", str(out),
-    ])  # fmt: skip
+    command = command_line(planner_list, suite_name, maps, rovers, seed, budget, map_mode, out)
     return RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
 
 

@@ -13,6 +13,7 @@ import hashlib
 import math
 import os
 import platform
+import shlex
 import socket
 import time
 from collections.abc import Callable, Iterator
@@ -77,6 +78,15 @@ class RunConfig:
         if self.task_timeout is not None:
             return self.task_timeout
         return 600.0 if self.budget_s is None else 60.0 + 3.0 * self.budget_s * (k + 2)
+
+
+def command_line(planner_list: str, suite: str, maps: int, rovers: tuple[int, ...], seed: int, budget: float,
+                 map_mode: str, out: Path) -> str:  # fmt: skip
+    """The ``compare run`` command that reproduces a configuration, every option written out (stored with the experiment)."""
+    return shlex.join([
+        "compare", "run", "--planners", planner_list, "--suite", suite, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
+        "--seed", str(seed), "--budget", f"{budget:g}", "--map", map_mode, "--out", str(out),
+    ])  # fmt: skip
 
 
 @dataclass
