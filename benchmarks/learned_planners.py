@@ -165,7 +165,7 @@ def main() -> None:
         f"epoch time, {args.maps} samples of {MAP_SIZE}x{MAP_SIZE}, batch {args.batch_size}, {device}, K={args.vin_iterations} (median of {args.repeats}):"
     )
     for model, values in epochs.items():
-        print(f"  {model:12s} {statistics.median(values):8.2f} s   {statistics.median(values) / vin:5.2f} x VIN")
+        print(f"  {model:16s} {statistics.median(values):8.2f} s   {statistics.median(values) / vin:5.2f} x VIN")
 
     world, goal, _ = make_samples(1, args.seed + 1)[0]
     region = largest_region(world.free)
@@ -173,20 +173,20 @@ def main() -> None:
     starts = np.stack(np.unravel_index(rng.choice(region, 1000, replace=True), world.shape), axis=-1)
     queries = query_times(world, goal, starts, max(args.repeats, 20))
     print(f"one {MAP_SIZE}x{MAP_SIZE} map, CPU, {args.threads} thread(s), median of {max(args.repeats, 20)}:")
-    print(f"  {'planner':12s} {'Q all cells':>12s} {'1000 rovers':>12s} {'setup':>8s} {'rollouts':>9s} {'solved':>7s}")
+    print(f"  {'planner':16s} {'Q all cells':>12s} {'1000 rovers':>12s} {'setup':>8s} {'rollouts':>9s} {'solved':>7s}")
     for name, row in queries.items():
         q = f"{row['q_all_cells_ms']:9.2f} ms" if "q_all_cells_ms" in row else " " * 12
         print(
-            f"  {name:12s} {q} {row['rovers_1000_ms']:9.2f} ms {row['setup_ms']:6.2f} ms {row['planning_ms']:6.2f} ms {row['solved']:6.1%}"
+            f"  {name:16s} {q} {row['rovers_1000_ms']:9.2f} ms {row['setup_ms']:6.2f} ms {row['planning_ms']:6.2f} ms {row['solved']:6.1%}"
         )
     held_out = {}
     for directory in args.dataset:
         held_out[directory] = held_out_scores(directory)
         print(f"held-out test split of {directory} (stored starts, drawn uniformly from the cells that reach the goal):")
-        print(f"  {'planner':12s} {'accuracy':>9s} {'strict':>7s} {'success':>8s} {'%Opt':>6s} {'rollouts':>9s}")
+        print(f"  {'planner':16s} {'accuracy':>9s} {'strict':>7s} {'success':>8s} {'%Opt':>6s} {'rollouts':>9s}")
         for model, row in held_out[directory].items():
             print(
-                f"  {model:12s} {row['accuracy']:8.1%} {row['strict_accuracy']:7.1%} {row['success']:7.1%} {row['optimal']:6.1%} {row['rollouts']:9d}"
+                f"  {model:16s} {row['accuracy']:8.1%} {row['strict_accuracy']:7.1%} {row['success']:7.1%} {row['optimal']:6.1%} {row['rollouts']:9d}"
             )
     if args.json:
         record = {

@@ -1,7 +1,7 @@
 """``compare reproduce paper``: the paper's Table 4.1 and Figures 4.1, 5.1, 5.2 rebuilt with this project's pieces.
 
-The run is a fixed list of steps (build two datasets, train five networks on
-each, score them, run the classical reference, run every planner through the
+The run is a fixed list of steps (build two datasets, train six networks on
+each, score them, run every planner — A* and Dijkstra included — through the
 harness on the test queries into a results store, draw the figures, write
 the table).  Each step writes its artefact atomically and then a line in
 ``steps.json``; a later invocation skips every step already logged whose
@@ -25,10 +25,10 @@ import numpy as np
 
 from planners.plan import Status
 
-#: Networks trained on each dataset, in the table's column order; ``dbcnn-coord`` sits beside ``dbcnn``.
-MODELS = ("dbcnn", "dbcnn-coord", "vin", "resnet", "dcnn")
-#: Networks whose value maps the paper shows in Fig. 5.2 (plus the coordinate variant).
-VALUE_MAP_MODELS = ("dbcnn", "dbcnn-coord", "resnet", "vin")
+#: Networks trained on each dataset, in the table's column order; the two variants sit beside ``dbcnn``.
+MODELS = ("dbcnn", "dbcnn-coord", "dbcnn-coord-ctx", "vin", "resnet", "dcnn")
+#: Networks whose value maps the paper shows in Fig. 5.2 (plus the variants).
+VALUE_MAP_MODELS = ("dbcnn", "dbcnn-coord", "dbcnn-coord-ctx", "resnet", "vin")
 CLASSICAL = ("astar", "dijkstra")
 SUITES = ("grid", "mars")
 #: Map modes of the harness runs per suite: Mars rovers are also scored planning on the perceived map.
@@ -38,7 +38,7 @@ HARNESS_BUDGET_S = 5.0
 STEP_LOG = "steps.json"
 RUN_RECORD = "reproduce.json"
 
-#: The paper's Table 4.1 (its Acc, SR as percent, ET in seconds per epoch); it reports no dbcnn-coord.
+#: The paper's Table 4.1 (its Acc, SR as percent, ET in seconds per epoch); it reports neither variant.
 PAPER_TABLE = {
     "grid": {
         "dbcnn": {"Acc1": 93.8, "Acc2": 88.5, "SR1": 94.7, "SR2": 80.2, "ET": 25.0},
@@ -53,7 +53,8 @@ PAPER_TABLE = {
         "dcnn": {"Acc1": 13.0, "Acc2": 12.7, "SR1": 1.1, "SR2": 1.3, "ET": 40.8},
     },
 }
-PAPER_NAMES = {"dbcnn": "DB-CNN", "dbcnn-coord": "DB-CNN + coords", "vin": "VIN", "resnet": "ResNet", "dcnn": "DCNN"}
+PAPER_NAMES = {"dbcnn": "DB-CNN", "dbcnn-coord": "DB-CNN + coords", "dbcnn-coord-ctx": "DB-CNN + coords + context",
+               "vin": "VIN", "resnet": "ResNet", "dcnn": "DCNN"}  # fmt: skip
 SUITE_TITLES = {"grid": "Grid maps", "mars": "Martian images"}
 
 
@@ -211,65 +212,6 @@ def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: st
     return out
 
 
-def _true_outcome(plan, truth_cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(solved, cost on the true map) of each rover: a path planned on another map counts only if it is legal here."""
-    from terrain.moves import path_cost, path_violation
-
-    solved, costs = [], []
-    for rover in plan.rovers:
-        ok = rover.status is Status.SOLVED and path_violation(truth_cost, rover.path) is None
-        solved.append(ok)
-        costs.append(path_cost(truth_cost, rover.path) if ok else np.inf)
-    return np.array(solved), np.array(costs)
-
-
-def classical_step(dataset: Path, out: Path, perceived: bool) -> Path:
-    """A* and Dijkstra on the test queries: on the true map (the reference) and, for images, on the perceived map.
-
-    Where the perceived map puts the goal on an obstacle the planners are not
-    called (the goal is the whole call's precondition) and every rover of that
-    query counts as failed, as in ``compare run``, where the task fails.
-    """
-    import planners
-    import terrain
-    from learned import metrics
-    from learned.datasets import open_dataset
-    from learned.trainset import from_dataset
-
-    data = open_dataset(dataset)
-    test = from_dataset(data, "test")
-    slope = data.manifest["generator"]["params"].get("max_slope_deg")
-    modes = ["oracle"] + (["perceived"] if perceived else [])
-    result: dict[str, dict] = {}
-    for name in CLASSICAL:
-        planner = planners.make(name)
-        for mode in modes:
-            solved = optimal = rollouts = goals_blocked = 0
-            seconds = 0.0
-            for i in range(len(test)):
-                truth = terrain.Terrain(test.cost[i], test.images[i], test.cell_px)
-                seen = truth
-                if mode == "perceived":
-                    seen = terrain.perceive(test.images[i], cell_px=test.cell_px, **({"max_slope_deg": slope} if slope else {}))
-                starts = [tuple(int(v) for v in s) for s in test.starts[i]]
-                goal = tuple(int(v) for v in test.goals[i])
-                if not seen.free[goal]:  # perception put the goal on an obstacle: no plan, every rover fails
-                    rollouts += len(starts)
-                    goals_blocked += 1
-                    continue
-                plan = planner.plan(seen, goal, starts)
-                ok, costs = _true_outcome(plan, test.cost[i])
-                solved += int(ok.sum())
-                optimal += metrics.optimal_counts(costs, test.optimal[i])[0]
-                rollouts += len(ok)
-                seconds += plan.setup_seconds + plan.planning_seconds
-            result[f"{name}/{mode}"] = {"success": solved / max(rollouts, 1), "optimal": optimal / max(rollouts, 1),
-                                        "rollouts": rollouts, "seconds": seconds, "maps": len(test),
-                                        "goals_on_perceived_obstacles": goals_blocked}  # fmt: skip
-    write_json(out, result)
-    return out
-
-
 def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers: int | None, out: Path) -> Path:
     """Every planner through ``compare run`` on the dataset's test queries; the store lands beside ``out``.
 
@@ -396,8 +338,8 @@ def _percent(value: float) -> str:
     return f"{100 * value:.1f} %"
 
 
-def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]], classical: dict[str, dict]) -> str:
-    """Table 4.1 analogue: each cell 'ours (paper)'; then %Opt, strict accuracy and the classical reference."""
+def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]]) -> str:
+    """Table 4.1 analogue: each cell 'ours (paper)'; then %Opt and strict accuracy."""
     lines = [f"Scale `{scale.name}`; each cell: this run (the paper's Table 4.1 value).", ""]
     lines.append("| dataset | metric | " + " | ".join(PAPER_NAMES[m] for m in MODELS) + " |")
     lines.append("|---|---|" + "---:|" * len(MODELS))
@@ -417,14 +359,6 @@ def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]], classical: 
         for label, split, key in [("%Opt (test)", "test", "optimal"), ("strict Acc2", "test", "strict_accuracy")]:
             cells = [_percent(scores[suite][m][split][key]) for m in MODELS]
             lines.append(f"| {SUITE_TITLES[suite]} | {label} | " + " | ".join(cells) + " |")
-    lines += ["", "Classical planners on the same test queries (success and %Opt judged on the true map):", ""]
-    lines.append("| dataset | planner | map | success | %Opt | rollouts | planning s (all queries) |")
-    lines.append("|---|---|---|---:|---:|---:|---:|")
-    for suite in SUITES:
-        for key, entry in classical[suite].items():
-            name, mode = key.split("/")
-            lines.append(f"| {SUITE_TITLES[suite]} | {name} | {mode} | {_percent(entry['success'])} | "
-                         f"{_percent(entry['optimal'])} | {entry['rollouts']} | {entry['seconds']:.3f} |")  # fmt: skip
     devices = sorted({scores[s][m]["device"] for s in SUITES for m in MODELS})
     epochs = sorted({scores[s][m]["epochs"] for s in SUITES for m in MODELS})
     lines += ["", f"Trained for {', '.join(map(str, epochs))} epoch(s) on {', '.join(devices)}; "
@@ -434,7 +368,11 @@ def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]], classical: 
 
 
 def harness_markdown(harness: dict[str, dict]) -> str:
-    """Every planner as ``compare run`` scored it on the test queries, one row per (suite, map mode, planner)."""
+    """Every planner as ``compare run`` scored it on the test queries, one row per (suite, map mode, planner).
+
+    A* and Dijkstra are the classical reference: exact on the true map; on the
+    perceived map their paths are judged on the true one, like every planner's.
+    """
     stores = ", ".join(f"`harness/{Path(e['store']).parent.name}/`" for e in harness.values())
     lines = ["", f"Every planner through the harness (`compare run` on the test split, all stored starts of a goal as one "
              f"task of K rovers; stores {stores}, which `compare report` reads):", "",
@@ -485,7 +423,6 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
         ran.append(name)
 
     scores: dict[str, dict[str, dict]] = {}
-    classical: dict[str, dict] = {}
     harness: dict[str, dict] = {}
     for suite in SUITES:
         dataset = out / "datasets" / suite
@@ -498,9 +435,6 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
             result = out / "eval" / suite / f"{model}.json"
             step(f"eval/{suite}/{model}", result, evaluate_step, scale, model, dataset, run, device, result)
             scores[suite][model] = json.loads(result.read_text())
-        reference = out / "eval" / suite / "classical.json"
-        step(f"classical/{suite}", reference, classical_step, dataset, reference, suite == "mars")
-        classical[suite] = json.loads(reference.read_text())
         for mode in HARNESS_MODES[suite]:
             summary = out / "harness" / f"{suite}-{mode}" / "summary.json"
             step(f"harness/{suite}-{mode}", summary, harness_step, dataset, runs, mode, device, workers, summary)
@@ -517,7 +451,7 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
 
     def write_table() -> Path:
         scratch = out / ".table.md.tmp"
-        scratch.write_text(table_markdown(scale, scores, classical) + harness_markdown(harness))
+        scratch.write_text(table_markdown(scale, scores) + harness_markdown(harness))
         os.replace(scratch, table)
         return table
 

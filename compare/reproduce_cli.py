@@ -32,7 +32,7 @@ def reproduce_group() -> None:
 @click.option("--workers", default=None, type=click.IntRange(min=1), help="Dataset-build worker processes [all CPUs].")
 @click.option("--progress/--no-progress", default=True, help="Show progress bars.")
 def paper_command(scale: str, device: str, out: str | None, workers: int | None, progress: bool) -> None:
-    """Build the datasets, train and score the networks, run the classical reference, draw the figures, write table.md.
+    """Build the datasets, train and score the networks, run every planner through the harness, draw the figures, write table.md.
 
     Resumable: run the same command again after an interruption and it skips the finished steps.
     """

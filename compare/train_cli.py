@@ -25,6 +25,8 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
         words += ["--max-maps", str(config.max_maps)]
     if config.model == "vin":
         words += ["--vin-iterations", str(config.vin_iterations)]
+    if config.init is not None:
+        words += ["--init", config.init]
     words += ["--device", config.device] + (["--threads", str(config.threads)] if config.threads else [])
     return shlex.join(words + (["--resume"] if resume else []))
 
@@ -69,6 +71,13 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
 @click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN.")
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if present), cpu, cuda, cuda:1 ...")
 @click.option("--threads", default=None, type=click.IntRange(min=1), help="torch CPU threads [default: torch's choice].")
+@click.option(
+    "--init",
+    default=None,
+    metavar="WEIGHTS",
+    help="Start from these weights (shipped name or file) instead of a fresh initialisation; "
+    "the network must hold each of their tensors (dbcnn-coord weights start a dbcnn-coord-ctx run).",
+)
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
 def train_command(
@@ -87,6 +96,7 @@ def train_command(
     vin_iterations,
     device,
     threads,
+    init,
     resume,
     progress,
 ) -> None:
@@ -112,6 +122,7 @@ def train_command(
             vin_iterations=vin_iterations,
             device=device,
             threads=threads,
+            init=init,
         )
         command = _command_line(config, dataset, out, resume)
         sidecar = train(config, dataset, out, resume=resume, progress=progress, command=command)

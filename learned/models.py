@@ -15,12 +15,13 @@ from dataclasses import asdict, dataclass
 
 from .inputs import input_channels
 
-ARCHITECTURES = ("dbcnn", "vin", "resnet", "dcnn")
+ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn")
 
 #: model id -> (architecture, coordinate channels)
 MODELS: dict[str, tuple[str, bool]] = {
     "dbcnn": ("dbcnn", False),
     "dbcnn-coord": ("dbcnn", True),
+    "dbcnn-coord-ctx": ("dbcnn-ctx", True),
     "vin": ("vin", False),
     "resnet": ("resnet", False),
     "dcnn": ("dcnn", False),

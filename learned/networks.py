@@ -100,26 +100,70 @@ class BranchOne(nn.Module):
 
 
 class BranchTwo(nn.Sequential):
-    """Local features f2 (10 per cell): Conv-20, Res-21..24 (or plain convs for DCNN), Conv-21."""
+    """Local features f2 (10 per cell): Conv-20, Res-21..24 (or plain convs for DCNN), Conv-21.
+
+    ``context`` (B, 20, h, w), when given, is added to Conv-20's output, so the
+    residual layers combine it with the local features (``dbcnn-ctx``).
+    """
 
     def __init__(self, residual: bool = True) -> None:
         middle = [Residual(20) if residual else ConvReLU(20, 20, 3) for _ in range(4)]
         super().__init__(ConvReLU(12, 20, 5), *middle, ConvReLU(20, 10, 3))
 
+    def forward(self, x: torch.Tensor, context: torch.Tensor | None = None) -> torch.Tensor:
+        x = self[0](x)
+        if context is not None:
+            x = x + context
+        for layer in list(self)[1:]:
+            x = layer(x)
+        return x
+
+
+class ContextBranch(nn.Module):
+    """Coarse spatial context for ``dbcnn-ctx``: the reprocessed map at a quarter of the grid, back up to every cell.
+
+    Branch two sees 22 cells across and branch one only 10 numbers per map, so
+    neither can tell which way round an obstacle a distant goal lies.  Eight
+    3x3 residual layers at 1/4 resolution see 68 cells across (all of a 64x64
+    map) for about a fifth of branch two's arithmetic.  The output layer
+    starts at zero: an untrained context changes nothing, and weights of
+    ``dbcnn-coord`` load into the rest of the network unchanged.
+    """
+
+    FACTOR = 4
+
+    def __init__(self, channels: int = 32, layers: int = 8) -> None:
+        super().__init__()
+        self.pool = nn.MaxPool2d(self.FACTOR, stride=self.FACTOR, ceil_mode=True)
+        self.features = nn.Sequential(ConvReLU(12, channels, 3), *[Residual(channels) for _ in range(layers)])
+        self.out = nn.Conv2d(channels, 20, 1)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        coarse = self.out(self.features(self.pool(x)))
+        return F.interpolate(coarse, size=x.shape[-2:], mode="bilinear", align_corners=False)
+
 
 class DBCNN(nn.Module):
-    """Double-branch CNN: Q(cell) = Fc-3([f1, f2(cell)]), Fc-3 applied per cell as a 1x1 convolution."""
+    """Double-branch CNN: Q(cell) = Fc-3([f1, f2(cell)]), Fc-3 applied per cell as a 1x1 convolution.
 
-    def __init__(self, config: NetworkConfig) -> None:
+    ``context=True`` (architecture ``dbcnn-ctx``) feeds branch two a coarse
+    context map as well (:class:`ContextBranch`); the paper's layers are unchanged.
+    """
+
+    def __init__(self, config: NetworkConfig, context: bool = False) -> None:
         super().__init__()
         self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
         self.branch_one = BranchOne()
         self.branch_two = BranchTwo()
+        self.context = ContextBranch() if context else None
         self.fc3 = nn.Conv2d(20, N_ACTIONS, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         features = self.reprocessing(x)
-        f1, f2 = self.branch_one(features), self.branch_two(features)
+        context = self.context(features) if self.context is not None else None
+        f1, f2 = self.branch_one(features), self.branch_two(features, context)
         # Fc-3 on [f1, f2(cell)] at every cell, without materialising the broadcast f1:
         # its f1 columns give one offset per map and action, its f2 columns a 1x1 convolution.
         weight = self.fc3.weight.flatten(1)
@@ -173,8 +217,8 @@ class VIN(nn.Module):
 
 def build_network(config: NetworkConfig) -> nn.Module:
     """A freshly initialised network for ``config`` (seed torch first for repeatable weights)."""
-    if config.arch == "dbcnn":
-        return DBCNN(config)
+    if config.arch in ("dbcnn", "dbcnn-ctx"):
+        return DBCNN(config, context=config.arch == "dbcnn-ctx")
     if config.arch == "vin":
         return VIN(config)
     return LocalCNN(config, residual=config.arch == "resnet")

@@ -130,6 +130,12 @@ class DBCNNCoordPlanner(LearnedPlanner):
     description = "DB-CNN fed goal-relative coordinate channels too (so it sees where a distant goal is)"
 
 
+class DBCNNCoordContextPlanner(LearnedPlanner):
+    name = "dbcnn-coord-ctx"
+    model = "dbcnn-coord-ctx"
+    description = "dbcnn-coord plus a coarse context branch, so each cell sees the obstacles of the whole map"
+
+
 class VINPlanner(LearnedPlanner):
     name = "vin"
     model = "vin"

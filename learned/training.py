@@ -42,7 +42,7 @@ from .inputs import batch_inputs
 from .models import MODELS, NetworkConfig, model_config
 from .networks import build_network, memory_format, parameter_count, resolve_device
 from .trainset import TrainingSet, from_dataset
-from .weights import save_weights
+from .weights import find, load_into, save_weights
 
 CELL_CHOICES = ("all", "path")
 HISTORY_FIELDS = (
@@ -82,6 +82,7 @@ class TrainConfig:
     vin_iterations: int = 80
     device: str = "auto"
     threads: int | None = None
+    init: str | None = None
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -102,10 +103,13 @@ class TrainConfig:
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise TrainingError(f"seed must be a non-negative integer; got {self.seed!r}")
+        if self.init is not None and (not isinstance(self.init, str) or not self.init):
+            raise TrainingError(f"init must name weights (a shipped name or a file) or be None; got {self.init!r}")
 
     def run_key(self) -> dict:
-        """The fields that define the run (a resume must not change them)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("epochs", "device", "threads")}
+        """The fields that define the run (a resume must not change them); ``init`` only when set."""
+        key = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("epochs", "device", "threads", "init")}
+        return key if self.init is None else {**key, "init": self.init}
 
 
 def tie_loss(q: torch.Tensor, optimal: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
@@ -174,6 +178,20 @@ def train_one_epoch(
         if after_step is not None:
             after_step(batch, total / (batch + 1))
     return total
+
+
+def start_from(network: torch.nn.Module, source: str) -> dict:
+    """Load the weights ``source`` into the fresh ``network`` (fine-tuning); returns their provenance for the sidecar."""
+    weights = find(source)
+    copied = load_into(network, weights)
+    return {
+        "weights": weights.name,
+        "model": weights.model,
+        "sha256": weights.sidecar["sha256"],
+        "dataset": weights.sidecar.get("dataset"),
+        "epochs": weights.sidecar.get("training", {}).get("epochs_done"),
+        "tensors": copied,
+    }
 
 
 def _roverbench_version() -> str:
@@ -268,6 +286,7 @@ def fit(
     net_config = model_config(config.model, train_set.image_channels, train_set.cell_px, config.vin_iterations)
     torch.manual_seed(config.seed)
     network = build_network(net_config).to(device, memory_format=memory_format(net_config))
+    init = start_from(network, config.init) if config.init is not None and not resume else None
     optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
     rng = np.random.default_rng(config.seed)
     data_key = {"train": train_set.source, "test": test_set.source}
@@ -282,6 +301,7 @@ def fit(
         checkpoint.restore(network, optimizer, tensors, document)
         rng.bit_generator.state = document["numpy_rng"]
         history, first_epoch = document["history"], int(document["epoch"])
+        init = document.get("init")
     cells = train_set.action_mask != 0 if config.cells == "all" else train_set.expert_path_cells()
     train_eval = train_set.subset(slice(0, config.eval_maps))
     test_eval = test_set.subset(slice(0, config.eval_maps))
@@ -327,6 +347,7 @@ def fit(
                 "data": data_key,
                 "history": history,
                 "numpy_rng": rng.bit_generator.state,
+                "init": init,
             }
             checkpoint.save_checkpoint(out, network, optimizer, state)
             _write_history(out, history, plot)
@@ -341,6 +362,7 @@ def fit(
             "device": str(device),
             "threads": torch.get_num_threads(),
             "command": command,
+            "init": init,
             "loss": "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)",
             "optimizer": "Adam",
         },

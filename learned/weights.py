@@ -185,6 +185,38 @@ def shipped() -> dict[str, WeightsFile]:
     return found
 
 
+def find(source: str | Path, model: str | None = None) -> WeightsFile:
+    """The weights named by ``source``: a shipped name (``"dbcnn-grid64"``), a shipped suite of
+    ``model`` (``"grid64"``), or a path to a ``.safetensors`` / ``.json`` file or their stem."""
+    text = str(source)
+    names = shipped()
+    if text in names:
+        return names[text]
+    if model is not None and f"{model}-{text}" in names:
+        return names[f"{model}-{text}"]
+    if Path(text).with_suffix(".json").is_file() or Path(text).is_file():
+        return read_sidecar(text)
+    raise WeightsError(f"weights {text!r} are neither a shipped name ({', '.join(names) or 'none shipped'}) nor an existing file")
+
+
+def load_into(network: Any, weights: WeightsFile) -> int:
+    """Copy every tensor of ``weights`` into ``network`` (fine-tuning); returns how many were copied.
+
+    The network must hold each of those tensors, by name and shape; its other
+    tensors keep their values.  This is how ``dbcnn-coord`` weights start a
+    ``dbcnn-coord-ctx`` run: every layer but the new context branch.
+    """
+    own = {name: tuple(tensor.shape) for name, tensor in network.state_dict().items()}
+    foreign = sorted(set(weights.sidecar["tensors"]) - set(own))
+    if foreign:
+        raise WeightsError(
+            f"{weights.tensors_path}: {weights.model} tensors {foreign[:3]} have no counterpart in this network"
+        )
+    state = load_state(weights, {name: own[name] for name in weights.sidecar["tensors"]})
+    network.load_state_dict(state, strict=False)
+    return len(state)
+
+
 def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -> WeightsFile:
     """Find the weights ``source`` names for ``model`` on maps with these image channels and ``cell_px``.
 
@@ -192,8 +224,7 @@ def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -
     map), a shipped suite (``"grid64"``) or name (``"dbcnn-grid64"``), or a
     path to a ``.safetensors`` / ``.json`` file or their stem.
     """
-    text = str(source)
-    if text == "auto":
+    if str(source) == "auto":
         fitting = [
             w
             for w in shipped().values()
@@ -207,15 +238,7 @@ def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -
             )
         weights = fitting[0]
     else:
-        names = shipped()
-        if text in names or f"{model}-{text}" in names:
-            weights = names.get(text) or names[f"{model}-{text}"]
-        elif Path(text).with_suffix(".json").is_file() or Path(text).is_file():
-            weights = read_sidecar(text)
-        else:
-            raise WeightsError(
-                f"weights {text!r} are neither a shipped name ({', '.join(names) or 'none shipped'}) nor an existing file"
-            )
+        weights = find(source, model)
     if weights.model != model:
         raise WeightsError(f"{weights.tensors_path}: weights of model {weights.model!r}, but the planner is {model!r}")
     config = weights.config

@@ -8,7 +8,9 @@ import torch
 
 from learned.inputs import COORD_SCALE, batch_inputs, input_channels
 from learned.models import MODELS, NetworkConfig, model_config
-from learned.networks import build_network, parameter_count, pool_strides
+from learned.networks import build_network, network_from_weights, parameter_count, pool_strides
+from learned.training import start_from
+from learned.weights import WeightsError, find
 
 SIZES = [(16, 16), (9, 23), (14, 11), (1, 12), (5, 31)]
 
@@ -121,5 +123,48 @@ def test_parameter_counts_follow_table_3_1():
     assert parameter_count(build_network(NetworkConfig("dbcnn"))) == reprocessing + branch_one + branch_two + 8 * 21
     assert parameter_count(build_network(NetworkConfig("resnet"))) == reprocessing + branch_two + 8 * 11
     assert parameter_count(build_network(NetworkConfig("dcnn"))) == reprocessing + branch_two + 8 * 11
+    context = conv(12, 32, 3) + 8 * conv(32, 32, 3) + conv(32, 20, 1)
+    coord_ctx = conv(c_in + 3, 6, 5) - conv(c_in, 6, 5) + parameter_count(build_network(NetworkConfig("dbcnn"))) + context
+    assert parameter_count(build_network(NetworkConfig("dbcnn-ctx", coords=True))) == coord_ctx
     vin = conv(c_in, 150, 3) + 150 + 10 * 2 * 9 + 10 * 8
     assert parameter_count(build_network(NetworkConfig("vin"))) == vin
+
+
+def test_context_branch_lets_an_obstacle_far_away_change_q_cell_by_cell():
+    """dbcnn-coord sees a far obstacle only through f1 (one offset per map and action, the same at every
+    cell); dbcnn-coord-ctx's coarse branch makes the change differ from cell to cell."""
+    torch.manual_seed(0)
+    empty = np.zeros((1, 64, 64), dtype=np.float32)
+    wall = empty.copy()
+    wall[0, 28:32, 30:62] = 1.0  # 20+ cells below the observed corner: beyond branch two's 11
+    corner = (slice(0, 8), slice(0, 8))
+    for model, varies in (("dbcnn-coord", False), ("dbcnn-coord-ctx", True)):
+        network = build_network(model_config(model, image_channels=1, cell_px=1))
+        with torch.no_grad():
+            network.branch_one.fc2.bias.fill_(0.5)  # f1 alive at this initialisation
+            if network.context is not None:
+                torch.nn.init.normal_(network.context.out.weight, std=0.1)  # trained, the context is not zero
+        qa = _q(network, batch_inputs(empty[None], np.array([[4, 4]]), 1, True))[0]
+        qb = _q(network, batch_inputs(wall[None], np.array([[4, 4]]), 1, True))[0]
+        change = (qb - qa)[:, corner[0], corner[1]]
+        spread = change.max(axis=(1, 2)) - change.min(axis=(1, 2))  # per action, over the corner's cells
+        assert (spread > 1e-6).any() == varies, model
+
+
+def test_dbcnn_coord_weights_start_a_ctx_network_that_plans_the_same():
+    """The context branch's output layer starts at zero, so loading dbcnn-coord weights reproduces its Q exactly."""
+    torch.manual_seed(1)
+    ctx = build_network(model_config("dbcnn-coord-ctx", image_channels=1, cell_px=1)).eval()
+    record = start_from(ctx, "dbcnn-coord-grid64")
+    assert record["model"] == "dbcnn-coord" and record["tensors"] == len(find("dbcnn-coord-grid64").sidecar["tensors"])
+    reference = network_from_weights(find("dbcnn-coord-grid64"))
+    image = (np.random.default_rng(2).random((2, 1, 40, 52)) > 0.8).astype(np.float32)
+    x = batch_inputs(image, np.array([[3, 4], [30, 50]]), 1, True)
+    assert np.array_equal(_q(ctx, x), _q(reference, x))
+
+
+def test_weights_of_another_architecture_do_not_start_a_run():
+    with pytest.raises(WeightsError, match="reprocessing.0.0.weight is"):  # dbcnn-coord has 5 input channels, dbcnn 2
+        start_from(build_network(model_config("dbcnn", image_channels=1, cell_px=1)), "dbcnn-coord-grid64")
+    with pytest.raises(WeightsError, match="no counterpart"):
+        start_from(build_network(model_config("resnet", image_channels=1, cell_px=1)), "dbcnn-grid64")

@@ -134,3 +134,30 @@ def test_train_reads_the_dataset_splits(tiny, tmp_path):
     assert sidecar["dataset"]["maps"] == 5 and sidecar["dataset"]["split"] == "train"
     assert sidecar["test_dataset"]["maps"] == test_set.source["maps"] == 6  # 1/7 of the 42 maps
     assert len(train_set) == 36 * 2  # two goals per map
+
+
+def test_init_fine_tunes_from_weights_records_them_and_resumes(tiny, tmp_path):
+    directory, train_set, test_set = tiny
+    base = fit(TrainConfig("dbcnn-coord", epochs=1, threads=1, eval_maps=4), train_set, test_set, tmp_path / "base", progress=False, plot=False)
+    init = str(tmp_path / "base" / "weights.safetensors")
+    config = TrainConfig("dbcnn-coord-ctx", epochs=2, batch_size=16, threads=1, eval_maps=4, init=init)
+    whole = fit(config, train_set, test_set, tmp_path / "whole", progress=False, plot=False)
+    assert whole["training"]["init"]["sha256"] == base["sha256"] and whole["training"]["init"]["model"] == "dbcnn-coord"
+
+    def stop(epoch, batch, batches):
+        if epoch == 1:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        fit(config, train_set, test_set, tmp_path / "cut", progress=False, plot=False, callback=stop)
+    resumed = fit(config, train_set, test_set, tmp_path / "cut", resume=True, progress=False, plot=False)
+    assert resumed["training"]["init"] == whole["training"]["init"]
+    a, b = load_file(tmp_path / "whole" / "weights.safetensors"), load_file(tmp_path / "cut" / "weights.safetensors")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(TrainingError, match="another run"):  # the init is part of what a resume must keep
+        fit(TrainConfig("dbcnn-coord-ctx", epochs=3, batch_size=16, threads=1, eval_maps=4), train_set, test_set,
+            tmp_path / "cut", resume=True, progress=False, plot=False)  # fmt: skip
+
+    args = ["train", "--model", "dbcnn", "--dataset", str(directory), "--out", str(tmp_path / "bad"), "--init", init]
+    wrong = CliRunner().invoke(cli, [*args, "--epochs", "1", "--no-progress"])
+    assert wrong.exit_code == 2 and "reprocessing.0.0.weight" in wrong.output and "Traceback" not in wrong.output

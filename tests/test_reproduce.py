@@ -82,20 +82,6 @@ def test_table_holds_our_scores_beside_the_papers(tiny):
             assert scores["epoch_seconds"] > 0
 
 
-def test_classical_reference_is_exact_on_the_true_map(tiny):
-    out, _ = tiny
-    for suite in ("grid", "mars"):
-        reference = json.loads((out / "eval" / suite / "classical.json").read_text())
-        for name in ("astar", "dijkstra"):
-            assert reference[f"{name}/oracle"]["success"] == 1.0
-            assert reference[f"{name}/oracle"]["optimal"] == 1.0
-    mars = json.loads((out / "eval" / "mars" / "classical.json").read_text())
-    assert {"astar/perceived", "dijkstra/perceived"} <= set(mars)
-    assert mars["astar/perceived"]["optimal"] <= mars["astar/perceived"]["success"]
-    table = (out / "table.md").read_text()
-    assert re.search(r"\| Martian images \| astar \| perceived \|", table)
-
-
 def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny):
     import sqlite3
     from contextlib import closing
@@ -117,9 +103,11 @@ def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny
         suite = DatasetSuite(out / "datasets" / key.split("-")[0])
         assert queries == suite.max_maps * suite.goals_per_map * suite.max_rovers
         assert not_done == 0
-        if key.endswith("oracle"):
-            assert summary["planners"]["astar"]["success_rate"] == summary["planners"]["astar"]["optimal_rate"] == 1.0
+        if key.endswith("oracle"):  # the classical reference: exact on the true map
+            for name in CLASSICAL:
+                assert summary["planners"][name]["success_rate"] == summary["planners"][name]["optimal_rate"] == 1.0
         assert f"`harness/{key}/`" in table
+    assert re.search(r"\| Martian images \| perceived \| astar \|", table)
 
 
 def test_second_invocation_redoes_nothing(tiny):
@@ -127,7 +115,7 @@ def test_second_invocation_redoes_nothing(tiny):
     log_before = (out / STEP_LOG).read_text()
     times = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != STEP_LOG}
     output = _invoke(out)
-    assert re.search(r"^0 steps run, 32 already done", output, re.M), output
+    assert re.search(r"^0 steps run, 34 already done", output, re.M), output
     assert (out / STEP_LOG).read_text() == log_before
     assert {p: p.stat().st_mtime_ns for p in times} == times
 
@@ -173,19 +161,3 @@ def test_another_scale_in_the_same_directory_is_refused(tiny):
         reproduce("small", out)
     result = CliRunner().invoke(cli, ["reproduce", "paper", "--scale", "small", "--out", str(out)])
     assert result.exit_code == 2 and "another scale" in result.output
-
-
-def test_a_goal_perception_puts_on_an_obstacle_fails_its_rovers_instead_of_the_run(tiny, tmp_path, monkeypatch):
-    import terrain
-    from compare.reproduce import classical_step
-
-    out, _ = tiny
-    def blind(image, cell_px, **limits):  # sees obstacles everywhere, the goal included
-        return terrain.Terrain(np.full((image.shape[1] // cell_px, image.shape[2] // cell_px), np.inf), image, cell_px)
-
-    monkeypatch.setattr(terrain, "perceive", blind)
-    result = json.loads(classical_step(out / "datasets" / "mars", tmp_path / "classical.json", perceived=True).read_text())
-    for name in ("astar", "dijkstra"):
-        blind = result[f"{name}/perceived"]
-        assert blind["success"] == 0.0 and blind["rollouts"] > 0 and blind["goals_on_perceived_obstacles"] == blind["maps"]
-        assert result[f"{name}/oracle"]["success"] == 1.0
