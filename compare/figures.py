@@ -213,6 +213,10 @@ def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.nda
     return figure
 
 
+#: Panels per row of a value-map figure: more in one row would shrink each map below legibility.
+VALUE_MAP_COLUMNS = 4
+
+
 def value_maps(entries: list[tuple[str, np.ndarray]], arrays: dict[str, np.ndarray], goal: tuple[int, int], title: str) -> Figure:
     """Each planner's ``value_map`` next to the exact value (minus the cost-to-go) of the same goal.
 
@@ -224,8 +228,12 @@ def value_maps(entries: list[tuple[str, np.ndarray]], arrays: dict[str, np.ndarr
     exact = -cost_to_go(Terrain(cost), goal).cost
     panels = [("exact value: minus the cost-to-go\n(Dijkstra)", exact, "- cost to the goal")]
     panels += [(f"{short_label(label)}\nvalue_map", values, "planner's value (its own units)") for label, values in entries]
-    figure, axes = plt.subplots(1, len(panels), figsize=(4.0 * len(panels), 3.4 * h / w + 0.5), squeeze=False)
-    for ax, (name, values, unit) in zip(axes[0], panels):
+    columns = min(len(panels), VALUE_MAP_COLUMNS)
+    rows = -(-len(panels) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(4.0 * columns, (3.4 * h / w + 0.5) * rows), squeeze=False)
+    for ax in axes.flat[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (name, values, unit) in zip(axes.flat, panels):
         shown = np.ma.masked_where(~np.isfinite(cost) | ~np.isfinite(values), values)
         ax.set_facecolor("0.55")
         image = ax.imshow(shown, cmap="viridis", extent=(0, w, h, 0), interpolation="nearest")

@@ -76,7 +76,8 @@ def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: st
         axis.grid(alpha=0.3)
     for axis in axes[1:]:
         axis.set_ylim(0.0, 1.02)
-    axes[0].legend(fontsize=8)
+    # below the panels: inside one, the legend hid the curves of the runs that start lowest
+    figure.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(histories), fontsize=8)
     if title:
         figure.suptitle(title)
     figure.savefig(path, dpi=110)

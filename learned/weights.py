@@ -92,7 +92,9 @@ def save_weights(
         stem = stem.with_suffix("")
     stem.parent.mkdir(parents=True, exist_ok=True)
     tensors = {name: flush_negligible(tensor.detach().to("cpu").contiguous()) for name, tensor in state.items()}
-    data = save(tensors, metadata={"format": FORMAT, "model": model})
+    # One metadata entry: safetensors writes a metadata map in arbitrary order, and two
+    # entries made identical weights hash differently from one save to the next.
+    data = save(tensors, metadata={FORMAT: model})
     sidecar = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,

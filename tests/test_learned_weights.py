@@ -38,6 +38,14 @@ def test_round_trip_gives_the_same_network(saved):
     assert files.tensors_path.read_bytes()[8:9] == b"{"  # a safetensors header, not a pickle
 
 
+def test_the_same_weights_save_to_the_same_bytes(saved, tmp_path):
+    """Two runs that train identical weights must be recognisable by their files' sha256."""
+    network, files = saved
+    config = NetworkConfig("dbcnn", coords=True)
+    again = [save_weights(tmp_path / f"again{i}", network.state_dict(), "dbcnn-coord", config) for i in range(6)]
+    assert {w.sidecar["sha256"] for w in again} == {files.sidecar["sha256"]}
+
+
 def test_negligible_weights_are_stored_as_zero(tmp_path):
     """Weights below 1e-20 would make CPU arithmetic subnormal (many times slower); they are saved as 0."""
     config = NetworkConfig("resnet")
