@@ -98,7 +98,7 @@ def _sigterm_interrupts() -> Iterator[None]:
 
 @click.command("run", cls=OneLineCommand)
 @click.option("--planners", "planner_list", default=DEFAULT_PLANNERS, show_default=True,
-              help="Comma-separated planners, each with optional parameters: astar,rrtstar:budget=1.0,range=2.")  # fmt: skip
+              help="Comma-separated planners, each with optional parameters: astar,rrtstar:range=2,goal_bias=0.1.")  # fmt: skip
 @click.option("--suite", "suite_name", default=DEFAULT_SUITE, show_default=True, help="Suite id (see `compare list --suites`) or an expert dataset directory (its test split).")
 @click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps [default: the suite's].")
 @click.option("--rovers", callback=_rovers, default=None,

@@ -1,4 +1,4 @@
-"""Planner specifications on the command line: ``astar,rrtstar:budget=1.0,range=2,dijkstra``.
+"""Planner specifications on the command line: ``astar,rrtstar:range=2,goal_bias=0.1,dijkstra``.
 
 Planners are separated by commas; ``name:key=value`` gives a planner
 keyword parameters, and a comma-separated item with ``=`` but no planner name

@@ -54,3 +54,21 @@ def test_suites_page_lists_every_suite_as_registered():
         assert cells[3:6] == [str(suite.default_maps), str(suite.goals_per_map), str(suite.rovers_per_goal)], row
         assert all(f"`{family.generator}`" in cells[2] for family in suite.families), row
         assert cells[7] == suite.default_map_mode, row
+
+
+def test_every_planner_list_in_the_docs_resolves():
+    """A ``--planners`` example in README.md or docs/ names registered planners with parameters they take."""
+    from compare.specs import resolve_all
+
+    pages = [DOCS.parent / "README.md", *sorted(DOCS.glob("*.md"))]
+    lists = {
+        (page.name, found)
+        for page in pages
+        for found in re.findall(r"--planners[ =`]+`?([\w.,:=\-/]+)", page.read_text())
+    }
+    assert len(lists) >= 4, lists
+    for page, text in sorted(lists):
+        try:
+            resolve_all(text.strip("`."))
+        except (KeyError, ValueError) as error:  # an unknown planner or parameter
+            raise AssertionError(f"{page}: --planners {text}: {error}") from None

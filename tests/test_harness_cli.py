@@ -98,8 +98,8 @@ def test_list_suites_and_cli_defaults_match_the_registry() -> None:
 
 
 def test_planner_list_grammar() -> None:
-    assert parse_planners("astar,rrtstar:budget=1.0,range=2,dijkstra") == [
-        ("astar", {}), ("rrtstar", {"budget": 1.0, "range": 2}), ("dijkstra", {}),
+    assert parse_planners("astar,rrtstar:range=2,goal_bias=0.1,dijkstra") == [
+        ("astar", {}), ("rrtstar", {"range": 2, "goal_bias": 0.1}), ("dijkstra", {}),
     ]  # fmt: skip
     assert parse_planners("dbcnn:device=cuda:0,weights=run/w.safetensors,max_steps=none") == [
         ("dbcnn", {"device": "cuda:0", "weights": "run/w.safetensors", "max_steps": None}),
