@@ -148,16 +148,16 @@ class ContextBranch(nn.Module):
 class DBCNN(nn.Module):
     """Double-branch CNN: Q(cell) = Fc-3([f1, f2(cell)]), Fc-3 applied per cell as a 1x1 convolution.
 
-    ``context=True`` (architecture ``dbcnn-ctx``) feeds branch two a coarse
-    context map as well (:class:`ContextBranch`); the paper's layers are unchanged.
+    Architecture ``dbcnn-ctx`` feeds branch two a coarse context map as well
+    (:class:`ContextBranch`); the paper's layers are unchanged.
     """
 
-    def __init__(self, config: NetworkConfig, context: bool = False) -> None:
+    def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
         self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
         self.branch_one = BranchOne()
         self.branch_two = BranchTwo()
-        self.context = ContextBranch() if context else None
+        self.context = ContextBranch() if config.arch == "dbcnn-ctx" else None
         self.fc3 = nn.Conv2d(20, N_ACTIONS, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -218,7 +218,7 @@ class VIN(nn.Module):
 def build_network(config: NetworkConfig) -> nn.Module:
     """A freshly initialised network for ``config`` (seed torch first for repeatable weights)."""
     if config.arch in ("dbcnn", "dbcnn-ctx"):
-        return DBCNN(config, context=config.arch == "dbcnn-ctx")
+        return DBCNN(config)
     if config.arch == "vin":
         return VIN(config)
     return LocalCNN(config, residual=config.arch == "resnet")

@@ -107,9 +107,8 @@ class TrainConfig:
             raise TrainingError(f"init must name weights (a shipped name or a file) or be None; got {self.init!r}")
 
     def run_key(self) -> dict:
-        """The fields that define the run (a resume must not change them); ``init`` only when set."""
-        key = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("epochs", "device", "threads", "init")}
-        return key if self.init is None else {**key, "init": self.init}
+        """The fields that define the run (a resume must not change them)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("epochs", "device", "threads")}
 
 
 def tie_loss(q: torch.Tensor, optimal: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
