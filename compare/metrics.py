@@ -18,16 +18,17 @@ quantity; in short:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from planners import RoverPlan, Status
-from terrain import ACTION_DELTAS, Terrain, path_cost
-from terrain.geometry import cell_centre, polyline_cost, segment_blocked
-from terrain.moves import move_allowed, path_violation
+from planners import STATUSES, Plan, RoverBatch, RoverPlan, Status
+from planners.plan import CODE
+from terrain import ACTION_DELTAS, Terrain
+from terrain.geometry import cell_centre, polyline_cost_kernel, segment_blocked
+from terrain.moves import move_allowed, pairwise_sum, path_violation, step_cost
 
 #: Relative tolerance under which a path's cost counts as equal to the optimum.
 OPTIMAL_RTOL = 1e-9
@@ -137,6 +138,89 @@ class MapContext:
         return cls(truth.cost, clearance, truth.meters_per_cell)
 
 
+#: How a path's end points failed the judge (``_judge_*`` kernels).
+ENDS_OK, WRONG_START, WRONG_END, NOT_FINITE = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c):
+    """Collisions, end-point verdict, and -- for legal paths from the start to the goal --
+    cost, length, turning and clearance of every cell path of a ragged array (nan elsewhere).
+
+    Costs add the step costs in :func:`terrain.moves.pairwise_sum`'s order, so
+    each equals ``terrain.path_cost`` of its path.
+    """
+    k = len(offsets) - 1
+    collisions = np.zeros(k, dtype=np.int64)
+    ends = np.zeros(k, dtype=np.int8)
+    costs = np.full(k, np.nan)
+    lengths = np.full(k, np.nan)
+    turning = np.full(k, np.nan)
+    clear = np.full(k, np.nan)
+    longest = 0
+    for i in range(k):
+        longest = max(longest, offsets[i + 1] - offsets[i])
+    steps = np.empty(longest)
+    points = np.empty((longest, 2))
+    for i in range(k):
+        a, b = offsets[i], offsets[i + 1]
+        if a == b:
+            continue
+        path = cells[a:b]
+        collisions[i] = illegal_moves(cost, path)
+        if path[0, 0] != starts[i, 0] or path[0, 1] != starts[i, 1]:
+            ends[i] = WRONG_START
+        elif path[b - a - 1, 0] != goal_r or path[b - a - 1, 1] != goal_c:
+            ends[i] = WRONG_END
+        if collisions[i] or ends[i]:
+            continue
+        nearest = np.inf
+        for j in range(b - a):
+            r, c = path[j, 0], path[j, 1]
+            if j + 1 < b - a:
+                steps[j] = step_cost(cost[r, c], cost[path[j + 1, 0], path[j + 1, 1]], path[j + 1, 0] != r and path[j + 1, 1] != c)
+            points[j, 0] = c + 0.5
+            points[j, 1] = r + 0.5
+            nearest = min(nearest, clearance[r, c])
+        costs[i] = pairwise_sum(steps, 0, b - a - 1) if b - a > 1 else 0.0
+        lengths[i], turning[i] = length_and_turning(points[: b - a])
+        clear[i] = nearest
+    return collisions, ends, costs, lengths, turning, clear
+
+
+@njit(cache=True)
+def _judge_waypoints(cost, clearance, points, offsets, starts, goal_r, goal_c, step):
+    """:func:`_judge_cells` for (x, y) polylines: blocked segments, end points within 1e-6
+    of the cell centres, and the line-integral cost of the paths that pass."""
+    k = len(offsets) - 1
+    collisions = np.zeros(k, dtype=np.int64)
+    ends = np.zeros(k, dtype=np.int8)
+    costs = np.full(k, np.nan)
+    lengths = np.full(k, np.nan)
+    turning = np.full(k, np.nan)
+    clear = np.full(k, np.nan)
+    for i in range(k):
+        a, b = offsets[i], offsets[i + 1]
+        if a == b:
+            continue
+        path = points[a:b]
+        if not np.isfinite(path).all():
+            ends[i] = NOT_FINITE
+            continue
+        collisions[i] = blocked_segments(cost, path)
+        last = b - a - 1
+        if abs(path[0, 0] - (starts[i, 1] + 0.5)) > 1e-6 or abs(path[0, 1] - (starts[i, 0] + 0.5)) > 1e-6:
+            ends[i] = WRONG_START
+        elif abs(path[last, 0] - (goal_c + 0.5)) > 1e-6 or abs(path[last, 1] - (goal_r + 0.5)) > 1e-6:
+            ends[i] = WRONG_END
+        if collisions[i] or ends[i]:
+            continue
+        costs[i] = polyline_cost_kernel(cost, path)
+        lengths[i], turning[i] = length_and_turning(path)
+        clear[i] = polyline_clearance(clearance, path, step)
+    return collisions, ends, costs, lengths, turning, clear
+
+
 @dataclass(frozen=True)
 class QueryMetrics:
     """One rover's scored result; path-shape fields are None unless it succeeded."""
@@ -157,81 +241,158 @@ class QueryMetrics:
     message: str
 
 
-def failed_queries(status: str, message: str, count: int) -> list[QueryMetrics]:
+@dataclass(frozen=True, eq=False)
+class ScoredRovers:
+    """The scored results of K rovers, one array (or list) per column of the ``results`` table.
+
+    Float columns hold nan where the stored value is NULL (the query failed,
+    or the quantity does not apply).
+    """
+
+    status: list[str]
+    success: np.ndarray
+    valid: np.ndarray
+    cost: np.ndarray
+    ratio: np.ndarray
+    optimal: np.ndarray
+    collisions: np.ndarray
+    length_cells: np.ndarray
+    length_m: np.ndarray
+    smoothness: np.ndarray
+    clearance: np.ndarray
+    expansions: np.ndarray
+    samples: np.ndarray
+    message: list[str]
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def rows(self) -> list[tuple]:
+        """The rovers as tuples in the ``results`` column order after ``run_id, rover_index``; NULL for nan."""
+        columns = [
+            self.status, self.success.astype(int).tolist(), self.valid.astype(int).tolist(), _nullable(self.cost),
+            _nullable(self.ratio), self.optimal.astype(int).tolist(), self.collisions.tolist(), _nullable(self.length_cells),
+            _nullable(self.length_m), _nullable(self.smoothness), _nullable(self.clearance), self.expansions.tolist(),
+            self.samples.tolist(), self.message,
+        ]  # fmt: skip
+        return list(zip(*columns))
+
+    def row(self, k: int) -> QueryMetrics:
+        """Rover k's metrics, None where the stored value is NULL."""
+        values = [getattr(self, f.name)[k] for f in fields(QueryMetrics)]
+        return QueryMetrics(*[_python(value) for value in values])
+
+
+def _python(value: object) -> object:
+    """A numpy scalar as the plain Python value the store would hold (None for nan)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _nullable(values: np.ndarray) -> list[float | None]:
+    """Floats as a list with None where a value is nan or infinite (SQL NULL)."""
+    listed = values.tolist()
+    if np.isfinite(values).all():
+        return listed
+    return [value if math.isfinite(value) else None for value in listed]
+
+
+def failed_rovers(status: str, message: str, count: int) -> ScoredRovers:
     """The metrics of ``count`` rovers whose task produced no plan."""
-    return [QueryMetrics(status, False, False, None, None, False, 0, None, None, None, None, 0, 0, message)] * count
+    nan, zero, no = np.full(count, np.nan), np.zeros(count, dtype=np.int64), np.zeros(count, dtype=bool)
+    return ScoredRovers([status] * count, no, no, nan, nan, no, zero, nan, nan, nan, nan, zero, zero, [message] * count)
 
 
-def _endpoint_problem(points: np.ndarray, start: tuple[int, int], goal: tuple[int, int], any_angle: bool) -> str:
+def _batch_problem(batch: RoverBatch, any_angle: bool) -> str:
+    """Why the batch's points cannot be judged at all, or ''."""
+    points = batch.points
+    if points.ndim != 2 or points.shape[1:] != (2,):
+        return f"the paths have shape {points.shape}, not (n, 2)"
     if any_angle:
-        first, last = cell_centre(start), cell_centre(goal)
-        ok_first = abs(points[0, 0] - first[0]) <= 1e-6 and abs(points[0, 1] - first[1]) <= 1e-6
-        ok_last = abs(points[-1, 0] - last[0]) <= 1e-6 and abs(points[-1, 1] - last[1]) <= 1e-6
-    else:
-        first, last = start, goal
-        ok_first = (int(points[0, 0]), int(points[0, 1])) == start
-        ok_last = (int(points[-1, 0]), int(points[-1, 1])) == goal
-    if not ok_first:
-        return f"the path starts at {points[0].tolist()}, not at the start {list(first)}"
-    if not ok_last:
-        return f"the path ends at {points[-1].tolist()}, not at the goal {list(last)}"
-    return ""
-
-
-def _shape_problem(path: np.ndarray, any_angle: bool) -> str:
-    if path.ndim != 2 or path.shape[1:] != (2,):
-        return f"the path has shape {path.shape}, not (n, 2)"
-    if any_angle:
-        if not np.issubdtype(path.dtype, np.number) or not np.isfinite(path).all():
+        if not np.issubdtype(points.dtype, np.number):
             return "the waypoints are not all finite numbers"
-    elif not np.issubdtype(path.dtype, np.integer) and len(path) > 0:
-        return f"a cell path must hold integers, not {path.dtype}"
+    elif not np.issubdtype(points.dtype, np.integer) and len(points) > 0:
+        return f"a cell path must hold integers, not {points.dtype}"
     return ""
+
+
+def _end_problems(ends: np.ndarray, batch: RoverBatch, starts: np.ndarray, goal: tuple[int, int], any_angle: bool) -> dict[int, str]:
+    """The judge's words for every rover whose path does not run from its start to the goal."""
+    problems = {}
+    for k in np.flatnonzero(ends).tolist():
+        path = batch.path(k)
+        start = (int(starts[k, 0]), int(starts[k, 1]))
+        first, last = (cell_centre(start), cell_centre(goal)) if any_angle else (start, goal)
+        if ends[k] == NOT_FINITE:
+            problems[k] = "the waypoints are not all finite numbers"
+        elif ends[k] == WRONG_START:
+            problems[k] = f"the path starts at {path[0].tolist()}, not at the start {list(first)}"
+        else:
+            problems[k] = f"the path ends at {path[-1].tolist()}, not at the goal {list(last)}"
+    return problems
+
+
+def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.ndarray) -> ScoredRovers:
+    """Check and cost every rover's path on the ground truth, in one compiled pass per plan.
+
+    ``starts`` are the task's (not the planner's account of them); a rover
+    succeeds when the planner says SOLVED and its path is legal, starts at
+    its start and ends at the goal.
+    """
+    batch, any_angle, k = plan.batch, plan.any_angle, len(starts)
+    starts = np.ascontiguousarray(starts, dtype=np.int64)
+    problem = _batch_problem(batch, any_angle)
+    if problem:  # nothing to judge: every rover fails with the problem
+        nan = np.full(k, np.nan)
+        collisions, ends, costs, lengths, turning, clear = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int8), nan, nan, nan, nan
+    elif any_angle:
+        points = np.ascontiguousarray(batch.points, dtype=np.float64)
+        collisions, ends, costs, lengths, turning, clear = _judge_waypoints(
+            context.cost, context.clearance, points, batch.offsets, starts, plan.goal[0], plan.goal[1], CLEARANCE_STEP
+        )
+    else:
+        cells = np.ascontiguousarray(batch.points, dtype=np.int64)
+        collisions, ends, costs, lengths, turning, clear = _judge_cells(
+            context.cost, context.clearance, cells, batch.offsets, starts, plan.goal[0], plan.goal[1]
+        )
+    problems = dict.fromkeys(range(k), problem) if problem else _end_problems(ends, batch, starts, plan.goal, any_angle)
+    for i in np.flatnonzero(collisions).tolist():
+        why = f"{int(collisions[i])} segment(s) touch an obstacle or leave the map" if any_angle else path_violation(context.cost, batch.path(i))
+        problems.setdefault(i, why or "")
+    valid = (batch.offsets[1:] > batch.offsets[:-1]) & (collisions == 0) & (ends == 0) & (not problem)
+    success = valid & (batch.codes == CODE[Status.SOLVED])
+    costs = np.where(success, costs, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = costs / optima
+    metres = lengths * context.meters_per_cell if context.meters_per_cell else np.full(k, np.nan)
+    return ScoredRovers(
+        status=[STATUSES[code].value for code in batch.codes.tolist()],
+        success=success,
+        valid=valid,
+        cost=costs,
+        ratio=ratio,
+        optimal=success & (costs <= optima * (1.0 + OPTIMAL_RTOL)),
+        collisions=collisions,
+        length_cells=np.where(success, lengths, np.nan),
+        length_m=np.where(success, metres, np.nan),
+        smoothness=np.where(success, turning, np.nan),
+        clearance=np.where(success, clear, np.nan),
+        expansions=batch.expansions.astype(np.int64),
+        samples=batch.samples.astype(np.int64),
+        message=_messages(batch.messages, problems, k),
+    )
+
+
+def _messages(own: dict[int, str], judged: dict[int, str], k: int) -> list[str]:
+    """Each rover's message: the planner's own, then the judge's, joined by '; '."""
+    out = [""] * k
+    for i in sorted(own.keys() | judged.keys()):
+        out[i] = "; ".join(m for m in (own.get(i, ""), judged.get(i, "")) if m)
+    return out
 
 
 def score_rover(context: MapContext, rover: RoverPlan, goal: tuple[int, int], optimum: float, any_angle: bool) -> QueryMetrics:
-    """Check and cost one rover's path on the ground truth."""
-    path = np.asarray(rover.path)
-    status = str(rover.status.value if isinstance(rover.status, Status) else rover.status)
-    base = {"expansions": int(rover.expansions), "samples": int(rover.samples)}
-    problem = _shape_problem(path, any_angle)
-    if problem or len(path) == 0:
-        message = "; ".join(m for m in (rover.message, problem) if m)
-        return QueryMetrics(status, False, False, None, None, False, 0, None, None, None, None, message=message, **base)
-    if any_angle:
-        points = np.ascontiguousarray(path, dtype=np.float64)
-        collisions = int(blocked_segments(context.cost, points))
-    else:
-        cells = np.ascontiguousarray(path, dtype=np.int64)
-        points = cells[:, ::-1] + 0.5
-        collisions = int(illegal_moves(context.cost, cells))
-    problem = _endpoint_problem(points if any_angle else cells, rover.start, goal, any_angle)
-    if collisions and not any_angle:
-        problem = problem or (path_violation(context.cost, cells) or "")
-    elif collisions:
-        problem = problem or f"{collisions} segment(s) touch an obstacle or leave the map"
-    valid = collisions == 0 and not problem
-    message = "; ".join(m for m in (rover.message, problem) if m)
-    if not (valid and rover.status == Status.SOLVED):
-        return QueryMetrics(status, False, valid, None, None, False, collisions, None, None, None, None, message=message, **base)
-    cost = polyline_cost(context.cost, points) if any_angle else path_cost(context.cost, cells)
-    length, turning = length_and_turning(points)
-    if any_angle:
-        clearance = float(polyline_clearance(context.clearance, points, CLEARANCE_STEP))
-    else:
-        clearance = float(context.clearance[cells[:, 0], cells[:, 1]].min())
-    return QueryMetrics(
-        status,
-        True,
-        True,
-        cost,
-        cost / optimum,
-        cost <= optimum * (1.0 + OPTIMAL_RTOL),
-        0,
-        length,
-        length * context.meters_per_cell if context.meters_per_cell else None,
-        turning,
-        clearance if math.isfinite(clearance) else None,
-        message=message,
-        **base,
-    )
+    """Check and cost one rover's path on the ground truth (:func:`score_plan` for one rover)."""
+    plan = Plan("", goal, RoverBatch.from_rovers([rover], any_angle), 0.0, 0.0, any_angle=any_angle)
+    return score_plan(context, plan, np.array([rover.start]), np.array([optimum])).row(0)

@@ -23,7 +23,7 @@ import numpy as np
 from scipy import ndimage
 
 from planners.dijkstra import CostToGo, cost_to_go
-from terrain import Terrain, path_cost
+from terrain import Terrain
 
 UNIFORM = "uniform"
 BANDS = "bands"
@@ -103,7 +103,7 @@ def _band_cells(cells: np.ndarray, costs: np.ndarray, sampling: Sampling) -> lis
 
 def exact_optima(world: Terrain, field: CostToGo, starts: np.ndarray) -> np.ndarray:
     """Each start's optimum: the true-map cost of the path the exact backward Dijkstra ``field`` gives."""
-    return np.array([path_cost(world.cost, field.path_from((int(r), int(c)))) for r, c in starts])
+    return field.paths(world.cost).from_starts(starts)[2]
 
 
 def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, seed: int, map_index: int) -> list[GoalQueries]:

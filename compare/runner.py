@@ -28,12 +28,12 @@ from planners import Budget
 from terrain import Terrain
 
 from .executor import Executor, LocalProcessExecutor
-from .metrics import MapContext, QueryMetrics, failed_queries, score_rover
+from .metrics import MapContext, ScoredRovers, failed_rovers, score_plan
 from .queries import GoalQueries
 from .specs import PlannerSpec
 from .store import Store
 from .suites import PERCEIVED, Suite
-from .tasks import DONE, ERROR, Task, TaskKey, TaskResult
+from .tasks import DONE, Task, TaskKey, TaskResult
 
 #: Maps whose first rovers' paths are stored for the report's figures.
 SAMPLE_MAPS = 3
@@ -177,28 +177,25 @@ def _figure_arrays(truth: Terrain, seen: Terrain, map_index: int) -> dict[str, n
 def _sample_paths(result: TaskResult, key: TaskKey) -> dict[int, tuple[str, list]]:
     if result.plan is None or key.map_index >= SAMPLE_MAPS:
         return {}
+    batch = result.plan.batch
+    points = batch.points
+    if points.ndim != 2 or points.shape[1:] != (2,) or not np.issubdtype(points.dtype, np.number):
+        return {}
     kind = "waypoints" if result.plan.any_angle else "cells"
     out = {}
-    for i, rover in enumerate(result.plan.rovers[:SAMPLE_ROVERS]):
-        path = np.asarray(rover.path)
-        if path.ndim == 2 and path.shape[1:] == (2,) and len(path) and np.isfinite(path).all():
+    for i in range(min(SAMPLE_ROVERS, len(batch))):
+        path = batch.path(i)
+        if len(path) and np.isfinite(path).all():
             out[i] = (kind, path.tolist())
     return out
 
 
-def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> tuple[TaskResult, list[QueryMetrics]]:
+def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> ScoredRovers:
     """Per-rover metrics of a task on the ground truth (a task without a plan fails every rover)."""
     queries = work.queries[key.goal_index].take(key.k)
-    plan = result.plan
-    if result.status == DONE and plan is not None and len(plan.rovers) != key.k:
-        result = TaskResult(ERROR, message=f"the planner returned {len(plan.rovers)} results for {key.k} rovers", worker_pid=result.worker_pid)
-        plan = None
-    if result.status != DONE or plan is None:
-        return result, failed_queries(result.status, result.message, key.k)
-    return result, [
-        score_rover(work.context, rover, queries.goal, float(optimum), plan.any_angle)
-        for rover, optimum in zip(plan.rovers, queries.optimum)
-    ]
+    if result.status != DONE or result.plan is None:
+        return failed_rovers(result.status, result.message, key.k)
+    return score_plan(work.context, result.plan, queries.starts, queries.optimum)
 
 
 def _check_limits(config: RunConfig) -> None:
@@ -292,10 +289,10 @@ class Runner:
         key = task.key
         work = self.work[key.map_index]
         started = time.perf_counter()
-        result, metrics = score_task(work, key, result)
+        scored = score_task(work, key, result)
         outcome.score_s += time.perf_counter() - started
         started = time.perf_counter()
-        self.store.record_task(key, self.ids[key.planner], task.seed, result, metrics, _sample_paths(result, key), invocation)
+        self.store.record_task(key, self.ids[key.planner], task.seed, result, scored, _sample_paths(result, key), invocation)
         outcome.store_s += time.perf_counter() - started
         outcome.tasks_run += 1
         outcome.queries_run += key.k

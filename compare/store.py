@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import QueryMetrics
+from .metrics import ScoredRovers
 from .queries import GoalQueries
 from .specs import PlannerSpec
 from .tasks import TaskKey, TaskResult
@@ -85,10 +85,6 @@ class StoreError(ValueError):
 
 def now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
-
-
-def _finite(value: float | None) -> float | None:
-    return None if value is None or not np.isfinite(value) else float(value)
 
 
 def encode_array(array: np.ndarray) -> tuple[str, str, bytes]:
@@ -331,7 +327,7 @@ class Store:
             self.db.executemany("DELETE FROM runs WHERE id = ?", [(i,) for i in ids])
         return len(ids)
 
-    def record_task(self, key: TaskKey, planner_id: int, seed: int, result: TaskResult, metrics: list[QueryMetrics],
+    def record_task(self, key: TaskKey, planner_id: int, seed: int, result: TaskResult, scored: ScoredRovers,
                     paths: dict[int, tuple[str, list]], invocation: int) -> None:  # fmt: skip
         """Store one finished task with its per-rover metrics, in one transaction."""
         plan = result.plan
@@ -345,22 +341,16 @@ class Store:
                     planner_id, key.map_index, key.goal_index, key.k, result.status, result.message, result.detail, seed,
                     plan.setup_seconds if plan else None, plan.planning_seconds if plan else None, result.init_seconds,
                     plan.setup_expansions if plan else None,
-                    (plan.setup_expansions + sum(m.expansions for m in metrics)) if plan else None,
-                    sum(m.samples for m in metrics) if plan else None,
+                    (plan.setup_expansions + int(scored.expansions.sum())) if plan else None,
+                    int(scored.samples.sum()) if plan else None,
                     result.peak_rss_bytes, result.rss_method, result.cuda_peak_bytes, plan.device if plan else None,
                     result.worker_pid, result.worker_seconds, invocation, now(),
                 ),
             ).fetchone()[0]  # fmt: skip
             self.db.executemany(
                 "INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [
-                    (
-                        run_id, i, m.status, int(m.success), int(m.valid), _finite(m.cost), _finite(m.ratio), int(m.optimal),
-                        m.collisions, m.length_cells, m.length_m, m.smoothness, m.clearance, m.expansions, m.samples, m.message,
-                    )
-                    for i, m in enumerate(metrics)
-                ],
-            )  # fmt: skip
+                [(run_id, i, *row) for i, row in enumerate(scored.rows())],
+            )
             self.db.executemany(
                 "INSERT INTO paths VALUES (?, ?, ?, ?)",
                 [(run_id, i, kind, json.dumps(points)) for i, (kind, points) in paths.items()],

@@ -25,7 +25,7 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
-from planners import Planner
+from planners import STATUSES, Plan, Planner, RoverBatch
 from terrain import Terrain
 
 from .specs import PlannerSpec
@@ -92,6 +92,45 @@ def _read_only(world: Terrain) -> Terrain:
     return world
 
 
+class MalformedPlan(Exception):
+    """A planner returned something the harness cannot score or store."""
+
+
+def plan_problem(plan: object, rovers: int) -> str:
+    """What is wrong with a planner's answer for ``rovers`` starts, or '' (checked in the worker, before it travels).
+
+    Reads the arrays only -- a handful of vectorised checks, whatever K is.
+    """
+    if not isinstance(plan, Plan):
+        return f"plan() returned {type(plan).__name__}, not a planners.Plan"
+    batch = plan.batch
+    if not isinstance(batch, RoverBatch):
+        return f"Plan.batch is {type(batch).__name__}, not a planners.RoverBatch"
+    for name in ("setup_seconds", "planning_seconds"):
+        value = getattr(plan, name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value < float("inf")):
+            return f"Plan.{name} is {value!r}, not a finite number of seconds >= 0"
+    arrays = {"codes": (batch.codes, (rovers,)), "costs": (batch.costs, (rovers,)), "offsets": (batch.offsets, (rovers + 1,)),
+              "expansions": (batch.expansions, (rovers,)), "samples": (batch.samples, (rovers,))}  # fmt: skip
+    for name, (array, shape) in arrays.items():
+        if not isinstance(array, np.ndarray) or array.shape != shape:
+            return f"RoverBatch.{name} has shape {getattr(array, 'shape', None)}, not {shape} for {rovers} rovers"
+    if not np.issubdtype(batch.codes.dtype, np.integer) or not ((batch.codes >= 0) & (batch.codes < len(STATUSES))).all():
+        return "RoverBatch.codes holds values that are not status codes"
+    offsets = batch.offsets
+    if not np.issubdtype(offsets.dtype, np.integer) or offsets[0] != 0 or (np.diff(offsets) < 0).any():
+        return "RoverBatch.offsets is not a non-decreasing integer array starting at 0"
+    if not isinstance(batch.points, np.ndarray) or len(batch.points) != offsets[-1]:
+        return f"RoverBatch.points holds {len(batch.points)} points; offsets say {int(offsets[-1])}"
+    for name in ("expansions", "samples"):
+        counts = getattr(batch, name)
+        if not np.issubdtype(counts.dtype, np.integer) or (counts < 0).any():
+            return f"RoverBatch.{name} holds values that are not counts"
+    if not isinstance(batch.messages, dict) or not all(isinstance(m, str) for m in batch.messages.values()):
+        return "RoverBatch.messages is not a dict of strings"
+    return ""
+
+
 def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
     """Run one task; an exception from the planner becomes an ERROR result with its traceback."""
     started = time.perf_counter()
@@ -111,6 +150,9 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
             cuda.reset_peak_memory_stats()
         plan = planner.plan(world, task.goal, task.starts, task.budget, task.seed)
         peak = _peak_rss(method)
+        problem = plan_problem(plan, len(task.starts))
+        if problem:
+            raise MalformedPlan(problem)
         cuda = _cuda()
         cuda_peak = int(cuda.max_memory_allocated()) if cuda is not None else None
     except Exception as error:

@@ -22,11 +22,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from planners.base import Planner
-from planners.plan import Budget, Plan, RoverPlan, Status
+from planners.plan import CODE, Budget, Plan, RoverBatch
 from terrain import Cell, Terrain
 
 from .inputs import terrain_input
-from .rollout import failure_message, greedy_actions, rollout
+from .rollout import STATUS_OF_CODE, failure_messages, greedy_actions, rollout
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,19 +103,17 @@ class LearnedPlanner(Planner):
         q = self.q_values(terrain, goal)
         return _Forward(terrain, goal, q, greedy_actions(q))
 
-    def solve_all(self, state: _Forward, starts: list[Cell], budget: Budget, seeds: list[int | None]) -> list[RoverPlan]:
-        if not starts:
-            return []
+    def solve_batch(self, state: _Forward, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
         cost = state.terrain.cost
-        result = rollout(cost, state.actions, state.goal, np.asarray(starts), self.max_steps)
-        plans = []
-        for k, (start, status) in enumerate(zip(starts, result.statuses)):
-            path = result.path(k)
-            if status is Status.SOLVED:
-                plans.append(RoverPlan(start, status, path, float(result.costs[k])))
-            else:
-                plans.append(RoverPlan(start, status, path, message=failure_message(cost, result, k)))
-        return plans
+        result = rollout(cost, state.actions, state.goal, starts, self.max_steps)
+        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
+        offsets[1:] = result.offsets + result.lengths
+        messages = failure_messages(cost, result)
+        return RoverBatch.build(starts, STATUS_CODES[result.codes], result.costs, offsets, result.cells, messages=messages)
+
+
+#: Rollout outcome code -> Plan status code.
+STATUS_CODES = np.array([CODE[status] for status in STATUS_OF_CODE], dtype=np.int8)
 
 
 class DBCNNPlanner(LearnedPlanner):

@@ -154,23 +154,35 @@ def rollout(
     return Rollouts(codes, lengths, costs, last, cells, offsets)
 
 
-def failure_message(cost: np.ndarray, rollouts: Rollouts, k: int) -> str:
-    """Why rover ``k`` stopped short of the goal, in words."""
-    code = int(rollouts.codes[k])
-    end = tuple(int(v) for v in rollouts.path(k)[-1])
-    if code == COLLISION:
-        action = int(rollouts.last_actions[k])
-        target = (end[0] + int(DELTA_ROW[action]), end[1] + int(DELTA_COL[action]))
-        h, w = cost.shape
-        if not (0 <= target[0] < h and 0 <= target[1] < w):
-            why = "leaves the map"
-        elif not np.isfinite(cost[target]):
-            why = f"enters the obstacle {target}"
+def failure_messages(cost: np.ndarray, rollouts: Rollouts) -> dict[int, str]:
+    """Why each rover that stopped short of the goal stopped, in words, keyed by rover index.
+
+    The facts (last cell, the cell it tried to enter, why that move was
+    refused) are gathered as arrays for all rovers at once; only the
+    sentences are made one by one.
+    """
+    failed = np.flatnonzero(rollouts.codes != SOLVED)
+    if len(failed) == 0:
+        return {}
+    codes = rollouts.codes[failed]
+    ends = rollouts.cells[rollouts.offsets[failed] + rollouts.lengths[failed] - 1]
+    actions = np.maximum(rollouts.last_actions[failed], 0)
+    targets = ends + np.stack([DELTA_ROW[actions], DELTA_COL[actions]], axis=1)
+    h, w = cost.shape
+    inside = (targets[:, 0] >= 0) & (targets[:, 0] < h) & (targets[:, 1] >= 0) & (targets[:, 1] < w)
+    blocked = np.zeros(len(failed), dtype=bool)
+    blocked[inside] = ~np.isfinite(cost[targets[inside, 0], targets[inside, 1]])
+    why = np.where(~inside, 0, np.where(blocked, 1, 2))
+    out = {}
+    for k, code, (r, c), action, (tr, tc), reason, moves in zip(
+        failed.tolist(), codes.tolist(), ends.tolist(), actions.tolist(), targets.tolist(), why.tolist(),
+        (rollouts.lengths[failed] - 1).tolist(),
+    ):  # fmt: skip
+        if code == COLLISION:
+            refused = ("leaves the map", f"enters the obstacle ({tr}, {tc})", "cuts an obstacle corner")[reason]
+            out[k] = f"argmax action {ACTION_NAMES[action]} at ({r}, {c}) {refused}"
+        elif code == LOOP:
+            out[k] = f"the greedy policy returns to ({r}, {c}) and would cycle"
         else:
-            why = "cuts an obstacle corner"
-        return f"argmax action {ACTION_NAMES[action]} at {end} {why}"
-    if code == LOOP:
-        return f"the greedy policy returns to {end} and would cycle"
-    if code == STEP_LIMIT:
-        return f"stopped at {end} after {int(rollouts.lengths[k]) - 1} moves (step limit)"
-    return ""
+            out[k] = f"stopped at ({r}, {c}) after {moves} moves (step limit)"
+    return out

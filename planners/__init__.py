@@ -7,7 +7,7 @@
 
 from .base import KNOWN_TAGS, BudgetExhausted, Planner
 from .checks import PlannerCheckError, check_planner, planner_checks
-from .plan import Budget, Plan, RoverPlan, Status
+from .plan import STATUSES, Budget, Plan, RoverBatch, RoverPlan, Status
 from .registry import ENTRY_POINT_GROUP, PlannerInfo, UnknownPlannerError, available, make, planner_class, register, unregister
 
 __all__ = [
@@ -19,7 +19,9 @@ __all__ = [
     "Planner",
     "PlannerCheckError",
     "PlannerInfo",
+    "RoverBatch",
     "RoverPlan",
+    "STATUSES",
     "Status",
     "UnknownPlannerError",
     "available",

@@ -14,12 +14,12 @@ from functools import partial
 import numpy as np
 
 from terrain import Cell, Terrain
-from terrain.moves import edge_weight, fixed_point_scale, padded_cost, padded_offsets, path_cost
+from terrain.moves import edge_weight, fixed_point_scale, padded_cost, padded_offsets, path_costs
 
 from .base import Planner
 from .kernels import HeapSearch
 from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED, astar_expand, octile, trace_parents
-from .plan import Budget, RoverPlan, Status
+from .plan import CODE, Budget, RoverBatch, Status
 
 
 @dataclass(eq=False)
@@ -86,7 +86,30 @@ class AStarPlanner(Planner):
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Workspace:
         return _Workspace.allocate(terrain, goal)
 
-    def solve(self, state: _Workspace, start: Cell, budget: Budget, seed: int | None) -> RoverPlan:
+    def solve_batch(self, state: _Workspace, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
+        """One search per rover; the paths are then costed together in one compiled pass."""
+        k = len(starts)
+        codes = np.full(k, CODE[Status.SOLVED])
+        expansions = np.zeros(k, dtype=np.int64)
+        paths = []
+        messages = {}
+        for i, (r, c) in enumerate(starts.tolist()):
+            outcome, expansions[i], path = self._search(state, (r, c), budget)
+            if outcome == OUT_OF_BUDGET:
+                codes[i], messages[i] = CODE[Status.TIMEOUT], "budget ended before the goal"
+            elif outcome == EXHAUSTED:
+                codes[i], messages[i] = CODE[Status.NO_PATH], "search exhausted: goal unreachable"
+            paths.append(path)
+        offsets = np.zeros(k + 1, dtype=np.int64)
+        np.cumsum([len(path) for path in paths], out=offsets[1:])
+        cells = np.concatenate(paths) if paths else np.empty((0, 2), dtype=np.int64)
+        costs = path_costs(state.terrain.cost, cells, offsets)
+        costs[codes != CODE[Status.SOLVED]] = np.inf
+        return RoverBatch.build(starts, codes, costs, offsets, cells, expansions, messages=messages)
+
+    @staticmethod
+    def _search(state: _Workspace, start: Cell, budget: Budget) -> tuple[int, int, np.ndarray]:
+        """(outcome, expansions, path) of one rover's search; the path is empty unless the goal was found."""
         start_index = state.index(start)
         state.reset(start_index)
         search = HeapSearch(state.padded.size // 16)
@@ -96,9 +119,9 @@ class AStarPlanner(Planner):
             state.g, state.parent, state.closed, state.touched,
         )  # fmt: skip
         outcome, expansions = search.run(kernel, budget)
-        if outcome == OUT_OF_BUDGET:
-            return RoverPlan(start, Status.TIMEOUT, expansions=expansions, message="budget ended before the goal")
-        if outcome == EXHAUSTED:
-            return RoverPlan(start, Status.NO_PATH, expansions=expansions, message="search exhausted: goal unreachable")
-        path = trace_parents(state.parent, start_index, state.goal, int(state.offsets[1]), 1)
-        return RoverPlan(start, Status.SOLVED, path, path_cost(state.terrain.cost, path), expansions=expansions)
+        if outcome in (OUT_OF_BUDGET, EXHAUSTED):
+            return outcome, expansions, _NO_CELLS
+        return outcome, expansions, trace_parents(state.parent, start_index, state.goal, int(state.offsets[1]), 1)
+
+
+_NO_CELLS = np.empty((0, 2), dtype=np.int64)

@@ -7,7 +7,8 @@ the two phases are timed apart, because sharing setup across rovers is the
 point of multi-rover planning.
 
 Subclasses implement ``setup`` and ``solve`` (one rover), or ``solve_all``
-(all rovers at once, for batched planners).
+(all rovers at once), or ``solve_batch`` (all rovers at once, as arrays: the
+planners whose per-rover work is a compiled call).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ import numpy as np
 
 from terrain import Cell, Terrain, TerrainError, as_cell, as_cells
 
-from .plan import Budget, Plan, RoverPlan, Status
+from .plan import CODE, Budget, Plan, RoverBatch, RoverPlan, Status
+from .seeds import rover_seeds
 
 #: The promises a planner may make; `check_planner` tests each one.
 KNOWN_TAGS = frozenset({"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights"})
@@ -84,16 +86,8 @@ class Planner:
         budget = Budget.coerce(budget)
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be a non-negative integer or None; got {seed!r}")
-        seeds = _rover_seeds(seed, len(cells))
-
-        results: list[RoverPlan | None] = [None] * len(cells)
-        valid = []
-        for i, cell in enumerate(cells):
-            if terrain.is_free(cell):
-                valid.append(i)
-            else:
-                where = "on an obstacle" if terrain.contains(cell) else "outside the map"
-                results[i] = RoverPlan(cell, Status.INVALID, message=f"start {cell} is {where}")
+        seeds = None if seed is None else rover_seeds(seed, len(cells))
+        valid = _free_starts(terrain, cells)
 
         started = time.perf_counter()
         try:
@@ -104,24 +98,27 @@ class Planner:
         setup_seconds = time.perf_counter() - started
 
         started = time.perf_counter()
+        chosen = cells if valid.all() else cells[valid]
         if timed_out:
-            solved = [RoverPlan(cells[i], Status.TIMEOUT, message="setup ran out of budget") for i in valid]
+            solved = _all_with_status(chosen, Status.TIMEOUT, "setup ran out of budget", self.any_angle)
         else:
-            solved = self.solve_all(state, [cells[i] for i in valid], budget, [seeds[i] for i in valid])
+            solved = self.solve_batch(state, chosen, budget, None if seeds is None else seeds[valid])
         planning_seconds = time.perf_counter() - started
 
-        for i, rover in zip(valid, solved):
-            results[i] = rover
         return Plan(
             planner=self.name or type(self).__name__,
             goal=goal,
-            rovers=tuple(results),  # type: ignore[arg-type]
+            batch=solved if chosen is cells else _with_invalid_starts(terrain, cells, valid, solved),
             setup_seconds=setup_seconds,
             planning_seconds=planning_seconds,
-            any_angle="any_angle" in self.tags,
+            any_angle=self.any_angle,
             device=self.device,
             setup_expansions=int(getattr(state, "expansions", 0)),
         )
+
+    @property
+    def any_angle(self) -> bool:
+        return "any_angle" in self.tags
 
     @property
     def device(self) -> str:
@@ -141,8 +138,18 @@ class Planner:
         raise NotImplementedError(f"{type(self).__name__} must implement solve() or solve_all()")
 
     def solve_all(self, state: Any, starts: list[Cell], budget: Budget, seeds: list[int | None]) -> list[RoverPlan]:
-        """Plan for every rover; batched planners override this."""
+        """Plan for every rover, one at a time; planners that share work override this or ``solve_batch``."""
         return [self.solve(state, start, budget, seed) for start, seed in zip(starts, seeds)]
+
+    def solve_batch(self, state: Any, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
+        """Plan for the (n, 2) free starts at once, as arrays.
+
+        The default packs ``solve_all``'s per-rover results; batched planners
+        override it so that K rovers cost one compiled call, not K objects.
+        """
+        cells = [(int(r), int(c)) for r, c in starts.tolist()]
+        rover_seeds = [None] * len(cells) if seeds is None else seeds.tolist()
+        return RoverBatch.from_rovers(self.solve_all(state, cells, budget, rover_seeds), self.any_angle)
 
 
 class _Query:
@@ -153,9 +160,46 @@ class _Query:
         self.goal = goal
 
 
-def _rover_seeds(seed: int | None, count: int) -> list[int | None]:
-    """Independent per-rover seeds derived from the call's seed."""
-    if seed is None:
-        return [None] * count
-    children = np.random.SeedSequence(int(seed)).spawn(count)
-    return [int(child.generate_state(1, dtype=np.uint32)[0]) for child in children]
+def _free_starts(terrain: Terrain, cells: np.ndarray) -> np.ndarray:
+    """(K,) bool: the starts inside the map and on a free cell."""
+    h, w = terrain.shape
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < h) & (cells[:, 1] >= 0) & (cells[:, 1] < w)
+    valid = inside.copy()
+    valid[inside] = np.isfinite(terrain.cost[cells[inside, 0], cells[inside, 1]])
+    return valid
+
+
+def _all_with_status(cells: np.ndarray, status: Status, message: str, any_angle: bool) -> RoverBatch:
+    """Every rover of ``cells`` ended with ``status`` and no path."""
+    k = len(cells)
+    dtype = np.float64 if any_angle else np.int64
+    return RoverBatch.build(
+        cells, np.full(k, CODE[status]), np.full(k, np.inf), np.zeros(k + 1, dtype=np.int64), np.empty((0, 2), dtype=dtype),
+        messages=dict.fromkeys(range(k), message),
+    )  # fmt: skip
+
+
+def _with_invalid_starts(terrain: Terrain, cells: np.ndarray, valid: np.ndarray, solved: RoverBatch) -> RoverBatch:
+    """The batch of every start: ``solved`` for the valid ones, INVALID (no path) for the others."""
+    k = len(cells)
+    index = np.flatnonzero(valid)
+    codes = np.full(k, CODE[Status.INVALID])
+    codes[index] = solved.codes
+    costs = np.full(k, np.inf)
+    costs[index] = solved.costs
+    lengths = np.zeros(k, dtype=np.int64)
+    lengths[index] = solved.lengths
+    offsets = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])  # invalid rovers add no points, so the solved points stay as they are
+    counters = []
+    for solved_counts in (solved.expansions, solved.samples):
+        counts = np.zeros(k, dtype=np.int64)
+        counts[index] = solved_counts
+        counters.append(counts)
+    h, w = terrain.shape
+    messages = {int(index[j]): message for j, message in solved.messages.items()}
+    for i in np.flatnonzero(~valid).tolist():
+        r, c = int(cells[i, 0]), int(cells[i, 1])
+        where = "on an obstacle" if (0 <= r < h and 0 <= c < w) else "outside the map"
+        messages[i] = f"start {(r, c)} is {where}"
+    return RoverBatch.build(cells, codes, costs, offsets, solved.points, *counters, messages=dict(sorted(messages.items())))

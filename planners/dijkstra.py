@@ -13,12 +13,20 @@ from functools import partial
 import numpy as np
 
 from terrain import Cell, Terrain
-from terrain.moves import fixed_point_scale, padded_cost, padded_offsets, path_cost
+from terrain.moves import fixed_point_scale, padded_cost, padded_offsets
 
 from .base import BudgetExhausted, Planner
 from .kernels import HeapSearch
-from .kernels.search import OUT_OF_BUDGET, UNREACHED, dijkstra_expand, follow_actions, optimal_action_masks
-from .plan import Budget, RoverPlan, Status
+from .kernels.search import (
+    OUT_OF_BUDGET,
+    UNREACHED,
+    canonical_paths_table,
+    dijkstra_expand,
+    follow_actions,
+    optimal_action_masks,
+    walk_canonical_paths,
+)
+from .plan import CODE, Budget, RoverBatch, Status
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +69,32 @@ class CostToGo:
             return None
         return follow_actions(self.action_mask, start[0], start[1])
 
+    def paths(self, cost: np.ndarray) -> OptimalPaths:
+        """The table every rover's optimal path is read from, costed on ``cost`` (the map searched)."""
+        return OptimalPaths(*canonical_paths_table(self.action_mask, self.reachable, cost), cost.shape[1])
+
+
+@dataclass(frozen=True, eq=False)
+class OptimalPaths:
+    """Per cell, the first move of its canonical optimal path, the path's length and the step's cost.
+
+    Built once per (map, goal); the paths of K rovers are then one compiled
+    walk (:meth:`from_starts`), whatever K is.
+    """
+
+    action: np.ndarray  # (h * w,) int8, -1 at the goal and where unreachable
+    depth: np.ndarray  # (h * w,) cells on the path, 0 where unreachable
+    step: np.ndarray  # (h * w,) float cost of the first move
+    width: int
+
+    def from_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(offsets, cells, costs) of every (K, 2) start: path k is ``cells[offsets[k]:offsets[k + 1]]``,
+        empty with cost inf where the goal is unreachable; costs are ``terrain.path_cost`` of each path."""
+        starts = np.ascontiguousarray(starts, dtype=np.int64).reshape(-1, 2)
+        offsets, cells, costs = walk_canonical_paths(self.action, self.depth, self.step, self.width, starts)
+        costs[offsets[1:] == offsets[:-1]] = np.inf
+        return offsets, cells, costs
+
 
 def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> CostToGo:
     """Run the backward search from ``goal`` over the whole map.
@@ -94,19 +128,21 @@ class DijkstraPlanner(Planner):
     description = "exact backward Dijkstra from the goal; all rovers share one search"
 
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Field:
-        return _Field(terrain, cost_to_go(terrain, goal, budget))
+        field = cost_to_go(terrain, goal, budget)
+        return _Field(field, field.paths(terrain.cost))
 
-    def solve(self, state: _Field, start: Cell, budget: Budget, seed: int | None) -> RoverPlan:
-        path = state.field.path_from(start)
-        if path is None:
-            return RoverPlan(start, Status.NO_PATH, message="the goal is not reachable from this start")
-        return RoverPlan(start, Status.SOLVED, path, path_cost(state.terrain.cost, path))
+    def solve_batch(self, state: _Field, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
+        offsets, cells, costs = state.paths.from_starts(starts)
+        unreachable = np.isinf(costs)
+        codes = np.where(unreachable, CODE[Status.NO_PATH], CODE[Status.SOLVED])
+        messages = dict.fromkeys(np.flatnonzero(unreachable).tolist(), "the goal is not reachable from this start")
+        return RoverBatch.build(starts, codes, costs, offsets, cells, messages=messages)
 
 
 @dataclass(frozen=True, eq=False)
 class _Field:
-    terrain: Terrain
     field: CostToGo
+    paths: OptimalPaths
 
     @property
     def expansions(self) -> int:

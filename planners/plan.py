@@ -6,6 +6,7 @@ import enum
 import math
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -83,18 +84,116 @@ class RoverPlan:
         return self.status is Status.SOLVED
 
 
+#: Status of each code of :attr:`RoverBatch.codes`, in the enum's order.
+STATUSES: tuple[Status, ...] = tuple(Status)
+CODE = {status: np.int8(code) for code, status in enumerate(STATUSES)}
+
+
+@dataclass(frozen=True, eq=False)
+class RoverBatch:
+    """K rovers' results as arrays: what batched planners build and what the harness reads.
+
+    Rover k's path is ``points[offsets[k]:offsets[k + 1]]`` -- (row, col)
+    int64 cells, or (x, y) float64 waypoints for any-angle planners. Only
+    rovers with something to say have an entry in ``messages``. Arrays make
+    K rovers cost one allocation each instead of K objects; the per-rover
+    view (:meth:`rover`) is built only when asked for.
+    """
+
+    starts: np.ndarray  # (K, 2) int64
+    codes: np.ndarray  # (K,) int8 indices into STATUSES
+    costs: np.ndarray  # (K,) float64, inf unless SOLVED
+    offsets: np.ndarray  # (K + 1,) int64
+    points: np.ndarray  # (offsets[-1], 2)
+    expansions: np.ndarray  # (K,) int64
+    samples: np.ndarray  # (K,) int64
+    messages: dict[int, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.codes)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+    def path(self, k: int) -> np.ndarray:
+        return self.points[self.offsets[k] : self.offsets[k + 1]]
+
+    def rover(self, k: int) -> RoverPlan:
+        start = self.starts[k]
+        return RoverPlan(
+            (int(start[0]), int(start[1])), STATUSES[self.codes[k]], self.path(k), float(self.costs[k]),
+            int(self.expansions[k]), int(self.samples[k]), self.messages.get(k, ""),
+        )  # fmt: skip
+
+    @classmethod
+    def build(
+        cls,
+        starts: np.ndarray,
+        codes: np.ndarray,
+        costs: np.ndarray,
+        offsets: np.ndarray,
+        points: np.ndarray,
+        expansions: np.ndarray | None = None,
+        samples: np.ndarray | None = None,
+        messages: dict[int, str] | None = None,
+    ) -> RoverBatch:
+        """A batch with its arrays in the stored dtypes; counters default to zero."""
+        k = len(codes)
+        zeros = np.zeros(k, dtype=np.int64)
+        return cls(
+            np.asarray(starts, dtype=np.int64).reshape(k, 2), np.asarray(codes, dtype=np.int8), np.asarray(costs, dtype=np.float64),
+            np.asarray(offsets, dtype=np.int64), points, zeros if expansions is None else np.asarray(expansions, dtype=np.int64),
+            zeros if samples is None else np.asarray(samples, dtype=np.int64), messages or {},
+        )  # fmt: skip
+
+    @classmethod
+    def from_rovers(cls, rovers: list[RoverPlan], any_angle: bool = False) -> RoverBatch:
+        """Pack per-rover results (the planners that solve one rover at a time).
+
+        Paths keep their values: a cell path of floats stays float, so the
+        judge can refuse it rather than have it rounded here.
+        """
+        paths = [_two_columns(rover.path, k) for k, rover in enumerate(rovers)]
+        offsets = np.zeros(len(rovers) + 1, dtype=np.int64)
+        np.cumsum([len(path) for path in paths], out=offsets[1:])
+        points = np.concatenate([np.empty((0, 2), dtype=np.float64 if any_angle else np.int64), *paths])
+        if np.issubdtype(points.dtype, np.integer):
+            points = points.astype(np.int64, copy=False)
+        return cls.build(
+            np.array([rover.start for rover in rovers], dtype=np.int64).reshape(-1, 2),
+            np.array([CODE[Status(rover.status)] for rover in rovers], dtype=np.int8),
+            np.array([rover.cost for rover in rovers], dtype=np.float64),
+            offsets,
+            points,
+            np.array([rover.expansions for rover in rovers], dtype=np.int64),
+            np.array([rover.samples for rover in rovers], dtype=np.int64),
+            {k: rover.message for k, rover in enumerate(rovers) if rover.message},
+        )
+
+
+def _two_columns(path: object, k: int) -> np.ndarray:
+    array = np.asarray(path)
+    if array.size == 0:
+        return array.reshape(0, 2)
+    if array.ndim != 2 or array.shape[1] != 2:
+        raise ValueError(f"rover {k}'s path has shape {array.shape}, not (n, 2)")
+    return array
+
+
 @dataclass(frozen=True, eq=False)
 class Plan:
     """The result of one ``plan`` call: K rovers sharing one goal.
 
     ``setup_seconds`` is the once-per-(map, goal) work (a backward search, a
     forward pass, a roadmap); ``planning_seconds`` is the per-rover work for
-    all K rovers together: the multi-rover wall-clock.
+    all K rovers together: the multi-rover wall-clock. The rovers are held
+    as arrays (``batch``); ``rovers`` is the per-rover view, made on demand.
     """
 
     planner: str
     goal: tuple[int, int]
-    rovers: tuple[RoverPlan, ...]
+    batch: RoverBatch
     setup_seconds: float
     planning_seconds: float
     any_angle: bool = False
@@ -102,22 +201,29 @@ class Plan:
     setup_expansions: int = 0
 
     def __len__(self) -> int:
-        return len(self.rovers)
+        return len(self.batch)
 
     def __getitem__(self, index: int) -> RoverPlan:
         return self.rovers[index]
 
+    def __getstate__(self) -> dict:
+        return {name: value for name, value in self.__dict__.items() if name != "rovers"}  # the view is rebuilt on demand
+
+    @cached_property
+    def rovers(self) -> tuple[RoverPlan, ...]:
+        return tuple(self.batch.rover(k) for k in range(len(self.batch)))
+
     @property
     def statuses(self) -> list[Status]:
-        return [rover.status for rover in self.rovers]
+        return [STATUSES[code] for code in self.batch.codes.tolist()]
 
     @property
     def costs(self) -> np.ndarray:
-        return np.array([rover.cost for rover in self.rovers])
+        return self.batch.costs.copy()
 
     @property
     def paths(self) -> list[np.ndarray]:
-        return [rover.path for rover in self.rovers]
+        return [self.batch.path(k) for k in range(len(self.batch))]
 
     @property
     def total_seconds(self) -> float:

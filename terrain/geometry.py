@@ -141,7 +141,8 @@ def segment_cost(cost: np.ndarray, x0: float, y0: float, x1: float, y1: float) -
 
 
 @njit(cache=True)
-def _polyline_cost(cost: np.ndarray, points: np.ndarray) -> float:
+def polyline_cost_kernel(cost: np.ndarray, points: np.ndarray) -> float:
+    """:func:`polyline_cost` in compiled code, for kernels that cost many polylines."""
     total = 0.0
     for i in range(len(points) - 1):
         total += segment_cost(cost, points[i, 0], points[i, 1], points[i + 1, 0], points[i + 1, 1])
@@ -150,4 +151,4 @@ def _polyline_cost(cost: np.ndarray, points: np.ndarray) -> float:
 
 def polyline_cost(cost: np.ndarray, waypoints: np.ndarray) -> float:
     """Sum of :func:`segment_cost` over an (n, 2) polyline of (x, y) points."""
-    return float(_polyline_cost(cost, np.ascontiguousarray(waypoints, dtype=np.float64).reshape(-1, 2)))
+    return float(polyline_cost_kernel(cost, np.ascontiguousarray(waypoints, dtype=np.float64).reshape(-1, 2)))

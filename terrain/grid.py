@@ -139,11 +139,11 @@ def as_cell(value: Any, what: str = "cell") -> Cell:
     return int(array[0]), int(array[1])
 
 
-def as_cells(value: Any, what: str = "starts") -> list[Cell]:
-    """One (row, col) pair or K of them, as a list of K cells."""
+def as_cells(value: Any, what: str = "starts") -> np.ndarray:
+    """One (row, col) pair or K of them, as a (K, 2) int64 array."""
     array = np.asarray(value)
     if array.ndim == 1:
-        return [as_cell(array, what)]
+        return np.array([as_cell(array, what)], dtype=np.int64)
     if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] == 0 or not np.issubdtype(array.dtype, np.integer):
         raise TerrainError(f"{what} must be one (row, col) pair or a (K, 2) integer array; got shape {array.shape}")
-    return [(int(r), int(c)) for r, c in array]
+    return np.ascontiguousarray(array, dtype=np.int64)

@@ -170,15 +170,112 @@ def path_violation(cost: np.ndarray, path: np.ndarray) -> str | None:
     return None
 
 
+@njit(cache=True)
+def _block_sum(values, first, n):
+    """numpy's sum of at most 128 values: eight running partial sums, then the rest in order."""
+    if n < 8:
+        total = -0.0
+        for i in range(first, first + n):
+            total += values[i]
+        return total
+    s0, s1, s2, s3 = values[first], values[first + 1], values[first + 2], values[first + 3]
+    s4, s5, s6, s7 = values[first + 4], values[first + 5], values[first + 6], values[first + 7]
+    end = first + n - n % 8
+    for i in range(first + 8, end, 8):
+        s0 += values[i]
+        s1 += values[i + 1]
+        s2 += values[i + 2]
+        s3 += values[i + 3]
+        s4 += values[i + 4]
+        s5 += values[i + 5]
+        s6 += values[i + 6]
+        s7 += values[i + 7]
+    total = ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7))
+    for i in range(end, first + n):
+        total += values[i]
+    return total
+
+
+_EXPAND, _ADD = 0, 1
+
+
+@njit(cache=True)
+def pairwise_sum(values, first, n):
+    """Sum of ``values[first:first + n]`` added in numpy's pairwise order.
+
+    numpy's ``sum`` adds blocks of up to 128 values (:func:`_block_sum`) and
+    splits longer runs in two halves (the first a multiple of 8 long), adding
+    the halves' sums.  Following the same tree makes a compiled path cost the
+    same float, bit for bit, as summing its step costs with numpy (how path
+    costs were defined before these kernels).  The tree is walked with an
+    explicit stack: numba cannot cache a recursive function.
+    """
+    if n <= 128:
+        return _block_sum(values, first, n)
+    task_first = np.empty(256, dtype=np.int64)
+    task_n = np.empty(256, dtype=np.int64)
+    task_kind = np.empty(256, dtype=np.int64)
+    sums = np.empty(256)
+    tasks = 1
+    task_first[0], task_n[0], task_kind[0] = first, n, _EXPAND
+    done = 0
+    while tasks > 0:
+        tasks -= 1
+        at, m, kind = task_first[tasks], task_n[tasks], task_kind[tasks]
+        if kind == _ADD:  # both halves are summed: left below right on the stack
+            done -= 1
+            sums[done - 1] = sums[done - 1] + sums[done]
+        elif m <= 128:
+            sums[done] = _block_sum(values, at, m)
+            done += 1
+        else:
+            half = m // 2
+            half -= half % 8
+            task_first[tasks], task_n[tasks], task_kind[tasks] = at, m, _ADD
+            task_first[tasks + 1], task_n[tasks + 1], task_kind[tasks + 1] = at + half, m - half, _EXPAND
+            task_first[tasks + 2], task_n[tasks + 2], task_kind[tasks + 2] = at, half, _EXPAND
+            tasks += 3
+    return sums[0]
+
+
+@njit(cache=True, inline="always")
+def step_cost(cost_from, cost_to, diagonal):
+    """Float cost of one step between neighbouring cells: length x mean cell cost."""
+    return (_LEN[4] if diagonal else 1.0) * 0.5 * (cost_to + cost_from)
+
+
+@njit(cache=True)
+def sum_path_steps(steps, offsets):
+    """Cost of every path of a ragged array from its step costs: path k's steps are
+    ``steps[offsets[k] : offsets[k + 1] - 1]`` (a path of n cells has n - 1 steps; the last slot is unused)."""
+    out = np.zeros(len(offsets) - 1)
+    for k in range(len(offsets) - 1):
+        n = offsets[k + 1] - offsets[k] - 1
+        if n > 0:
+            out[k] = pairwise_sum(steps, offsets[k], n)
+    return out
+
+
+@njit(cache=True)
+def path_costs(cost: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Float cost of every path of a ragged array: path k is ``cells[offsets[k]:offsets[k + 1]]``.
+
+    One compiled pass for K paths; each costs what :func:`path_cost` gives
+    it.  A step is diagonal when both coordinates change.
+    """
+    steps = np.zeros(len(cells))
+    for k in range(len(offsets) - 1):
+        for i in range(offsets[k], offsets[k + 1] - 1):
+            r0, c0 = cells[i, 0], cells[i, 1]
+            r1, c1 = cells[i + 1, 0], cells[i + 1, 1]
+            steps[i] = step_cost(cost[r0, c0], cost[r1, c1], r1 != r0 and c1 != c0)
+    return sum_path_steps(steps, offsets)
+
+
 def path_cost(cost: np.ndarray, path: np.ndarray) -> float:
     """Float cost of a legal cell path under the move rule (0 for one cell)."""
-    path = np.asarray(path, dtype=np.int64)
-    if len(path) < 2:
-        return 0.0
-    cells = cost[path[:, 0], path[:, 1]]
-    diagonal = np.all(path[1:] != path[:-1], axis=1)
-    lengths = np.where(diagonal, math.sqrt(2.0), 1.0)
-    return float(np.sum(lengths * 0.5 * (cells[1:] + cells[:-1])))
+    cells = np.ascontiguousarray(path, dtype=np.int64).reshape(-1, 2)
+    return float(path_costs(np.ascontiguousarray(cost, dtype=np.float64), cells, np.array([0, len(cells)]))[0])
 
 
 def move_graph(cost: np.ndarray):

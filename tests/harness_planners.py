@@ -10,10 +10,10 @@ from __future__ import annotations
 import ctypes
 import os
 import time
+from dataclasses import replace
 
 import numpy as np
 
-from planners import RoverPlan
 from planners.dijkstra import DijkstraPlanner, cost_to_go
 
 
@@ -75,6 +75,6 @@ class ThreadsPlanner(DijkstraPlanner):
 
     name = "threads"
 
-    def solve(self, state, start, budget, seed):
-        plan = super().solve(state, start, budget, seed)
-        return RoverPlan(plan.start, plan.status, plan.path, plan.cost, message=f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
+    def solve_batch(self, state, starts, budget, seeds):
+        batch = super().solve_batch(state, starts, budget, seeds)
+        return replace(batch, messages=dict.fromkeys(range(len(batch)), f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}"))

@@ -9,7 +9,7 @@ import pytest
 from reference import legal_moves, random_free_cell, random_map
 
 from learned import metrics
-from learned.rollout import COLLISION, LOOP, SOLVED, STEP_LIMIT, failure_message, greedy_actions, rollout
+from learned.rollout import COLLISION, LOOP, SOLVED, STEP_LIMIT, failure_messages, greedy_actions, rollout
 from planners.plan import Status
 from terrain import path_cost, path_violation
 
@@ -45,7 +45,7 @@ def test_always_east_hits_the_wall():
     assert result.statuses == [Status.COLLISION, Status.COLLISION]
     assert result.path(0).tolist() == [[1, 0], [1, 1], [1, 2], [1, 3]]
     assert math.isinf(result.costs[0])
-    assert "enters the obstacle (1, 4)" in failure_message(cost, result, 0)
+    assert "enters the obstacle (1, 4)" in failure_messages(cost, result)[0]
 
 
 def test_leaving_the_map_and_cutting_a_corner_are_collisions():
@@ -56,8 +56,8 @@ def test_leaving_the_map_and_cutting_a_corner_are_collisions():
     actions[1, 1] = NE
     result = rollout(cost, actions, goal=(2, 2), starts=np.array([[0, 0], [1, 1]]))
     assert result.codes.tolist() == [COLLISION, COLLISION]
-    assert "leaves the map" in failure_message(cost, result, 0)
-    assert "cuts an obstacle corner" in failure_message(cost, result, 1)
+    assert "leaves the map" in failure_messages(cost, result)[0]
+    assert "cuts an obstacle corner" in failure_messages(cost, result)[1]
 
 
 def test_oscillating_policy_is_a_loop():
@@ -88,7 +88,7 @@ def test_step_limit():
     result = rollout(cost, np.full(cost.shape, E), goal=(0, 9), starts=np.array([[0, 0], [0, 6]]), max_steps=4)
     assert result.statuses == [Status.STEP_LIMIT, Status.SOLVED]
     assert len(result.path(0)) == 5
-    assert "step limit" in failure_message(cost, result, 0)
+    assert "step limit" in failure_messages(cost, result)[0]
 
 
 def test_many_rovers_match_the_reference_walker_on_random_maps():

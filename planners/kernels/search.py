@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from terrain.moves import DELTA_COL, DELTA_ROW, edge_weight, padded_move_allowed
+from terrain.moves import DELTA_COL, DELTA_ROW, edge_weight, padded_move_allowed, pairwise_sum, step_cost
 
 from .frontier import pop, push
 
@@ -191,3 +191,80 @@ def follow_actions(masks, start_r, start_c):
             r += DELTA_ROW[action]
             c += DELTA_COL[action]
     return path
+
+
+@njit(cache=True)
+def canonical_paths_table(masks, reachable, cost):
+    """Per cell: the lowest-index optimal action (-1 at the goal and where unreachable),
+    the number of cells on the path it starts (0 where unreachable), and the float cost
+    of its first step (:func:`terrain.moves.step_cost`).
+
+    Built once per (map, goal) so that a rover's path is a plain walk along
+    stored actions; each cell's path length comes from memoised walks, so
+    the table costs O(h * w) however many rovers read it.
+    """
+    h, w = masks.shape
+    action = np.full(h * w, -1, dtype=np.int8)
+    depth = np.zeros(h * w, dtype=np.int64)
+    step = np.zeros(h * w)
+    for r in range(h):
+        for c in range(w):
+            if not reachable[r, c]:
+                continue
+            if masks[r, c] == 0:
+                depth[r * w + c] = 1  # the goal
+                continue
+            a = _lowest_bit(masks[r, c])
+            action[r * w + c] = a
+            step[r * w + c] = step_cost(cost[r, c], cost[r + DELTA_ROW[a], c + DELTA_COL[a]], a >= 4)
+    chain = np.empty(h * w, dtype=np.int64)
+    for u in range(h * w):
+        if depth[u] != 0 or action[u] < 0:
+            continue
+        top = 0
+        v = u
+        while depth[v] == 0:  # v is reachable and not the goal, so it has an action
+            chain[top] = v
+            top += 1
+            v += DELTA_ROW[action[v]] * w + DELTA_COL[action[v]]
+        known = depth[v]
+        while top > 0:
+            top -= 1
+            known += 1
+            depth[chain[top]] = known
+    return action, depth, step
+
+
+@njit(cache=True)
+def walk_canonical_paths(action, depth, step, width, starts):
+    """The paths of every (K, 2) start along :func:`canonical_paths_table`: (offsets, cells, costs).
+
+    Rover k's path is ``cells[offsets[k]:offsets[k + 1]]``, empty with cost 0
+    where the goal is unreachable; costs add the step costs in the order of
+    :func:`terrain.moves.pairwise_sum`, so they equal ``terrain.path_cost``.
+    """
+    k = starts.shape[0]
+    offsets = np.zeros(k + 1, dtype=np.int64)
+    longest = 0
+    for i in range(k):
+        n = depth[starts[i, 0] * width + starts[i, 1]]
+        offsets[i + 1] = offsets[i] + n
+        longest = max(longest, n)
+    cells = np.empty((offsets[k], 2), dtype=np.int64)
+    costs = np.zeros(k)
+    steps = np.empty(longest)  # one rover's step costs at a time: stays in cache
+    for i in range(k):
+        r = starts[i, 0]
+        c = starts[i, 1]
+        n = offsets[i + 1] - offsets[i]
+        for j in range(n):
+            cells[offsets[i] + j, 0] = r
+            cells[offsets[i] + j, 1] = c
+            u = r * width + c
+            steps[j] = step[u]
+            if action[u] >= 0:
+                r += DELTA_ROW[action[u]]
+                c += DELTA_COL[action[u]]
+        if n > 1:
+            costs[i] = pairwise_sum(steps, 0, n - 1)
+    return offsets, cells, costs
