@@ -1,4 +1,4 @@
-"""Learned planners: epoch time (DB-CNN vs VIN, K = 80), all-cells Q for one map, and 1000 rovers planned at once.
+"""Learned planners: epoch time (DB-CNN vs VIN, K = 80) and all-cells Q for one map.
 
     python benchmarks/learned_planners.py --threads 1 --repeats 5 --dataset data/paper-grid64 --json learned.json
 
@@ -7,18 +7,15 @@
    same device; median over repeats, and the ratio to VIN.
 2. All-cells Q: ``planner.q_values`` on one 64x64 map (input channels built,
    one forward pass, Q copied back as numpy), median over repeats, CPU.
-3. 1000 rovers: ``planner.plan`` on one 64x64 map with 1000 starts drawn
-   uniformly from the free cells that reach the goal (setup: forward pass;
-   planning: compiled rollouts), median of setup + planning, CPU; Dijkstra
-   on the same query for reference (one backward search serves all rovers).
-
-4. With ``--dataset DIR``: every shipped model trained on that dataset, scored
+3. With ``--dataset DIR``: every shipped model trained on that dataset, scored
    on its whole test split (accuracy with ties, strict accuracy, success
    rate and %Opt of greedy rollouts from the stored starts).
 
 Weights: the shipped ones (``weights="auto"``); untrained networks take the
 same time.  ``--threads`` sets torch's CPU threads (1 by default: on a
 shared 2-core machine more threads made convolutions slower, not faster).
+Many rovers planned at once, against Dijkstra, are timed by
+``benchmarks/many_rovers.py``.
 """
 
 from __future__ import annotations
@@ -86,25 +83,13 @@ def timed(function, repeats: int) -> list[float]:
     return out
 
 
-def query_times(world, goal, starts, repeats: int) -> dict[str, dict[str, float]]:
-    results = {}
-    for name in [*MODELS, "dijkstra"]:
-        planner = planners.make(name, device="cpu") if name in MODELS else planners.make(name)
-        row = {}
-        if name in MODELS:
-            row["q_all_cells_ms"] = 1e3 * statistics.median(timed(lambda p=planner: p.q_values(world, goal), repeats))
-        plans: list = []
-
-        def plan_all(p=planner, out=plans):
-            out.append(p.plan(world, goal, starts))
-
-        totals = timed(plan_all, repeats)
-        row["rovers_1000_ms"] = 1e3 * statistics.median(totals)
-        row["setup_ms"] = 1e3 * statistics.median(p.setup_seconds for p in plans[1:])
-        row["planning_ms"] = 1e3 * statistics.median(p.planning_seconds for p in plans[1:])
-        row["solved"] = float(np.mean([r.solved for r in plans[-1].rovers]))
-        results[name] = row
-    return results
+def q_times(world, goal, repeats: int) -> dict[str, float]:
+    """Median all-cells Q time (ms) of every learned model on one map."""
+    out = {}
+    for model in MODELS:
+        planner = planners.make(model, device="cpu")
+        out[model] = 1e3 * statistics.median(timed(lambda p=planner: p.q_values(world, goal), repeats))
+    return out
 
 
 def held_out_scores(directory: str) -> dict[str, dict[str, float]]:
@@ -168,17 +153,10 @@ def main() -> None:
         print(f"  {model:16s} {statistics.median(values):8.2f} s   {statistics.median(values) / vin:5.2f} x VIN")
 
     world, goal, _ = make_samples(1, args.seed + 1)[0]
-    region = largest_region(world.free)
-    rng = np.random.default_rng(args.seed)
-    starts = np.stack(np.unravel_index(rng.choice(region, 1000, replace=True), world.shape), axis=-1)
-    queries = query_times(world, goal, starts, max(args.repeats, 20))
-    print(f"one {MAP_SIZE}x{MAP_SIZE} map, CPU, {args.threads} thread(s), median of {max(args.repeats, 20)}:")
-    print(f"  {'planner':16s} {'Q all cells':>12s} {'1000 rovers':>12s} {'setup':>8s} {'rollouts':>9s} {'solved':>7s}")
-    for name, row in queries.items():
-        q = f"{row['q_all_cells_ms']:9.2f} ms" if "q_all_cells_ms" in row else " " * 12
-        print(
-            f"  {name:16s} {q} {row['rovers_1000_ms']:9.2f} ms {row['setup_ms']:6.2f} ms {row['planning_ms']:6.2f} ms {row['solved']:6.1%}"
-        )
+    queries = q_times(world, goal, max(args.repeats, 20))
+    print(f"Q for all cells of one {MAP_SIZE}x{MAP_SIZE} map, CPU, {args.threads} thread(s), median of {max(args.repeats, 20)}:")
+    for name, ms in queries.items():
+        print(f"  {name:16s} {ms:9.2f} ms")
     held_out = {}
     for directory in args.dataset:
         held_out[directory] = held_out_scores(directory)

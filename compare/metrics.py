@@ -17,8 +17,11 @@ quantity; in short:
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, fields
+from itertools import repeat
 
 import numpy as np
 from numba import njit
@@ -142,13 +145,27 @@ class MapContext:
 ENDS_OK, WRONG_START, WRONG_END, NOT_FINITE = 0, 1, 2, 3
 
 
+@functools.cache
+def _move_tables() -> tuple[np.ndarray, np.ndarray]:
+    """The length of each move and the turn between two consecutive moves, as :func:`length_and_turning`
+    computes them on cell centres, so that the judge's sums over a cell path are the same floats."""
+    lengths, turns = np.empty(8), np.empty((8, 8))
+    for a, (dr, dc) in enumerate(ACTION_DELTAS.tolist()):
+        lengths[a] = length_and_turning(np.array([[0.5, 0.5], [dc + 0.5, dr + 0.5]]))[0]
+        for b, (dr2, dc2) in enumerate(ACTION_DELTAS.tolist()):
+            turns[a, b] = length_and_turning(np.array([[0.5, 0.5], [dc + 0.5, dr + 0.5], [dc + dc2 + 0.5, dr + dr2 + 0.5]]))[1]
+    return lengths, turns
+
+
 @njit(cache=True)
-def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c):
+def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c, move_lengths, turns):
     """Collisions, end-point verdict, and -- for legal paths from the start to the goal --
     cost, length, turning and clearance of every cell path of a ragged array (nan elsewhere).
 
     Costs add the step costs in :func:`terrain.moves.pairwise_sum`'s order, so
-    each equals ``terrain.path_cost`` of its path.
+    each equals ``terrain.path_cost`` of its path; length and turning add the
+    tabled values of :func:`_move_tables` in path order, so each equals
+    :func:`length_and_turning` of the path's cell centres.
     """
     k = len(offsets) - 1
     collisions = np.zeros(k, dtype=np.int64)
@@ -161,7 +178,6 @@ def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c):
     for i in range(k):
         longest = max(longest, offsets[i + 1] - offsets[i])
     steps = np.empty(longest)
-    points = np.empty((longest, 2))
     for i in range(k):
         a, b = offsets[i], offsets[i + 1]
         if a == b:
@@ -174,16 +190,23 @@ def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c):
             ends[i] = WRONG_END
         if collisions[i] or ends[i]:
             continue
-        nearest = np.inf
-        for j in range(b - a):
+        nearest = clearance[path[0, 0], path[0, 1]]
+        length = 0.0
+        turned = 0.0
+        previous = -1
+        for j in range(b - a - 1):
             r, c = path[j, 0], path[j, 1]
-            if j + 1 < b - a:
-                steps[j] = step_cost(cost[r, c], cost[path[j + 1, 0], path[j + 1, 1]], path[j + 1, 0] != r and path[j + 1, 1] != c)
-            points[j, 0] = c + 0.5
-            points[j, 1] = r + 0.5
-            nearest = min(nearest, clearance[r, c])
+            nr, nc = path[j + 1, 0], path[j + 1, 1]
+            steps[j] = step_cost(cost[r, c], cost[nr, nc], nr != r and nc != c)
+            move = _ACTION_OF_STEP[nr - r + 1, nc - c + 1]
+            length += move_lengths[move]
+            if previous >= 0:
+                turned += turns[previous, move]
+            previous = move
+            nearest = min(nearest, clearance[nr, nc])
         costs[i] = pairwise_sum(steps, 0, b - a - 1) if b - a > 1 else 0.0
-        lengths[i], turning[i] = length_and_turning(points[: b - a])
+        lengths[i] = length
+        turning[i] = turned
         clear[i] = nearest
     return collisions, ends, costs, lengths, turning, clear
 
@@ -267,15 +290,16 @@ class ScoredRovers:
     def __len__(self) -> int:
         return len(self.status)
 
-    def rows(self) -> list[tuple]:
-        """The rovers as tuples in the ``results`` column order after ``run_id, rover_index``; NULL for nan."""
+    def rows(self, run_id: int) -> Iterator[tuple]:
+        """The rovers as rows of the ``results`` table (``run_id``, rover index, then the metrics); None for NULL."""
+        k = len(self)
         columns = [
-            self.status, self.success.astype(int).tolist(), self.valid.astype(int).tolist(), _nullable(self.cost),
+            repeat(run_id, k), range(k), self.status, self.success.astype(int).tolist(), self.valid.astype(int).tolist(), _nullable(self.cost),
             _nullable(self.ratio), self.optimal.astype(int).tolist(), self.collisions.tolist(), _nullable(self.length_cells),
             _nullable(self.length_m), _nullable(self.smoothness), _nullable(self.clearance), self.expansions.tolist(),
             self.samples.tolist(), self.message,
         ]  # fmt: skip
-        return list(zip(*columns))
+        return zip(*columns)
 
     def row(self, k: int) -> QueryMetrics:
         """Rover k's metrics, None where the stored value is NULL."""
@@ -288,6 +312,9 @@ def _python(value: object) -> object:
     if isinstance(value, np.generic):
         value = value.item()
     return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+_STATUS_TEXT = np.array([status.value for status in STATUSES], dtype=object)
 
 
 def _nullable(values: np.ndarray) -> list[float | None]:
@@ -354,7 +381,7 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
     else:
         cells = np.ascontiguousarray(batch.points, dtype=np.int64)
         collisions, ends, costs, lengths, turning, clear = _judge_cells(
-            context.cost, context.clearance, cells, batch.offsets, starts, plan.goal[0], plan.goal[1]
+            context.cost, context.clearance, cells, batch.offsets, starts, plan.goal[0], plan.goal[1], *_move_tables()
         )
     problems = dict.fromkeys(range(k), problem) if problem else _end_problems(ends, batch, starts, plan.goal, any_angle)
     for i in np.flatnonzero(collisions).tolist():
@@ -367,7 +394,7 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
         ratio = costs / optima
     metres = lengths * context.meters_per_cell if context.meters_per_cell else np.full(k, np.nan)
     return ScoredRovers(
-        status=[STATUSES[code].value for code in batch.codes.tolist()],
+        status=_STATUS_TEXT[batch.codes].tolist(),
         success=success,
         valid=valid,
         cost=costs,

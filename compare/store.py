@@ -15,6 +15,7 @@ import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from itertools import repeat
 from pathlib import Path
 
 import numpy as np
@@ -273,14 +274,13 @@ class Store:
                 "INSERT INTO map_arrays VALUES (?, ?, ?, ?, ?)",
                 [(map_index, name, *encode_array(array)) for name, array in arrays.items()],
             )
-            self.db.executemany(
-                "INSERT INTO queries VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [
-                    (map_index, g, i, gq.goal[0], gq.goal[1], int(s[0]), int(s[1]), int(b), float(o))
-                    for g, gq in enumerate(queries)
-                    for i, (s, b, o) in enumerate(zip(gq.starts, gq.band, gq.optimum))
-                ],
-            )
+            for g, gq in enumerate(queries):
+                k = len(gq.starts)
+                self.db.executemany(
+                    "INSERT INTO queries VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    zip(repeat(map_index, k), repeat(g, k), range(k), repeat(gq.goal[0], k), repeat(gq.goal[1], k),
+                        gq.starts[:, 0].tolist(), gq.starts[:, 1].tolist(), gq.band.tolist(), gq.optimum.astype(float).tolist()),
+                )  # fmt: skip
 
     def queries(self, map_index: int) -> list[GoalQueries]:
         rows = np.array(
@@ -347,10 +347,7 @@ class Store:
                     result.worker_pid, result.worker_seconds, invocation, now(),
                 ),
             ).fetchone()[0]  # fmt: skip
-            self.db.executemany(
-                "INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [(run_id, i, *row) for i, row in enumerate(scored.rows())],
-            )
+            self.db.executemany("INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", scored.rows(run_id))
             self.db.executemany(
                 "INSERT INTO paths VALUES (?, ?, ?, ?)",
                 [(run_id, i, kind, json.dumps(points)) for i, (kind, points) in paths.items()],

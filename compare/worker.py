@@ -21,6 +21,8 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Mapping
+from dataclasses import replace
 from multiprocessing.connection import Connection
 
 import numpy as np
@@ -126,9 +128,19 @@ def plan_problem(plan: object, rovers: int) -> str:
         counts = getattr(batch, name)
         if not np.issubdtype(counts.dtype, np.integer) or (counts < 0).any():
             return f"RoverBatch.{name} holds values that are not counts"
-    if not isinstance(batch.messages, dict) or not all(isinstance(m, str) for m in batch.messages.values()):
-        return "RoverBatch.messages is not a dict of strings"
+    if not isinstance(batch.messages, Mapping):
+        return f"RoverBatch.messages is {type(batch.messages).__name__}, not a mapping of rover index to text"
     return ""
+
+
+def _plain_messages(plan: Plan) -> Plan:
+    """The plan with its messages as a plain dict of int -> str (a planner may make them lazily; they are read here, off its clock)."""
+    messages = {}
+    for rover, message in plan.batch.messages.items():
+        if isinstance(rover, bool) or not isinstance(rover, (int, np.integer)) or not isinstance(message, str):
+            raise MalformedPlan(f"RoverBatch.messages maps {rover!r} to {type(message).__name__}, not a rover index to text")
+        messages[int(rover)] = message
+    return replace(plan, batch=replace(plan.batch, messages=messages))
 
 
 def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
@@ -153,6 +165,7 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
         problem = plan_problem(plan, len(task.starts))
         if problem:
             raise MalformedPlan(problem)
+        plan = _plain_messages(plan)
         cuda = _cuda()
         cuda_peak = int(cuda.max_memory_allocated()) if cuda is not None else None
     except Exception as error:

@@ -16,6 +16,7 @@ buffer, so K rovers cost one call each, not K Python loops.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,17 +155,47 @@ def rollout(
     return Rollouts(codes, lengths, costs, last, cells, offsets)
 
 
-def failure_messages(cost: np.ndarray, rollouts: Rollouts) -> dict[int, str]:
+@dataclass(frozen=True, eq=False)
+class FailureMessages(Mapping):
     """Why each rover that stopped short of the goal stopped, in words, keyed by rover index.
 
-    The facts (last cell, the cell it tried to enter, why that move was
-    refused) are gathered as arrays for all rovers at once; only the
-    sentences are made one by one.
+    The facts (last cell, the move refused and why, moves made) are arrays
+    gathered for all rovers at once; a sentence is made only when it is read.
+    Formatting 10⁵ sentences would cost more than the 10⁵ rollouts, and a
+    rover's message is a diagnosis for a person, not part of its plan.
     """
+
+    rovers: np.ndarray  # (n,) indices of the failed rovers, increasing
+    codes: np.ndarray  # (n,) COLLISION / LOOP / STEP_LIMIT
+    ends: np.ndarray  # (n, 2) the last cell reached
+    actions: np.ndarray  # (n,) the action tried last
+    targets: np.ndarray  # (n, 2) the cell it would have entered
+    reasons: np.ndarray  # (n,) 0 leaves the map, 1 enters an obstacle, 2 cuts a corner
+    moves: np.ndarray  # (n,) moves made
+
+    def __len__(self) -> int:
+        return len(self.rovers)
+
+    def __iter__(self) -> Iterator[int]:
+        return iter(self.rovers.tolist())
+
+    def __getitem__(self, rover: int) -> str:
+        i = int(np.searchsorted(self.rovers, rover))
+        if i == len(self.rovers) or self.rovers[i] != rover:
+            raise KeyError(rover)
+        r, c = self.ends[i].tolist()
+        if self.codes[i] == COLLISION:
+            tr, tc = self.targets[i].tolist()
+            refused = ("leaves the map", f"enters the obstacle ({tr}, {tc})", "cuts an obstacle corner")[self.reasons[i]]
+            return f"argmax action {ACTION_NAMES[self.actions[i]]} at ({r}, {c}) {refused}"
+        if self.codes[i] == LOOP:
+            return f"the greedy policy returns to ({r}, {c}) and would cycle"
+        return f"stopped at ({r}, {c}) after {int(self.moves[i])} moves (step limit)"
+
+
+def failure_messages(cost: np.ndarray, rollouts: Rollouts) -> FailureMessages:
+    """The :class:`FailureMessages` of every rover of ``rollouts`` that was not SOLVED."""
     failed = np.flatnonzero(rollouts.codes != SOLVED)
-    if len(failed) == 0:
-        return {}
-    codes = rollouts.codes[failed]
     ends = rollouts.cells[rollouts.offsets[failed] + rollouts.lengths[failed] - 1]
     actions = np.maximum(rollouts.last_actions[failed], 0)
     targets = ends + np.stack([DELTA_ROW[actions], DELTA_COL[actions]], axis=1)
@@ -172,17 +203,5 @@ def failure_messages(cost: np.ndarray, rollouts: Rollouts) -> dict[int, str]:
     inside = (targets[:, 0] >= 0) & (targets[:, 0] < h) & (targets[:, 1] >= 0) & (targets[:, 1] < w)
     blocked = np.zeros(len(failed), dtype=bool)
     blocked[inside] = ~np.isfinite(cost[targets[inside, 0], targets[inside, 1]])
-    why = np.where(~inside, 0, np.where(blocked, 1, 2))
-    out = {}
-    for k, code, (r, c), action, (tr, tc), reason, moves in zip(
-        failed.tolist(), codes.tolist(), ends.tolist(), actions.tolist(), targets.tolist(), why.tolist(),
-        (rollouts.lengths[failed] - 1).tolist(),
-    ):  # fmt: skip
-        if code == COLLISION:
-            refused = ("leaves the map", f"enters the obstacle ({tr}, {tc})", "cuts an obstacle corner")[reason]
-            out[k] = f"argmax action {ACTION_NAMES[action]} at ({r}, {c}) {refused}"
-        elif code == LOOP:
-            out[k] = f"the greedy policy returns to ({r}, {c}) and would cycle"
-        else:
-            out[k] = f"stopped at ({r}, {c}) after {moves} moves (step limit)"
-    return out
+    reasons = np.where(~inside, 0, np.where(blocked, 1, 2))
+    return FailureMessages(failed, rollouts.codes[failed], ends, actions, targets, reasons, rollouts.lengths[failed] - 1)

@@ -91,8 +91,12 @@ class OptimalPaths:
         """(offsets, cells, costs) of every (K, 2) start: path k is ``cells[offsets[k]:offsets[k + 1]]``,
         empty with cost inf where the goal is unreachable; costs are ``terrain.path_cost`` of each path."""
         starts = np.ascontiguousarray(starts, dtype=np.int64).reshape(-1, 2)
-        offsets, cells, costs = walk_canonical_paths(self.action, self.depth, self.step, self.width, starts)
-        costs[offsets[1:] == offsets[:-1]] = np.inf
+        lengths = self.depth[starts[:, 0] * self.width + starts[:, 1]]
+        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=offsets[1:])
+        cells = np.empty((offsets[-1], 2), dtype=np.int64)
+        costs = walk_canonical_paths(self.action, self.step, self.width, starts, offsets, cells)
+        costs[lengths == 0] = np.inf
         return offsets, cells, costs
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import enum
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -95,7 +96,8 @@ class RoverBatch:
 
     Rover k's path is ``points[offsets[k]:offsets[k + 1]]`` -- (row, col)
     int64 cells, or (x, y) float64 waypoints for any-angle planners. Only
-    rovers with something to say have an entry in ``messages``. Arrays make
+    rovers with something to say have an entry in ``messages`` (any mapping:
+    a planner may make its sentences lazily, when read). Arrays make
     K rovers cost one allocation each instead of K objects; the per-rover
     view (:meth:`rover`) is built only when asked for.
     """
@@ -107,7 +109,7 @@ class RoverBatch:
     points: np.ndarray  # (offsets[-1], 2)
     expansions: np.ndarray  # (K,) int64
     samples: np.ndarray  # (K,) int64
-    messages: dict[int, str] = field(default_factory=dict)
+    messages: Mapping[int, str] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.codes)
@@ -136,7 +138,7 @@ class RoverBatch:
         points: np.ndarray,
         expansions: np.ndarray | None = None,
         samples: np.ndarray | None = None,
-        messages: dict[int, str] | None = None,
+        messages: Mapping[int, str] | None = None,
     ) -> RoverBatch:
         """A batch with its arrays in the stored dtypes; counters default to zero."""
         k = len(codes)

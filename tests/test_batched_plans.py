@@ -11,7 +11,7 @@ from reference import networkx_costs_to, random_map
 
 import planners
 import terrain
-from compare.metrics import MapContext, score_plan, score_rover
+from compare.metrics import MapContext, length_and_turning, score_plan, score_rover
 from compare.worker import plan_problem
 from planners import STATUSES, Plan, RoverBatch, RoverPlan, Status
 from planners.seeds import rover_seeds
@@ -173,3 +173,34 @@ def test_the_worker_names_what_is_wrong_with_a_plan() -> None:
     assert "setup_seconds" in plan_problem(Plan("x", plan.goal, plan.batch, float("nan"), 0.0), 4)
     short = RoverBatch.build(plan.batch.starts, plan.batch.codes, plan.batch.costs, plan.batch.offsets, plan.batch.points[:-1])
     assert "offsets say" in plan_problem(Plan("x", plan.goal, short, 0.0, 0.0), 4)
+
+
+def test_judged_lengths_turns_and_clearances_are_those_of_each_path() -> None:
+    world = terrain.make("grid-random-v1", size=(30, 41), density=0.25, cost_range=(1.0, 3.0), seed=7)
+    free = np.argwhere(world.free)
+    goal = tuple(int(v) for v in free[len(free) // 3])
+    field = planners.dijkstra.cost_to_go(world, goal)
+    starts = free[field.reachable[free[:, 0], free[:, 1]]][::5]
+    plan = planners.make("dijkstra").plan(world, goal, starts)
+    context = MapContext.of(world)
+    scored = score_plan(context, plan, starts, field.cost[starts[:, 0], starts[:, 1]])
+    assert scored.success.all()
+    for k in range(len(starts)):
+        cells = plan.batch.path(k)
+        length, turning = length_and_turning(np.ascontiguousarray(cells[:, ::-1] + 0.5))
+        assert (scored.length_cells[k], scored.smoothness[k]) == (length, turning)
+        assert scored.cost[k] == _numpy_path_cost(world.cost, cells)
+        assert scored.clearance[k] == context.clearance[cells[:, 0], cells[:, 1]].min()
+
+
+def test_learned_failure_messages_are_made_when_read() -> None:
+    world = terrain.make("grid-rects-v1", size=32, seed=8)
+    free = np.argwhere(world.free)
+    plan = planners.make("vin").plan(world, tuple(free[0]), free[1::9])
+    failed = [k for k, status in enumerate(plan.statuses) if status is not Status.SOLVED]
+    assert failed and sorted(plan.batch.messages) == failed and not isinstance(plan.batch.messages, dict)
+    assert all(plan.rovers[k].message for k in failed)
+    assert plan_problem(plan, len(free[1::9])) == ""
+    listed = Plan("x", plan.goal, RoverBatch.build(plan.batch.starts, plan.batch.codes, plan.batch.costs, plan.batch.offsets,
+                                                   plan.batch.points, messages=["no"]), 0.0, 0.0)  # fmt: skip
+    assert "not a mapping" in plan_problem(listed, len(free[1::9]))

@@ -236,21 +236,20 @@ def canonical_paths_table(masks, reachable, cost):
 
 
 @njit(cache=True)
-def walk_canonical_paths(action, depth, step, width, starts):
-    """The paths of every (K, 2) start along :func:`canonical_paths_table`: (offsets, cells, costs).
+def walk_canonical_paths(action, step, width, starts, offsets, cells):
+    """Write the path of every (K, 2) start along :func:`canonical_paths_table` into
+    ``cells[offsets[k]:offsets[k + 1]]``; returns the (K,) path costs.
 
-    Rover k's path is ``cells[offsets[k]:offsets[k + 1]]``, empty with cost 0
-    where the goal is unreachable; costs add the step costs in the order of
-    :func:`terrain.moves.pairwise_sum`, so they equal ``terrain.path_cost``.
+    The caller sizes ``offsets`` from the table's depths and allocates
+    ``cells`` (numpy asks the kernel for huge pages on large arrays, which
+    halves the time of writing millions of cells).  Costs add the step costs
+    in the order of :func:`terrain.moves.pairwise_sum`, so they equal
+    ``terrain.path_cost``; 0 for an empty or one-cell path.
     """
     k = starts.shape[0]
-    offsets = np.zeros(k + 1, dtype=np.int64)
     longest = 0
     for i in range(k):
-        n = depth[starts[i, 0] * width + starts[i, 1]]
-        offsets[i + 1] = offsets[i] + n
-        longest = max(longest, n)
-    cells = np.empty((offsets[k], 2), dtype=np.int64)
+        longest = max(longest, offsets[i + 1] - offsets[i])
     costs = np.zeros(k)
     steps = np.empty(longest)  # one rover's step costs at a time: stays in cache
     for i in range(k):
@@ -267,4 +266,4 @@ def walk_canonical_paths(action, depth, step, width, starts):
                 c += DELTA_COL[action[u]]
         if n > 1:
             costs[i] = pairwise_sum(steps, 0, n - 1)
-    return offsets, cells, costs
+    return costs
