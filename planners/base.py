@@ -148,8 +148,8 @@ class Planner:
         override it so that K rovers cost one compiled call, not K objects.
         """
         cells = [(int(r), int(c)) for r, c in starts.tolist()]
-        rover_seeds = [None] * len(cells) if seeds is None else seeds.tolist()
-        return RoverBatch.from_rovers(self.solve_all(state, cells, budget, rover_seeds), self.any_angle)
+        per_rover = [None] * len(cells) if seeds is None else seeds.tolist()
+        return RoverBatch.from_rovers(self.solve_all(state, cells, budget, per_rover), self.any_angle)
 
 
 class _Query:
@@ -163,10 +163,9 @@ class _Query:
 def _free_starts(terrain: Terrain, cells: np.ndarray) -> np.ndarray:
     """(K,) bool: the starts inside the map and on a free cell."""
     h, w = terrain.shape
-    inside = (cells[:, 0] >= 0) & (cells[:, 0] < h) & (cells[:, 1] >= 0) & (cells[:, 1] < w)
-    valid = inside.copy()
-    valid[inside] = np.isfinite(terrain.cost[cells[inside, 0], cells[inside, 1]])
-    return valid
+    rows, cols = cells[:, 0], cells[:, 1]
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    return inside & np.isfinite(terrain.cost[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)])
 
 
 def _all_with_status(cells: np.ndarray, status: Status, message: str, any_angle: bool) -> RoverBatch:

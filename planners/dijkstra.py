@@ -71,7 +71,10 @@ class CostToGo:
 
     def paths(self, cost: np.ndarray) -> OptimalPaths:
         """The table every rover's optimal path is read from, costed on ``cost`` (the map searched)."""
-        return OptimalPaths(*canonical_paths_table(self.action_mask, self.reachable, cost), cost.shape[1])
+        h, w = cost.shape
+        dist = np.full((h + 2, w + 2), UNREACHED, dtype=np.int64)
+        dist[1:-1, 1:-1] = self.integer
+        return OptimalPaths.of(padded_cost(cost), padded_offsets(w), cost.shape, self.scale, dist.ravel())
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +90,11 @@ class OptimalPaths:
     step: np.ndarray  # (h * w,) float cost of the first move
     width: int
 
+    @classmethod
+    def of(cls, padded: np.ndarray, offsets: np.ndarray, shape: tuple[int, int], scale: float, dist: np.ndarray) -> OptimalPaths:
+        """The table of a finished backward search (``dist`` over the padded map)."""
+        return cls(*canonical_paths_table(padded, offsets, shape, scale, dist), shape[1])
+
     def from_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(offsets, cells, costs) of every (K, 2) start: path k is ``cells[offsets[k]:offsets[k + 1]]``,
         empty with cost inf where the goal is unreachable; costs are ``terrain.path_cost`` of each path."""
@@ -100,11 +108,8 @@ class OptimalPaths:
         return offsets, cells, costs
 
 
-def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> CostToGo:
-    """Run the backward search from ``goal`` over the whole map.
-
-    Raises BudgetExhausted if ``budget`` ends before every reachable cell is settled.
-    """
+def _backward_search(terrain: Terrain, goal: Cell, budget: Budget | None) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, int]:
+    """(padded map, offsets, scale, padded dist, expansions) of the search from ``goal`` over the whole map."""
     h, w = terrain.shape
     padded = padded_cost(terrain.cost)
     offsets = padded_offsets(w)
@@ -119,6 +124,16 @@ def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> Co
     outcome, expansions = search.run(kernel, budget or Budget())
     if outcome == OUT_OF_BUDGET:
         raise BudgetExhausted(f"Dijkstra settled {expansions} cells before the budget ended")
+    return padded, offsets, scale, dist, expansions
+
+
+def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> CostToGo:
+    """Run the backward search from ``goal`` over the whole map.
+
+    Raises BudgetExhausted if ``budget`` ends before every reachable cell is settled.
+    """
+    h, w = terrain.shape
+    padded, offsets, scale, dist, expansions = _backward_search(terrain, goal, budget)
     masks = optimal_action_masks(padded, offsets, (h, w), scale, dist)
     integer = dist.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
     return CostToGo(goal, integer, scale, masks, expansions)
@@ -131,11 +146,11 @@ class DijkstraPlanner(Planner):
     tags = frozenset({"optimal"})
     description = "exact backward Dijkstra from the goal; all rovers share one search"
 
-    def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Field:
-        field = cost_to_go(terrain, goal, budget)
-        return _Field(field, field.paths(terrain.cost))
+    def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Paths:
+        padded, offsets, scale, dist, expansions = _backward_search(terrain, goal, budget)
+        return _Paths(OptimalPaths.of(padded, offsets, terrain.shape, scale, dist), expansions)
 
-    def solve_batch(self, state: _Field, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
+    def solve_batch(self, state: _Paths, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
         offsets, cells, costs = state.paths.from_starts(starts)
         unreachable = np.isinf(costs)
         codes = np.where(unreachable, CODE[Status.NO_PATH], CODE[Status.SOLVED])
@@ -144,10 +159,6 @@ class DijkstraPlanner(Planner):
 
 
 @dataclass(frozen=True, eq=False)
-class _Field:
-    field: CostToGo
+class _Paths:
     paths: OptimalPaths
-
-    @property
-    def expansions(self) -> int:
-        return self.field.expansions
+    expansions: int

@@ -170,7 +170,7 @@ def path_violation(cost: np.ndarray, path: np.ndarray) -> str | None:
     return None
 
 
-@njit(cache=True)
+@array_helper
 def _block_sum(values, first, n):
     """numpy's sum of at most 128 values: eight running partial sums, then the rest in order."""
     if n < 8:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from terrain.moves import DELTA_COL, DELTA_ROW, edge_weight, padded_move_allowed, pairwise_sum, step_cost
+from terrain.moves import DELTA_COL, DELTA_ROW, array_helper, edge_weight, padded_move_allowed, pairwise_sum, step_cost
 
 from .frontier import pop, push
 
@@ -133,12 +133,20 @@ def trace_parents(parent, start, goal, width, border):
     return path
 
 
+@array_helper
+def _optimal_move(padded, offsets, scale, dist, u, action):
+    """Whether the move ``action`` from the reached cell u starts an optimal path: dist[u] == weight(u, v) + dist[v]."""
+    if not padded_move_allowed(padded, u, action, offsets):
+        return False
+    v = u + offsets[action]
+    return dist[v] != UNREACHED and dist[v] + edge_weight(padded[u], padded[v], action, scale) == dist[u]
+
+
 @njit(cache=True)
 def optimal_action_masks(padded, offsets, shape, scale, dist):
     """8-bit mask per cell: bit a is set when action a starts an optimal path.
 
-    A move u -> v is optimal exactly when dist[u] == weight(u, v) + dist[v];
-    every tied action is kept.  Goal and unreachable cells get 0.
+    Every tied action is kept.  Goal and unreachable cells get 0.
     """
     h, w = shape
     width = offsets[1]
@@ -149,10 +157,7 @@ def optimal_action_masks(padded, offsets, shape, scale, dist):
             if dist[u] == UNREACHED or dist[u] == 0:
                 continue
             for action in range(8):
-                if not padded_move_allowed(padded, u, action, offsets):
-                    continue
-                v = u + offsets[action]
-                if dist[v] != UNREACHED and dist[v] + edge_weight(padded[u], padded[v], action, scale) == dist[u]:
+                if _optimal_move(padded, offsets, scale, dist, u, action):
                     masks[r, c] |= np.uint8(1 << action)
     return masks
 
@@ -194,29 +199,35 @@ def follow_actions(masks, start_r, start_c):
 
 
 @njit(cache=True)
-def canonical_paths_table(masks, reachable, cost):
-    """Per cell: the lowest-index optimal action (-1 at the goal and where unreachable),
-    the number of cells on the path it starts (0 where unreachable), and the float cost
-    of its first step (:func:`terrain.moves.step_cost`).
+def canonical_paths_table(padded, offsets, shape, scale, dist):
+    """Per cell (index r * w + c): the lowest-index optimal action (-1 at the goal and where
+    unreachable), the number of cells on the path it starts (0 where unreachable), and the
+    float cost of its first move (:func:`terrain.moves.step_cost`).
 
-    Built once per (map, goal) so that a rover's path is a plain walk along
-    stored actions; each cell's path length comes from memoised walks, so
-    the table costs O(h * w) however many rovers read it.
+    The action is the lowest set bit of :func:`optimal_action_masks`, read
+    from the search's costs directly.  Built once per (map, goal) so that a
+    rover's path is a plain walk along stored actions; each cell's path
+    length comes from memoised walks, so the table costs O(h * w) however
+    many rovers read it.
     """
-    h, w = masks.shape
+    h, w = shape
+    width = offsets[1]
     action = np.full(h * w, -1, dtype=np.int8)
     depth = np.zeros(h * w, dtype=np.int64)
     step = np.zeros(h * w)
     for r in range(h):
         for c in range(w):
-            if not reachable[r, c]:
+            u = (r + 1) * width + c + 1
+            if dist[u] == UNREACHED:
                 continue
-            if masks[r, c] == 0:
+            if dist[u] == 0:
                 depth[r * w + c] = 1  # the goal
                 continue
-            a = _lowest_bit(masks[r, c])
+            a = 0
+            while not _optimal_move(padded, offsets, scale, dist, u, a):
+                a += 1
             action[r * w + c] = a
-            step[r * w + c] = step_cost(cost[r, c], cost[r + DELTA_ROW[a], c + DELTA_COL[a]], a >= 4)
+            step[r * w + c] = step_cost(padded[u], padded[u + offsets[a]], a >= 4)
     chain = np.empty(h * w, dtype=np.int64)
     for u in range(h * w):
         if depth[u] != 0 or action[u] < 0:
