@@ -18,6 +18,9 @@ repeats of:
   on the same greedy actions) / K, i.e. what building the results costs.
 
 A* plans one search per rover, so it runs only up to ``--astar-max`` rovers.
+The script uses only the public Plan API, so it also runs against an older
+checkout (``PYTHONPATH=that/checkout``) for a before/after table from one
+machine.
 """
 
 from __future__ import annotations
@@ -61,7 +64,7 @@ def measure(planner: planners.Planner, world: terrain.Terrain, goal: tuple[int, 
         rows.append((total, plan.setup_seconds, plan.planning_seconds))
     total, setup, planning = (statistics.median(column) for column in zip(*rows))
     out = {"total": total, "setup": setup, "planning": planning, "other": total - setup - planning,
-           "solved": float(np.mean(plan.batch.codes == 0))}  # fmt: skip
+           "solved": float(np.mean([status == "solved" for status in plan.statuses]))}  # fmt: skip
     if "learned" in planner.tags:
         actions = planner.setup(world, goal, None, None).actions
         rollout_times = []

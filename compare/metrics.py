@@ -141,8 +141,8 @@ class MapContext:
         return cls(truth.cost, clearance, truth.meters_per_cell)
 
 
-#: How a path's end points failed the judge (``_judge_*`` kernels).
-ENDS_OK, WRONG_START, WRONG_END, NOT_FINITE = 0, 1, 2, 3
+#: How a path's end points failed the judge (``_judge_*`` kernels); 0 when they are right.
+WRONG_START, WRONG_END, NOT_FINITE = 1, 2, 3
 
 
 @functools.cache

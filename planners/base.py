@@ -21,6 +21,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from terrain import Cell, Terrain, TerrainError, as_cell, as_cells
+from terrain.moves import cells_free
 
 from .plan import CODE, Budget, Plan, RoverBatch, RoverPlan, Status
 from .seeds import rover_seeds
@@ -87,7 +88,7 @@ class Planner:
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
             raise ValueError(f"seed must be a non-negative integer or None; got {seed!r}")
         seeds = None if seed is None else rover_seeds(seed, len(cells))
-        valid = _free_starts(terrain, cells)
+        valid = cells_free(terrain.cost, cells)
 
         started = time.perf_counter()
         try:
@@ -158,14 +159,6 @@ class _Query:
     def __init__(self, terrain: Terrain, goal: Cell) -> None:
         self.terrain = terrain
         self.goal = goal
-
-
-def _free_starts(terrain: Terrain, cells: np.ndarray) -> np.ndarray:
-    """(K,) bool: the starts inside the map and on a free cell."""
-    h, w = terrain.shape
-    rows, cols = cells[:, 0], cells[:, 1]
-    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-    return inside & np.isfinite(terrain.cost[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)])
 
 
 def _all_with_status(cells: np.ndarray, status: Status, message: str, any_angle: bool) -> RoverBatch:

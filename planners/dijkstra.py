@@ -79,13 +79,15 @@ class CostToGo:
 
 @dataclass(frozen=True, eq=False)
 class OptimalPaths:
-    """Per cell, the first move of its canonical optimal path, the path's length and the step's cost.
+    """Per cell, the next cell of its canonical optimal path, the path's length and the first move's cost.
 
     Built once per (map, goal); the paths of K rovers are then one compiled
     walk (:meth:`from_starts`), whatever K is.
     """
 
-    action: np.ndarray  # (h * w,) int8, -1 at the goal and where unreachable
+    successor: np.ndarray  # (h * w,) int32 flat index of the next cell; the goal's is itself, -1 where unreachable
+    rows: np.ndarray  # (h * w,) int32 row of each cell
+    cols: np.ndarray  # (h * w,) int32 column of each cell
     depth: np.ndarray  # (h * w,) cells on the path, 0 where unreachable
     step: np.ndarray  # (h * w,) float cost of the first move
     width: int
@@ -103,7 +105,7 @@ class OptimalPaths:
         offsets = np.zeros(len(starts) + 1, dtype=np.int64)
         np.cumsum(lengths, out=offsets[1:])
         cells = np.empty((offsets[-1], 2), dtype=np.int64)
-        costs = walk_canonical_paths(self.action, self.step, self.width, starts, offsets, cells)
+        costs = walk_canonical_paths(self.successor, self.rows, self.cols, self.step, self.width, starts, offsets, cells)
         costs[lengths == 0] = np.inf
         return offsets, cells, costs
 

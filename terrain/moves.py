@@ -66,6 +66,17 @@ def move_allowed(cost: np.ndarray, r: int, c: int, action: int) -> bool:
     return True
 
 
+@njit(cache=True)
+def cells_free(cost: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """(K,) bool: whether each (row, col) of a (K, 2) array is inside the map and free."""
+    h, w = cost.shape
+    out = np.zeros(len(cells), dtype=np.bool_)
+    for i in range(len(cells)):
+        r, c = cells[i, 0], cells[i, 1]
+        out[i] = 0 <= r < h and 0 <= c < w and np.isfinite(cost[r, c])
+    return out
+
+
 def padded_cost(cost: np.ndarray) -> np.ndarray:
     """The map with a one-cell obstacle border, flattened: index (r + 1) * (w + 2) + c + 1.
 

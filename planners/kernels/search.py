@@ -200,54 +200,61 @@ def follow_actions(masks, start_r, start_c):
 
 @njit(cache=True)
 def canonical_paths_table(padded, offsets, shape, scale, dist):
-    """Per cell (index r * w + c): the lowest-index optimal action (-1 at the goal and where
-    unreachable), the number of cells on the path it starts (0 where unreachable), and the
-    float cost of its first move (:func:`terrain.moves.step_cost`).
+    """What a rover's optimal path is read from, per cell (index r * w + c).
 
-    The action is the lowest set bit of :func:`optimal_action_masks`, read
-    from the search's costs directly.  Built once per (map, goal) so that a
-    rover's path is a plain walk along stored actions; each cell's path
-    length comes from memoised walks, so the table costs O(h * w) however
-    many rovers read it.
+    Returns (successor, rows, cols, depth, step): the cell the lowest-index
+    optimal action leads to (the goal leads to itself; -1 where unreachable),
+    each cell's row and column, the number of cells on its path (0 where
+    unreachable), and the float cost of its first move
+    (:func:`terrain.moves.step_cost`).  The action is the lowest set bit of
+    :func:`optimal_action_masks`, read from the search's costs directly.
+    Built once per (map, goal), in O(h * w) (path lengths come from memoised
+    walks), so that a rover's path is a walk along stored successors.
     """
     h, w = shape
     width = offsets[1]
-    action = np.full(h * w, -1, dtype=np.int8)
+    successor = np.full(h * w, -1, dtype=np.int32)
+    rows = np.empty(h * w, dtype=np.int32)
+    cols = np.empty(h * w, dtype=np.int32)
     depth = np.zeros(h * w, dtype=np.int64)
     step = np.zeros(h * w)
     for r in range(h):
         for c in range(w):
+            i = r * w + c
+            rows[i] = r
+            cols[i] = c
             u = (r + 1) * width + c + 1
             if dist[u] == UNREACHED:
                 continue
-            if dist[u] == 0:
-                depth[r * w + c] = 1  # the goal
+            if dist[u] == 0:  # the goal
+                successor[i] = i
+                depth[i] = 1
                 continue
             a = 0
             while not _optimal_move(padded, offsets, scale, dist, u, a):
                 a += 1
-            action[r * w + c] = a
-            step[r * w + c] = step_cost(padded[u], padded[u + offsets[a]], a >= 4)
+            successor[i] = i + DELTA_ROW[a] * w + DELTA_COL[a]
+            step[i] = step_cost(padded[u], padded[u + offsets[a]], a >= 4)
     chain = np.empty(h * w, dtype=np.int64)
-    for u in range(h * w):
-        if depth[u] != 0 or action[u] < 0:
+    for i in range(h * w):
+        if depth[i] != 0 or successor[i] < 0:
             continue
         top = 0
-        v = u
-        while depth[v] == 0:  # v is reachable and not the goal, so it has an action
+        v = i
+        while depth[v] == 0:  # v is reachable and not the goal, so it has a successor
             chain[top] = v
             top += 1
-            v += DELTA_ROW[action[v]] * w + DELTA_COL[action[v]]
+            v = successor[v]
         known = depth[v]
         while top > 0:
             top -= 1
             known += 1
             depth[chain[top]] = known
-    return action, depth, step
+    return successor, rows, cols, depth, step
 
 
 @njit(cache=True)
-def walk_canonical_paths(action, step, width, starts, offsets, cells):
+def walk_canonical_paths(successor, rows, cols, step, width, starts, offsets, cells):
     """Write the path of every (K, 2) start along :func:`canonical_paths_table` into
     ``cells[offsets[k]:offsets[k + 1]]``; returns the (K,) path costs.
 
@@ -264,17 +271,14 @@ def walk_canonical_paths(action, step, width, starts, offsets, cells):
     costs = np.zeros(k)
     steps = np.empty(longest)  # one rover's step costs at a time: stays in cache
     for i in range(k):
-        r = starts[i, 0]
-        c = starts[i, 1]
         n = offsets[i + 1] - offsets[i]
+        path = cells[offsets[i] : offsets[i + 1]]
+        u = starts[i, 0] * width + starts[i, 1]
         for j in range(n):
-            cells[offsets[i] + j, 0] = r
-            cells[offsets[i] + j, 1] = c
-            u = r * width + c
+            path[j, 0] = rows[u]
+            path[j, 1] = cols[u]
             steps[j] = step[u]
-            if action[u] >= 0:
-                r += DELTA_ROW[action[u]]
-                c += DELTA_COL[action[u]]
+            u = successor[u]
         if n > 1:
             costs[i] = pairwise_sum(steps, 0, n - 1)
     return costs
