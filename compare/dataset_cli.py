@@ -8,6 +8,9 @@ import click
 from rich.console import Console
 from rich.table import Table
 
+from .executor_options import check_executor, executor_options
+from .run_cli import OneLineCommand
+
 
 class _UserError(click.ClickException):
     """A problem the user can fix: one line, exit code 2."""
@@ -44,7 +47,7 @@ def dataset() -> None:
     """Build and inspect expert datasets (maps, goals, starts and exact optimal-action labels)."""
 
 
-@dataset.command("build")
+@dataset.command("build", cls=OneLineCommand)
 @click.option("--preset", "preset_name", default=None, help="A named dataset: paper-grid64, paper-mars128, tiny-grid16, ...")
 @click.option("--generator", default=None, help="Terrain generator id (see `compare list --terrain`).")
 @click.option("--size", default=None, help="Map size N or ROWSxCOLS (cells for grid maps, pixels for mars-synth).")
@@ -61,15 +64,20 @@ def dataset() -> None:
     help="Keep starts whose optimal cost to the goal is in [LOW, HIGH].",
 )
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Dataset seed [0].")
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes [all CPUs].")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes, or Ray workers of one CPU each [all CPUs; with --executor ray, all of the cluster's].")
+@executor_options
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="New directory to write.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
 def build_command(
-    preset_name, generator, size, params, maps, goals_per_map, starts_per_goal, start_band, seed, workers, out, progress
+    preset_name, generator, size, params, maps, goals_per_map, starts_per_goal, start_band, seed, workers, executor, ray_address,
+    out, progress,
 ) -> None:
     """Generate maps, label every cell of every goal with the exact Dijkstra, and store them in OUT."""
     from learned.datasets import DatasetConfig, DatasetError, build_dataset, preset
     from terrain import TerrainError
+
+    from .ray_cluster import ClusterError
 
     extra = _params(params)
     if size is not None:
@@ -93,8 +101,14 @@ def build_command(
             if maps is None:
                 raise click.UsageError("--maps is required with --generator")
             config = DatasetConfig(generator=generator, params=extra, **chosen)
-        data = build_dataset(config, out, workers=workers, progress=progress, preset_name=preset_name)
-    except (DatasetError, TerrainError) as error:
+        check_executor(executor, ray_address)
+        if executor == "ray":
+            from .ray_dataset import build_on_ray
+
+            data = build_on_ray(config, out, workers=workers, address=ray_address, progress=progress, preset_name=preset_name)
+        else:
+            data = build_dataset(config, out, workers=workers, progress=progress, preset_name=preset_name)
+    except (DatasetError, TerrainError, ClusterError) as error:
         raise _UserError(str(error)) from None
     counts = data.manifest["counts"]
     click.echo(

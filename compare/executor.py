@@ -1,9 +1,9 @@
 """Executors run tasks and report every one of them, whatever happens to the planner.
 
 :class:`Executor` is the interface the runner uses: ``run(tasks)`` yields
-``(task, result)`` pairs as tasks finish, in any order.  A distributed
-backend implements the same method; metrics and storage never see how a
-task ran.
+``(task, result)`` pairs as tasks finish, in any order.  The distributed
+backend, :class:`compare.ray_executor.RayExecutor`, implements the same
+method; metrics and storage never see how a task ran.
 
 :class:`LocalProcessExecutor` runs at most ``workers`` tasks at once, one
 per worker process.  A worker serves one planner configuration only, so a
@@ -109,12 +109,12 @@ class _Lookahead:
 class LocalProcessExecutor:
     """At most ``workers`` tasks at once, each in a worker process of its planner, with time limits."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, threads: int | None = None) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1; got {workers}")
         self.workers = workers
-        #: Threads each worker's planner may use: the CPUs shared out between the workers.
-        self.threads = max(1, (os.cpu_count() or 1) // workers)
+        #: Threads each worker's planner may use: by default the CPUs shared out between the workers.
+        self.threads = threads or max(1, (os.cpu_count() or 1) // workers)
         self._context = _context()
         self._pool: list[_Worker] = []
 

@@ -13,6 +13,7 @@ checkpoint.  Nothing here trains, scores or draws by itself: it calls
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -24,6 +25,9 @@ from types import SimpleNamespace
 import numpy as np
 
 from planners.plan import Status
+
+from .executor_options import check_executor
+from .ray_cluster import session
 
 #: Networks trained on each dataset, in the table's column order; the two variants sit beside ``dbcnn``.
 MODELS = ("dbcnn", "dbcnn-coord", "dbcnn-coord-ctx", "vin", "resnet", "dcnn")
@@ -145,7 +149,8 @@ def _check_record(out: Path, scale: Scale) -> None:
 # ------------------------------------------------------------------ steps
 
 
-def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: bool) -> Path:
+def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: bool, executor: str = "local",
+                       ray_address: str | None = None) -> Path:  # fmt: skip
     """Build the suite's dataset; a complete one already there (a run killed before logging this step) is reused.
 
     ``build_dataset`` writes into a scratch directory and renames it when
@@ -153,9 +158,15 @@ def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int |
     """
     from learned.datasets import build_dataset, preset
 
+    from .ray_dataset import build_on_ray
+
     if not (directory / "manifest.json").exists():
         name, maps = scale.dataset_preset(suite)
-        build_dataset(preset(name, maps=maps, seed=scale.seed), directory, workers=workers, progress=progress, preset_name=name)
+        config = preset(name, maps=maps, seed=scale.seed)
+        if executor == "ray":
+            build_on_ray(config, directory, workers=workers, address=ray_address, progress=progress, preset_name=name)
+        else:
+            build_dataset(config, directory, workers=workers, progress=progress, preset_name=name)
     return directory / "manifest.json"
 
 
@@ -212,7 +223,8 @@ def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: st
     return out
 
 
-def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers: int | None, out: Path) -> Path:
+def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers: int | None, out: Path, executor: str = "local",
+                 ray_address: str | None = None) -> Path:  # fmt: skip
     """Every planner through ``compare run`` on the dataset's test queries; the store lands beside ``out``.
 
     The store (``results.sqlite`` in ``out``'s directory) is the harness's own,
@@ -222,7 +234,8 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     from dataclasses import replace
 
     from .dataset_suite import DatasetSuite
-    from .runner import RunConfig, Runner, command_line, default_workers
+    from .executor_options import open_executor
+    from .runner import RunConfig, Runner, command_line
     from .specs import resolve
     from .summary import summarize
 
@@ -235,9 +248,10 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     planner_list = ",".join(CLASSICAL) + "," + ",".join(f"{s.name}:weights={s.params['weights']},device={device}" for s in specs[2:])
     rovers = (suite.max_rovers,)
     command = command_line(planner_list, str(dataset), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, store_dir)
-    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, workers or default_workers(),
-                       store_dir, command)  # fmt: skip
-    outcome = Runner(config).run()
+    pool = open_executor(executor, workers, ray_address)
+    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, pool.workers, store_dir, command)
+    with pool:
+        outcome = Runner(config, pool).run()
     summary = summarize(outcome.store)
     outcome.store.close()
     k = suite.max_rovers
@@ -400,12 +414,21 @@ class Outcome:
 
 
 def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers: int | None = None, progress: bool = True,
-              say: Callable[[str], None] = lambda text: None) -> Outcome:  # fmt: skip
-    """Run (or continue) the whole reproduction at ``scale_name`` in ``out``."""
+              say: Callable[[str], None] = lambda text: None, executor: str = "local", ray_address: str | None = None) -> Outcome:  # fmt: skip
+    """Run (or continue) the whole reproduction at ``scale_name`` in ``out``.
+
+    With ``executor="ray"`` the dataset builds and the harness runs go to Ray
+    (one connection for the whole reproduction); training and scoring stay here.
+    """
     if scale_name not in SCALES:
         raise ReproduceError(f"unknown scale {scale_name!r}; known: {', '.join(SCALES)}")
-    scale = SCALES[scale_name]
-    out = Path(out)
+    check_executor(executor, ray_address)
+    with session(ray_address, workers) if executor == "ray" else contextlib.nullcontext():
+        return _reproduce(SCALES[scale_name], Path(out), device, workers, progress, say, executor, ray_address)
+
+
+def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progress: bool, say: Callable[[str], None],
+               executor: str, ray_address: str | None) -> Outcome:  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     _check_record(out, scale)
     log = StepLog(out)
@@ -427,7 +450,8 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
     for suite in SUITES:
         dataset = out / "datasets" / suite
         runs = out / "runs" / suite
-        step(f"dataset/{suite}", dataset / "manifest.json", build_dataset_step, scale, suite, dataset, workers, progress)
+        step(f"dataset/{suite}", dataset / "manifest.json", build_dataset_step, scale, suite, dataset, workers, progress,
+             executor, ray_address)  # fmt: skip
         scores[suite] = {}
         for model in MODELS:
             run = runs / model
@@ -437,7 +461,8 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
             scores[suite][model] = json.loads(result.read_text())
         for mode in HARNESS_MODES[suite]:
             summary = out / "harness" / f"{suite}-{mode}" / "summary.json"
-            step(f"harness/{suite}-{mode}", summary, harness_step, dataset, runs, mode, device, workers, summary)
+            step(f"harness/{suite}-{mode}", summary, harness_step, dataset, runs, mode, device, workers, summary, executor,
+                 ray_address)  # fmt: skip
             harness[f"{suite}/{mode}"] = json.loads(summary.read_text())
         curves = out / "figures" / f"curves-{suite}.png"
         curves.parent.mkdir(parents=True, exist_ok=True)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import click
 
+from .executor_options import executor_options
 from .reproduce import SCALES
+from .run_cli import OneLineCommand
 
 
 class _UserError(click.ClickException):
@@ -18,7 +20,7 @@ def reproduce_group() -> None:
     """Reproduce a paper's experiments with this project's datasets, trainer and harness."""
 
 
-@reproduce_group.command("paper")
+@reproduce_group.command("paper", cls=OneLineCommand)
 @click.option(
     "--scale",
     required=True,
@@ -29,9 +31,12 @@ def reproduce_group() -> None:
 @click.option(
     "--out", "out", default=None, type=click.Path(file_okay=False), help="Output directory [default: reproduction/<scale>]."
 )
-@click.option("--workers", default=None, type=click.IntRange(min=1), help="Dataset-build worker processes [all CPUs].")
+@click.option("--workers", default=None, type=click.IntRange(min=1),
+              help="Dataset-build workers [all CPUs] and harness workers [half the CPUs]; with --ray-address, the cluster's CPUs.")
+@executor_options
 @click.option("--progress/--no-progress", default=True, help="Show progress bars.")
-def paper_command(scale: str, device: str, out: str | None, workers: int | None, progress: bool) -> None:
+def paper_command(scale: str, device: str, out: str | None, workers: int | None, executor: str, ray_address: str | None,
+                  progress: bool) -> None:  # fmt: skip
     """Build the datasets, train and score the networks, run every planner through the harness, draw the figures, write table.md.
 
     Resumable: run the same command again after an interruption and it skips the finished steps.
@@ -41,12 +46,14 @@ def paper_command(scale: str, device: str, out: str | None, workers: int | None,
     from learned.training import TrainingError
     from learned.weights import WeightsError
 
+    from .ray_cluster import ClusterError
     from .reproduce import ReproduceError, reproduce
 
     out = out or f"reproduction/{scale}"
     try:
-        outcome = reproduce(scale, out, device=device, workers=workers, progress=progress, say=click.echo)
-    except (ReproduceError, TrainingError, DatasetError, CheckpointError, WeightsError) as error:
+        outcome = reproduce(scale, out, device=device, workers=workers, progress=progress, say=click.echo, executor=executor,
+                            ray_address=ray_address)  # fmt: skip
+    except (ReproduceError, TrainingError, DatasetError, CheckpointError, WeightsError, ClusterError) as error:
         raise _UserError(str(error)) from None
     click.echo(
         f"{len(outcome.ran)} steps run, {len(outcome.skipped)} already done; table in {outcome.out}/table.md, figures in {outcome.out}/figures"

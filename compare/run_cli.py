@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING
 import click
 from rich.console import Console
 
+from .executor_options import executor_options
+
 if TYPE_CHECKING:
     from .runner import RunConfig, RunOutcome
 
@@ -106,7 +108,10 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Suite instance: maps, queries and planner seeds [default: the suite's].")
 @click.option("--budget", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_BUDGET_S, show_default=True,
               help="Seconds per rover query (planners.Budget).")  # fmt: skip
-@click.option("--workers", type=click.IntRange(min=1), default=None, help="Worker processes [default: half the CPUs].")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Tasks at once: worker processes, or Ray workers of one CPU each [default: half the CPUs; "
+                   "with --ray-address, every CPU of the cluster].")  # fmt: skip
+@executor_options
 @click.option("--device", default=None, help="Device for planners that take one (cpu, cuda, cuda:N).")
 @click.option("--map", "map_mode", type=click.Choice(MAP_MODES), default=None,
               help="What non-learned planners see: the true cost grid (oracle) or one estimated from the image (perceived); "
@@ -118,8 +123,9 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
 def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
-                budget: float, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
-                task_timeout: float | None, retry_failed: bool, out: Path | None) -> None:  # fmt: skip
+                budget: float, workers: int | None, executor: str, ray_address: str | None, device: str | None,
+                map_mode: str | None, baseline: str | None, task_timeout: float | None, retry_failed: bool,
+                out: Path | None) -> None:  # fmt: skip
     """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
     from .console import print_summary
     from .summary import summarize
@@ -128,7 +134,7 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log or a pipe: keep table rows on one line
-    outcome = _execute(config, retry_failed)
+    outcome = _execute(config, retry_failed, executor, ray_address, workers)
     summary = summarize(outcome.store, baseline)
     outcome.store.close()
     print_summary(console, summary)
@@ -164,27 +170,40 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     return RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
 
 
-def _execute(config: RunConfig, retry_failed: bool) -> RunOutcome:
+def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: str | None, workers: int | None) -> RunOutcome:
     """Run the configuration with a progress bar; input problems found on the way end as one-line errors."""
+    from dataclasses import replace
+
     from terrain import TerrainError
 
     from .console import progress_bar
+    from .executor_options import open_executor
     from .queries import QuerySamplingError
+    from .ray_cluster import ClusterError
     from .runner import HarnessError, Runner
     from .store import StoreError
     from .suites import SuiteUnavailableError
 
     errors = Console(stderr=True)
     running = False
+    if executor == "ray" and any(str(spec.params.get("device", "")).startswith("cuda") for spec in config.specs):
+        fail("--executor ray runs planners on CPUs (each Ray worker holds one CPU and no GPU); use --executor local for CUDA")
     try:
-        with progress_bar(errors) as bar:
+        pool = open_executor(executor, workers, ray_address)
+    except ClusterError as error:
+        fail(str(error))
+    except KeyboardInterrupt:
+        sys.exit(INTERRUPTED)
+    config = replace(config, workers=pool.workers)
+    try:
+        with pool, progress_bar(errors) as bar:
             progress = bar.add_task("compare", total=None, note="")
 
             def advance(key: object, status: str) -> None:
                 bar.advance(progress)
                 bar.update(progress, note=f"{key.planner} map {key.map_index}")
 
-            runner = Runner(config, on_task=advance)
+            runner = Runner(config, pool, on_task=advance)
             first = runner.store.experiment().versions
             if first != runner.versions:
                 changed = ", ".join(f"{k} {first.get(k)} -> {v}" for k, v in runner.versions.items() if first.get(k) != v)

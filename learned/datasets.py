@@ -340,6 +340,7 @@ def build_dataset(
     workers: int | None = None,
     progress: bool = True,
     preset_name: str | None = None,
+    fill: Callable[[Path, DatasetConfig, tuple, int, _Progress], None] | None = None,
 ) -> Dataset:
     """Generate, label and store a dataset in the new directory ``out``; returns it opened.
 
@@ -366,7 +367,7 @@ def build_dataset(
     del arrays
     expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
     try:
-        _run(scratch, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
+        (fill or _run)(scratch, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
     except BaseException:
         shutil.rmtree(scratch, ignore_errors=True)  # no half-built dataset is left behind
         raise

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import signal
 import time
 from dataclasses import replace
 
@@ -78,3 +79,15 @@ class ThreadsPlanner(DijkstraPlanner):
     def solve_batch(self, state, starts, budget, seeds):
         batch = super().solve_batch(state, starts, budget, seeds)
         return replace(batch, messages=dict.fromkeys(range(len(batch)), f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}"))
+
+
+class KillHostPlanner(DijkstraPlanner):
+    """SIGKILLs the process that started its worker's fork server: under the Ray executor, the Ray actor (never run it locally)."""
+
+    name = "kill_host"
+
+    def setup(self, terrain, goal, budget, seed):
+        with open(f"/proc/{os.getppid()}/stat") as handle:
+            host = int(handle.read().rsplit(")", 1)[1].split()[1])  # field 4, the fork server's parent
+        os.kill(host, signal.SIGKILL)
+        time.sleep(60)

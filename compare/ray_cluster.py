@@ -1,0 +1,88 @@
+"""Connecting this process to Ray: join a running cluster, or start a local instance for the run.
+
+Ray is an optional extra, so nothing here imports it at module level; a
+missing installation, an address that cannot be reached or a cluster too
+small for the requested workers is a :class:`ClusterError`, which the
+command line prints on one line.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import socket
+from collections.abc import Iterator
+from types import ModuleType
+
+INSTALL_HINT = "pip install 'roverbench[ray]' (in a clone: pip install '.[ray]')"
+#: Seconds to wait for a TCP connection to a cluster's address before calling it unreachable.
+CONNECT_TIMEOUT_S = 5.0
+
+
+class ClusterError(ValueError):
+    """Ray cannot be used as asked (not installed, unreachable, too small); one line for the user."""
+
+
+def import_ray() -> ModuleType:
+    """The ``ray`` module, or a ClusterError saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ClusterError(f"--executor ray needs Ray, which is not installed: {INSTALL_HINT}") from None
+    return ray
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast on a host:port nobody answers on (Ray itself retries for about 20 s, logging every second)."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ClusterError(f"--ray-address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as error:
+        raise ClusterError(f"--ray-address {address}: cannot reach a Ray cluster there ({error})") from None
+
+
+def connect(address: str | None, cpus: int | None) -> bool:
+    """Connect to Ray unless already connected; returns True when this call started a local instance or joined one.
+
+    ``address`` None starts a local instance with ``cpus`` CPUs (unless the
+    ``RAY_ADDRESS`` environment variable names a cluster, as Ray documents);
+    ``"auto"`` joins the cluster running on this machine; ``HOST:PORT`` or
+    ``ray://HOST:PORT`` joins that one.  A process already connected (a test
+    session, a reproduction connecting once for all its steps) keeps its connection.
+    """
+    ray = import_ray()
+    if ray.is_initialized():
+        return False
+    if address is not None and address != "auto" and not address.startswith("ray://"):
+        _check_reachable(address)
+    local = {"num_cpus": cpus, "include_dashboard": False} if address is None else {}
+    try:
+        ray.init(address=address, logging_level=logging.WARNING, **local)
+    except ConnectionError as error:
+        raise ClusterError(f"--ray-address {address}: {str(error).splitlines()[0]}") from None
+    return True
+
+
+def cluster_cpus() -> int:
+    """CPUs of the connected cluster, all nodes together."""
+    return int(import_ray().cluster_resources().get("CPU", 0))
+
+
+def check_cpus(workers: int) -> None:
+    """Refuse more workers than the cluster has CPUs (each holds one; the rest would wait forever)."""
+    cpus = cluster_cpus()
+    if workers > cpus:
+        raise ClusterError(f"--workers {workers}: the Ray cluster has {cpus} CPUs")
+
+
+@contextlib.contextmanager
+def session(address: str | None, cpus: int | None) -> Iterator[None]:
+    """Connected to Ray for the duration; a local instance started here is shut down at the end."""
+    started = connect(address, cpus)
+    try:
+        yield
+    finally:
+        if started:
+            import_ray().shutdown()
