@@ -158,6 +158,12 @@ def _move_tables() -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True)
+def _no_verdicts(k):
+    """The judge's per-rover outputs before any path is read: no collision, right ends, nan measures."""
+    return np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int8), np.full(k, np.nan), np.full(k, np.nan), np.full(k, np.nan), np.full(k, np.nan)
+
+
+@njit(cache=True)
 def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c, move_lengths, turns):
     """Collisions, end-point verdict, and -- for legal paths from the start to the goal --
     cost, length, turning and clearance of every cell path of a ragged array (nan elsewhere).
@@ -168,12 +174,7 @@ def _judge_cells(cost, clearance, cells, offsets, starts, goal_r, goal_c, move_l
     :func:`length_and_turning` of the path's cell centres.
     """
     k = len(offsets) - 1
-    collisions = np.zeros(k, dtype=np.int64)
-    ends = np.zeros(k, dtype=np.int8)
-    costs = np.full(k, np.nan)
-    lengths = np.full(k, np.nan)
-    turning = np.full(k, np.nan)
-    clear = np.full(k, np.nan)
+    collisions, ends, costs, lengths, turning, clear = _no_verdicts(k)
     longest = 0
     for i in range(k):
         longest = max(longest, offsets[i + 1] - offsets[i])
@@ -216,12 +217,7 @@ def _judge_waypoints(cost, clearance, points, offsets, starts, goal_r, goal_c, s
     """:func:`_judge_cells` for (x, y) polylines: blocked segments, end points within 1e-6
     of the cell centres, and the line-integral cost of the paths that pass."""
     k = len(offsets) - 1
-    collisions = np.zeros(k, dtype=np.int64)
-    ends = np.zeros(k, dtype=np.int8)
-    costs = np.full(k, np.nan)
-    lengths = np.full(k, np.nan)
-    turning = np.full(k, np.nan)
-    clear = np.full(k, np.nan)
+    collisions, ends, costs, lengths, turning, clear = _no_verdicts(k)
     for i in range(k):
         a, b = offsets[i], offsets[i + 1]
         if a == b:
@@ -371,8 +367,7 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
     starts = np.ascontiguousarray(starts, dtype=np.int64)
     problem = _batch_problem(batch, any_angle)
     if problem:  # nothing to judge: every rover fails with the problem
-        nan = np.full(k, np.nan)
-        collisions, ends, costs, lengths, turning, clear = np.zeros(k, dtype=np.int64), np.zeros(k, dtype=np.int8), nan, nan, nan, nan
+        collisions, ends, costs, lengths, turning, clear = _no_verdicts(k)
     elif any_angle:
         points = np.ascontiguousarray(batch.points, dtype=np.float64)
         collisions, ends, costs, lengths, turning, clear = _judge_waypoints(
