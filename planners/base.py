@@ -101,7 +101,7 @@ class Planner:
         started = time.perf_counter()
         chosen = cells if valid.all() else cells[valid]
         if timed_out:
-            solved = _all_with_status(chosen, Status.TIMEOUT, "setup ran out of budget", self.any_angle)
+            solved = _all_with_status(chosen, Status.TIMEOUT, "setup ran out of budget", "any_angle" in self.tags)
         else:
             solved = self.solve_batch(state, chosen, budget, None if seeds is None else seeds[valid])
         planning_seconds = time.perf_counter() - started
@@ -112,14 +112,10 @@ class Planner:
             batch=solved if chosen is cells else _with_invalid_starts(terrain, cells, valid, solved),
             setup_seconds=setup_seconds,
             planning_seconds=planning_seconds,
-            any_angle=self.any_angle,
+            any_angle="any_angle" in self.tags,
             device=self.device,
             setup_expansions=int(getattr(state, "expansions", 0)),
         )
-
-    @property
-    def any_angle(self) -> bool:
-        return "any_angle" in self.tags
 
     @property
     def device(self) -> str:
@@ -150,7 +146,7 @@ class Planner:
         """
         cells = [(int(r), int(c)) for r, c in starts.tolist()]
         per_rover = [None] * len(cells) if seeds is None else seeds.tolist()
-        return RoverBatch.from_rovers(self.solve_all(state, cells, budget, per_rover), self.any_angle)
+        return RoverBatch.from_rovers(self.solve_all(state, cells, budget, per_rover), "any_angle" in self.tags)
 
 
 class _Query:
