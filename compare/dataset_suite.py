@@ -64,7 +64,7 @@ class DatasetSuite:
             goal = (int(goal_cell[0]), int(goal_cell[1]))
             field = cost_to_go(world, goal)
             starts = np.asarray(starts[:rovers], dtype=np.int64)
-            out.append(GoalQueries(goal, starts, exact_optima(world, field, starts), np.zeros(len(starts), dtype=np.int64)))
+            out.append(GoalQueries(goal, starts, exact_optima(field, starts), np.zeros(len(starts), dtype=np.int64)))
         return out
 
     def record(self) -> dict:

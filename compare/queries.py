@@ -101,9 +101,9 @@ def _band_cells(cells: np.ndarray, costs: np.ndarray, sampling: Sampling) -> lis
     return groups
 
 
-def exact_optima(world: Terrain, field: CostToGo, starts: np.ndarray) -> np.ndarray:
-    """Each start's optimum: the true-map cost of the path the exact backward Dijkstra ``field`` gives."""
-    return field.paths(world.cost).from_starts(starts)[2]
+def exact_optima(field: CostToGo, starts: np.ndarray) -> np.ndarray:
+    """Each start's optimum: the cost of the path the exact backward Dijkstra ``field`` (run on the true map) gives."""
+    return field.paths().from_starts(starts)[2]
 
 
 def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, seed: int, map_index: int) -> list[GoalQueries]:
@@ -130,5 +130,5 @@ def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, 
         for b, group in enumerate(groups):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(map_index, 2, goal_index, b)))
             starts[band == b] = _stream(rng, group, int(np.count_nonzero(band == b)))
-        out.append(GoalQueries(goal, starts, exact_optima(world, field, starts), band.astype(np.int64)))
+        out.append(GoalQueries(goal, starts, exact_optima(field, starts), band.astype(np.int64)))
     return out

@@ -22,11 +22,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from planners.base import Planner
-from planners.plan import CODE, Budget, Plan, RoverBatch
+from planners.plan import Budget, Plan, RoverBatch
 from terrain import Cell, Terrain
 
 from .inputs import terrain_input
-from .rollout import STATUS_OF_CODE, failure_messages, greedy_actions, rollout
+from .rollout import failure_messages, greedy_actions, rollout
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,11 +109,7 @@ class LearnedPlanner(Planner):
         offsets = np.zeros(len(starts) + 1, dtype=np.int64)
         offsets[1:] = result.offsets + result.lengths
         messages = failure_messages(cost, result)
-        return RoverBatch.build(starts, STATUS_CODES[result.codes], result.costs, offsets, result.cells, messages=messages)
-
-
-#: Rollout outcome code -> Plan status code.
-STATUS_CODES = np.array([CODE[status] for status in STATUS_OF_CODE], dtype=np.int8)
+        return RoverBatch.build(starts, result.codes, result.costs, offsets, result.cells, messages=messages)
 
 
 class DBCNNPlanner(LearnedPlanner):

@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from planners.plan import Status
+from planners.plan import CODE, STATUSES, Status
 from terrain.moves import ACTION_LENGTHS, ACTION_NAMES, DELTA_COL, DELTA_ROW, move_allowed
 
-SOLVED, COLLISION, LOOP, STEP_LIMIT = 0, 1, 2, 3
-STATUS_OF_CODE = (Status.SOLVED, Status.COLLISION, Status.LOOP, Status.STEP_LIMIT)
+#: Outcome codes of a rollout: the Plan's own status codes, so a batch takes them as they are.
+SOLVED, COLLISION, LOOP, STEP_LIMIT = (int(CODE[status]) for status in (Status.SOLVED, Status.COLLISION, Status.LOOP, Status.STEP_LIMIT))
 _LENGTH = ACTION_LENGTHS.copy()
 
 
@@ -101,7 +101,7 @@ class Rollouts:
 
     @property
     def statuses(self) -> list[Status]:
-        return [STATUS_OF_CODE[code] for code in self.codes.tolist()]
+        return [STATUSES[code] for code in self.codes.tolist()]
 
 
 def greedy_actions(q: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ planners' expert labels come from here.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import partial
+from functools import cached_property, partial
 
 import numpy as np
 
@@ -33,17 +33,30 @@ from .plan import CODE, Budget, RoverBatch, Status
 class CostToGo:
     """The exact solution of one goal on one map.
 
-    ``integer`` holds the fixed-point costs the search compared
-    (``UNREACHED`` where no path exists); ``cost`` is ``integer / scale``
-    (inf where unreachable). ``action_mask`` bit a is set where action a is
-    optimal; the goal and unreachable cells have no bit set.
+    Holds what the search computed -- the padded map it searched (see
+    :func:`terrain.moves.padded_cost`) and its fixed-point costs -- and
+    derives the rest on first use, each once: ``integer``, the fixed-point
+    cost of every cell (``UNREACHED`` where no path exists); ``cost``, that
+    over ``scale`` (inf where unreachable); ``action_mask``, bit a set where
+    action a is optimal (the goal and unreachable cells have none); and
+    :meth:`paths`, the table rovers' optimal paths are read from.
     """
 
     goal: Cell
-    integer: np.ndarray
+    shape: tuple[int, int]
+    padded: np.ndarray  # the searched map with an obstacle border, flat
+    dist: np.ndarray  # fixed-point cost-to-go over the padded map, flat
     scale: float
-    action_mask: np.ndarray
     expansions: int
+
+    @cached_property
+    def integer(self) -> np.ndarray:
+        h, w = self.shape
+        return self.dist.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
+
+    @cached_property
+    def action_mask(self) -> np.ndarray:
+        return optimal_action_masks(self.padded, padded_offsets(self.shape[1]), self.shape, self.scale, self.dist)
 
     @property
     def cost(self) -> np.ndarray:
@@ -69,12 +82,9 @@ class CostToGo:
             return None
         return follow_actions(self.action_mask, start[0], start[1])
 
-    def paths(self, cost: np.ndarray) -> OptimalPaths:
-        """The table every rover's optimal path is read from, costed on ``cost`` (the map searched)."""
-        h, w = cost.shape
-        dist = np.full((h + 2, w + 2), UNREACHED, dtype=np.int64)
-        dist[1:-1, 1:-1] = self.integer
-        return OptimalPaths.of(padded_cost(cost), padded_offsets(w), cost.shape, self.scale, dist.ravel())
+    def paths(self) -> OptimalPaths:
+        """The table every rover's optimal path is read from (built from the search's costs; no tie masks needed)."""
+        return OptimalPaths(*canonical_paths_table(self.padded, padded_offsets(self.shape[1]), self.shape, self.scale, self.dist), self.shape[1])
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,11 +102,6 @@ class OptimalPaths:
     step: np.ndarray  # (h * w,) float cost of the first move
     width: int
 
-    @classmethod
-    def of(cls, padded: np.ndarray, offsets: np.ndarray, shape: tuple[int, int], scale: float, dist: np.ndarray) -> OptimalPaths:
-        """The table of a finished backward search (``dist`` over the padded map)."""
-        return cls(*canonical_paths_table(padded, offsets, shape, scale, dist), shape[1])
-
     def from_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(offsets, cells, costs) of every (K, 2) start: path k is ``cells[offsets[k]:offsets[k + 1]]``,
         empty with cost inf where the goal is unreachable; costs are ``terrain.path_cost`` of each path."""
@@ -110,11 +115,13 @@ class OptimalPaths:
         return offsets, cells, costs
 
 
-def _backward_search(terrain: Terrain, goal: Cell, budget: Budget | None) -> tuple[np.ndarray, np.ndarray, float, np.ndarray, int]:
-    """(padded map, offsets, scale, padded dist, expansions) of the search from ``goal`` over the whole map."""
+def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> CostToGo:
+    """Run the backward search from ``goal`` over the whole map.
+
+    Raises BudgetExhausted if ``budget`` ends before every reachable cell is settled.
+    """
     h, w = terrain.shape
     padded = padded_cost(terrain.cost)
-    offsets = padded_offsets(w)
     scale = fixed_point_scale(terrain.cost)
     dist = np.full(padded.size, UNREACHED, dtype=np.int64)
     closed = np.zeros(padded.size, dtype=np.bool_)
@@ -122,23 +129,11 @@ def _backward_search(terrain: Terrain, goal: Cell, budget: Budget | None) -> tup
     dist[goal_index] = 0
     search = HeapSearch(padded.size // 4)
     search.push(goal_index, 0)
-    kernel = partial(dijkstra_expand, padded, offsets, scale, dist, closed)
+    kernel = partial(dijkstra_expand, padded, padded_offsets(w), scale, dist, closed)
     outcome, expansions = search.run(kernel, budget or Budget())
     if outcome == OUT_OF_BUDGET:
         raise BudgetExhausted(f"Dijkstra settled {expansions} cells before the budget ended")
-    return padded, offsets, scale, dist, expansions
-
-
-def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> CostToGo:
-    """Run the backward search from ``goal`` over the whole map.
-
-    Raises BudgetExhausted if ``budget`` ends before every reachable cell is settled.
-    """
-    h, w = terrain.shape
-    padded, offsets, scale, dist, expansions = _backward_search(terrain, goal, budget)
-    masks = optimal_action_masks(padded, offsets, (h, w), scale, dist)
-    integer = dist.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
-    return CostToGo(goal, integer, scale, masks, expansions)
+    return CostToGo(goal, (h, w), padded, dist, scale, expansions)
 
 
 class DijkstraPlanner(Planner):
@@ -149,8 +144,8 @@ class DijkstraPlanner(Planner):
     description = "exact backward Dijkstra from the goal; all rovers share one search"
 
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Paths:
-        padded, offsets, scale, dist, expansions = _backward_search(terrain, goal, budget)
-        return _Paths(OptimalPaths.of(padded, offsets, terrain.shape, scale, dist), expansions)
+        field = cost_to_go(terrain, goal, budget)
+        return _Paths(field.paths(), field.expansions)
 
     def solve_batch(self, state: _Paths, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
         offsets, cells, costs = state.paths.from_starts(starts)

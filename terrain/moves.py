@@ -256,31 +256,23 @@ def step_cost(cost_from, cost_to, diagonal):
 
 
 @njit(cache=True)
-def sum_path_steps(steps, offsets):
-    """Cost of every path of a ragged array from its step costs: path k's steps are
-    ``steps[offsets[k] : offsets[k + 1] - 1]`` (a path of n cells has n - 1 steps; the last slot is unused)."""
-    out = np.zeros(len(offsets) - 1)
-    for k in range(len(offsets) - 1):
-        n = offsets[k + 1] - offsets[k] - 1
-        if n > 0:
-            out[k] = pairwise_sum(steps, offsets[k], n)
-    return out
-
-
-@njit(cache=True)
 def path_costs(cost: np.ndarray, cells: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Float cost of every path of a ragged array: path k is ``cells[offsets[k]:offsets[k + 1]]``.
 
     One compiled pass for K paths; each costs what :func:`path_cost` gives
     it.  A step is diagonal when both coordinates change.
     """
-    steps = np.zeros(len(cells))
+    out = np.zeros(len(offsets) - 1)
+    steps = np.empty(max(len(cells), 1))
     for k in range(len(offsets) - 1):
-        for i in range(offsets[k], offsets[k + 1] - 1):
+        first, n = offsets[k], offsets[k + 1] - offsets[k] - 1
+        for i in range(first, first + n):
             r0, c0 = cells[i, 0], cells[i, 1]
             r1, c1 = cells[i + 1, 0], cells[i + 1, 1]
             steps[i] = step_cost(cost[r0, c0], cost[r1, c1], r1 != r0 and c1 != c0)
-    return sum_path_steps(steps, offsets)
+        if n > 0:
+            out[k] = pairwise_sum(steps, first, n)
+    return out
 
 
 def path_cost(cost: np.ndarray, path: np.ndarray) -> float:
