@@ -29,3 +29,11 @@ def ray_cluster() -> str:
             os.environ["PYTHONPATH"] = saved
     yield ray.get_runtime_context().gcs_address
     ray.shutdown()
+
+
+@pytest.fixture
+def private_registry(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Planners a test registers must not outlive it: the registry's extra entries are restored afterwards."""
+    from planners import registry
+
+    monkeypatch.setattr(registry, "_extra", dict(registry._extra))

@@ -39,10 +39,8 @@ def _register(name: str, cls: str) -> None:
     planners.register(name, f"harness_planners:{cls}", replace=True)
 
 
-@pytest.fixture(autouse=True)
-def _private_registry(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The broken planners registered here must not outlive the test that needs them."""
-    monkeypatch.setattr(registry, "_extra", dict(registry._extra))
+#: The broken planners registered here must not outlive the test that needs them.
+pytestmark = pytest.mark.usefixtures("private_registry")
 
 
 def _run(*args: str) -> object:

@@ -30,7 +30,6 @@ from compare.specs import resolve_all
 from compare.suites import get_suite
 from learned.datasets import build_dataset, open_dataset, preset
 from learned.trainset import dataset_hash
-from planners import registry
 
 TESTS = Path(__file__).parent
 #: Deterministic planners of every kind: exact, incremental, any-angle, learned (on the CPU), sampling with a count budget.
@@ -42,9 +41,8 @@ SECONDS = re.compile(r"\b\d+(\.\d+)? s\b")
 TIMING_METRICS = {"init_s", "peak_rss_mb", "per_rover_ms", "planning_ms", "setup_ms", "total_ms", "total_time_ratio"}
 
 
-@pytest.fixture(autouse=True)
-def _private_registry(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(registry, "_extra", dict(registry._extra))
+#: The broken planners registered here must not outlive the test that needs them.
+pytestmark = pytest.mark.usefixtures("private_registry")
 
 
 def _run(*args: str) -> None:
