@@ -315,10 +315,12 @@ _STATUS_TEXT = np.array([status.value for status in STATUSES], dtype=object)
 
 def _nullable(values: np.ndarray) -> list[float | None]:
     """Floats as a list with None where a value is nan or infinite (SQL NULL)."""
-    listed = values.tolist()
-    if np.isfinite(values).all():
-        return listed
-    return [value if math.isfinite(value) else None for value in listed]
+    finite = np.isfinite(values)
+    if finite.all():
+        return values.tolist()
+    listed = values.astype(object)
+    listed[~finite] = None
+    return listed.tolist()
 
 
 def failed_rovers(status: str, message: str, count: int) -> ScoredRovers:

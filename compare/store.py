@@ -15,7 +15,8 @@ import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from itertools import repeat
+from functools import cache
+from itertools import chain, repeat
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +79,24 @@ CREATE TABLE IF NOT EXISTS paired (
     planner TEXT NOT NULL, baseline TEXT NOT NULL, k INTEGER NOT NULL, family TEXT NOT NULL, metric TEXT NOT NULL,
     value REAL, ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, baseline, k, family, metric));
 """
+
+
+_ROWS_PER_INSERT = 250
+
+
+def _insert_rows(db: sqlite3.Connection, table: str, width: int, rows: Iterable[tuple]) -> None:
+    """Insert rows with multi-row INSERTs: about 30 % less time per row than ``executemany`` (docs/performance.md)."""
+    flat = list(chain.from_iterable(rows))
+    count = len(flat) // width
+    for first in range(0, count, _ROWS_PER_INSERT):
+        n = min(_ROWS_PER_INSERT, count - first)
+        db.execute(_insert_statement(table, width, n), flat[first * width : (first + n) * width])
+
+
+@cache
+def _insert_statement(table: str, width: int, rows: int) -> str:
+    row = "(" + ", ".join("?" * width) + ")"
+    return f"INSERT INTO {table} VALUES " + ", ".join([row] * rows)  # noqa: S608 (fixed table names)
 
 
 class StoreError(ValueError):
@@ -276,8 +295,8 @@ class Store:
             )
             for g, gq in enumerate(queries):
                 k = len(gq.starts)
-                self.db.executemany(
-                    "INSERT INTO queries VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                _insert_rows(
+                    self.db, "queries", 9,
                     zip(repeat(map_index, k), repeat(g, k), range(k), repeat(gq.goal[0], k), repeat(gq.goal[1], k),
                         gq.starts[:, 0].tolist(), gq.starts[:, 1].tolist(), gq.band.tolist(), gq.optimum.astype(float).tolist()),
                 )  # fmt: skip
@@ -347,7 +366,7 @@ class Store:
                     result.worker_pid, result.worker_seconds, invocation, now(),
                 ),
             ).fetchone()[0]  # fmt: skip
-            self.db.executemany("INSERT INTO results VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", scored.rows(run_id))
+            _insert_rows(self.db, "results", 16, scored.rows(run_id))
             self.db.executemany(
                 "INSERT INTO paths VALUES (?, ?, ?, ?)",
                 [(run_id, i, kind, json.dumps(points)) for i, (kind, points) in paths.items()],

@@ -375,3 +375,15 @@ def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pyte
     seen.clear()
     perceived_terrain(terrain.make("grid-random-v1", size=8, seed=0))  # a grid map has no slope limit
     assert seen == {}
+
+
+@pytest.mark.parametrize("count", [0, 1, 249, 250, 251, 777])
+def test_bulk_insert_stores_every_row_in_order(tmp_path, count):
+    """The store's multi-row INSERTs split rows into statements; none may be lost, repeated or reordered."""
+    from compare.store import _insert_rows
+
+    db = sqlite3.connect(tmp_path / "rows.sqlite")
+    db.execute("CREATE TABLE t (i INTEGER, x REAL, s TEXT)")
+    rows = [(i, i / 3 if i % 5 else None, f"r{i}") for i in range(count)]
+    _insert_rows(db, "t", 3, iter(rows))
+    assert db.execute("SELECT i, x, s FROM t ORDER BY rowid").fetchall() == rows
