@@ -29,13 +29,13 @@ import tempfile
 import time
 from pathlib import Path
 
+import planners
 from compare.runner import RunConfig, Runner
-from compare.specs import resolve
 from compare.suites import get_suite
 
 
 def one_run(suite_id: str, planner: str, maps: int, k: int, seed: int, out: Path) -> dict:
-    config = RunConfig(get_suite(suite_id), (resolve(planner, {}),), maps, (k,), seed, 5.0, "oracle", 1, out)
+    config = RunConfig(get_suite(suite_id), (planners.spec(planner),), maps, (k,), seed, 5.0, "oracle", 1, out)
     stamps: list[float] = []
     runner = Runner(config, on_task=lambda key, status: stamps.append(time.perf_counter()))
     started = time.perf_counter()

@@ -3,17 +3,19 @@
     python benchmarks/ompl_quality.py --sizes 64,256 --maps 4 --queries 20 --budgets 0.1,0.5,1,2 --markdown
     python benchmarks/ompl_quality.py --sizes 64 --budgets 1 --planners rrtstar rrtstar:k_nearest=true --markdown
 
-Maps are ``grid-random-v1`` with 25 % obstacles, seeds 0 .. maps-1 per size;
+Maps are ``grid-random-v1`` with 25 % obstacles, seeds 0 .. maps-1 per size,
+with uniform cell costs and (``--costs``) with costs drawn from [1, 5] on the
+same obstacles, where the planners minimise the line integral of the cost;
 queries are random (start, goal) pairs of free cells in the map's largest
 connected region, at least half the map side apart (octile), spread evenly
 over the maps and shared by every planner and budget.  Every query is
-solvable, so "solved" is the success rate.  Lengths are divided by the
-8-connected optimum (``planners.dijkstra.cost_to_go``; a uniform map, so cost
-= length) and by Theta*'s length on the same query; medians are over the
+solvable, so "solved" is the success rate.  Costs are divided by the
+8-connected optimum (``planners.dijkstra.cost_to_go``; on a uniform map cost
+= length) and by Theta*'s cost on the same query; medians are over the
 solved queries.  Each plan gets ``Budget(seconds=b)`` and its own seed; its
 wall time (setup + planning, worker start included) is reported too.
 
-Validity checks per second are measured separately on the first map of each
+Validity checks per second are measured separately on the first uniform map of each
 size, called from OMPL's C++ as planners call them (state checks in OMPL's
 sampling loop; motion checks inside a 20 000-iteration RRT* solve, with the
 time spent in the callback added up; see ``planners.ompl_worker.measure_rates``),
@@ -41,6 +43,8 @@ from terrain import Terrain, move_graph
 from terrain.geometry import cell_centre
 
 PLANNERS = ["rrtstar", "informed_rrtstar", "bitstar", "prmstar", "fmt", "rrtconnect"]
+#: Cell costs of each map kind: the obstacles are the same, only the free cells' costs differ.
+COSTS = {"uniform": (1.0, 1.0), "weighted": (1.0, 5.0)}
 
 
 def queries(map_: Terrain, count: int, rng: np.random.Generator) -> list[tuple[tuple[int, int], tuple[int, int]]]:
@@ -94,10 +98,14 @@ def run(args: argparse.Namespace) -> dict:
     budgets = [float(b) for b in args.budgets.split(",")]
     names = args.planners
     records, rates = [], {}
-    for size in [int(s) for s in args.sizes.split(",")]:
-        maps = [terrain.make("grid-random-v1", size=size, density=0.25, seed=seed) for seed in range(args.maps)]
-        rates[size] = check_rates(maps[0], *queries(maps[0], 1, np.random.default_rng(args.seed))[0], args.rate_iterations)
-        print(f"{size}²: " + ", ".join(f"{k} {v:,.3g}" for k, v in rates[size].items()), flush=True)
+    for size, costs in [(int(s), c) for s in args.sizes.split(",") for c in args.costs.split(",")]:
+        maps = [
+            terrain.make("grid-random-v1", size=size, density=0.25, cost_range=COSTS[costs], seed=seed)
+            for seed in range(args.maps)
+        ]
+        if costs == "uniform":
+            rates[size] = check_rates(maps[0], *queries(maps[0], 1, np.random.default_rng(args.seed))[0], args.rate_iterations)
+            print(f"{size}²: " + ", ".join(f"{k} {v:,.3g}" for k, v in rates[size].items()), flush=True)
         per_map = [args.queries // args.maps + (i < args.queries % args.maps) for i in range(args.maps)]
         theta = planners.make("theta_star")
         for map_index, (map_, count) in enumerate(zip(maps, per_map)):
@@ -115,6 +123,7 @@ def run(args: argparse.Namespace) -> dict:
                         records.append(
                             {
                                 "size": size,
+                                "costs": costs,
                                 "map_seed": map_index,
                                 "start": start,
                                 "goal": goal,
@@ -130,23 +139,24 @@ def run(args: argparse.Namespace) -> dict:
                                 "wall_s": wall,
                             }
                         )
-            print(f"{size}² map {map_index}: {count} queries done", flush=True)
+            print(f"{size}² {costs} map {map_index}: {count} queries done", flush=True)
     return {"records": records, "rates": rates}
 
 
 def summary(records: list[dict]) -> list[dict]:
-    """One row per (size, planner, budget): success rate and median ratios over solved queries."""
+    """One row per (size, costs, planner, budget): success rate and median ratios over solved queries."""
     groups: dict[tuple, list[dict]] = {}
     for record in records:
-        groups.setdefault((record["size"], record["planner"], record["budget_s"]), []).append(record)
+        groups.setdefault((record["size"], record["costs"], record["planner"], record["budget_s"]), []).append(record)
     rows = []
-    for (size, name, budget), group in groups.items():
+    for (size, costs, name, budget), group in groups.items():
         solved = [r for r in group if r["status"] == "solved"]
         to_optimum = [r["cost"] / r["optimum_8"] for r in solved]
         to_theta = [r["cost"] / r["theta_star"] for r in solved if r["theta_star"]]
         rows.append(
             {
                 "size": size,
+                "costs": costs,
                 "planner": name,
                 "budget_s": budget,
                 "queries": len(group),
@@ -166,8 +176,8 @@ def summary(records: list[dict]) -> list[dict]:
 
 
 def theta_rows(records: list[dict]) -> dict[int, float]:
-    """Median Theta* length over the 8-connected optimum, per size (the any-angle reference line)."""
-    seen = {(r["size"], r["map_seed"], tuple(r["start"]), tuple(r["goal"])): r for r in records}
+    """Median Theta* length over the 8-connected optimum, per size on the uniform maps (the any-angle reference line)."""
+    seen = {(r["size"], r["map_seed"], tuple(r["start"]), tuple(r["goal"])): r for r in records if r["costs"] == "uniform"}
     out: dict[int, list[float]] = {}
     for (size, *_), r in seen.items():
         if r["theta_star"]:
@@ -177,12 +187,12 @@ def theta_rows(records: list[dict]) -> dict[int, float]:
 
 def markdown(rows: list[dict], rates: dict, theta: dict[int, float]) -> str:
     lines = [
-        "| map | planner | budget | solved | median length / 8-conn. opt. | worst | median length / Theta* | median iterations | median wall | checks / s |",
+        "| map | planner | budget | solved | median cost / 8-conn. opt. | worst | median cost / Theta* | median iterations | median wall | checks / s |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in rows:
         lines.append(
-            f"| {row['size']}² | {row['planner']} | {row['budget_s']:g} s | {row['solved']:.0%} ({row['queries']}) | "
+            f"| {row['size']}²{'' if row['costs'] == 'uniform' else ' ' + row['costs']} | {row['planner']} | {row['budget_s']:g} s | {row['solved']:.0%} ({row['queries']}) | "
             f"{row['median_vs_8']:.3f} | {row['worst_vs_8']:.3f} | {row['median_vs_theta']:.3f} | "
             f"{row['median_iterations']:,.0f} | {row['median_wall_s']:.2f} s | {_count(row['checks_per_s'])} |"
         )
@@ -210,6 +220,7 @@ def main() -> None:
     parser.add_argument("--maps", type=int, default=4, help="maps per size")
     parser.add_argument("--queries", type=int, default=20, help="queries per size, spread over the maps")
     parser.add_argument("--budgets", default="0.1,0.5,1,2", help="comma-separated time budgets in seconds")
+    parser.add_argument("--costs", default="uniform,weighted", help=f"comma-separated map kinds: {', '.join(COSTS)}")
     parser.add_argument(
         "--planners", nargs="+", default=PLANNERS, help="planner specs: a name, or name:param=value[:param=value] (JSON values)"
     )

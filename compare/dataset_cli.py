@@ -9,13 +9,20 @@ from rich.console import Console
 from rich.table import Table
 
 from .executor_options import check_executor, executor_options
-from .run_cli import OneLineCommand
+from .run_cli import MAX_SEED, FiniteFloat, OneLineCommand
+
+#: Bounds of a dataset request: far beyond the paper's 10 000 maps, well inside what the manifest and arrays index.
+MAX_DATASET_MAPS = 10_000_000
+MAX_PER_MAP = 100_000
 
 
 class _UserError(click.ClickException):
     """A problem the user can fix: one line, exit code 2."""
 
     exit_code = 2
+
+    def show(self, file: object = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
 
 
 def _size(text: str | None) -> int | list[int] | None:
@@ -52,18 +59,18 @@ def dataset() -> None:
 @click.option("--generator", default=None, help="Terrain generator id (see `compare list --terrain`).")
 @click.option("--size", default=None, help="Map size N or ROWSxCOLS (cells for grid maps, pixels for mars-synth).")
 @click.option("--param", "params", multiple=True, metavar="KEY=VALUE", help="Extra generator parameter (JSON value); repeatable.")
-@click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps.")
-@click.option("--goals-per-map", type=click.IntRange(min=1), default=None, help="Goals per map [1].")
-@click.option("--starts-per-goal", type=click.IntRange(min=0), default=None, help="Rover starts per goal [8].")
+@click.option("--maps", type=click.IntRange(1, MAX_DATASET_MAPS), default=None, help="Number of maps.")
+@click.option("--goals-per-map", type=click.IntRange(1, MAX_PER_MAP), default=None, help="Goals per map [1].")
+@click.option("--starts-per-goal", type=click.IntRange(0, MAX_PER_MAP), default=None, help="Rover starts per goal [8].")
 @click.option(
     "--start-band",
     nargs=2,
-    type=float,
+    type=FiniteFloat(),
     default=None,
     metavar="LOW HIGH",
     help="Keep starts whose optimal cost to the goal is in [LOW, HIGH].",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=None, help="Dataset seed [0].")
+@click.option("--seed", type=click.IntRange(0, MAX_SEED), default=None, help="Dataset seed [0].")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Worker processes, or Ray workers of one CPU each [all CPUs; with --executor ray, all of the cluster's].")
 @executor_options

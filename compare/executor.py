@@ -14,7 +14,11 @@ raises gives an ERROR result; a worker that dies gives CRASHED with its exit
 code or signal; a task with no answer by its time limit gets TIME_LIMIT and
 its worker (with the worker's process group) is killed and replaced.
 Workers are forked from a fork server that has imported the planners once,
-so starting or replacing one takes milliseconds.
+so starting or replacing one takes milliseconds.  Every worker dies with its
+fork server (a planner may kill its worker's parent, or the OOM killer may
+pick it): the tasks that were running then are run again, one at a time, so
+that the innocent ones finish and only a task that takes the fork server
+down while it runs alone is recorded as CRASHED.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import signal
 import sys
 import time
 import types
+from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -56,8 +61,10 @@ class _Worker:
     process: multiprocessing.process.BaseProcess
     connection: Connection
     planner: str  # the one planner configuration (label) this worker serves
+    server: int | None  # pid of the fork server that forked it (None without one)
     task: Task | None = None
     deadline: float = 0.0
+    alone: bool = False  # its task runs with no other, after a fork server died under it
 
 
 @contextlib.contextmanager
@@ -89,6 +96,26 @@ def _exit_reason(code: int | None) -> str:
     return f"the worker process exited with code {code}"
 
 
+def _fork_server(context: multiprocessing.context.BaseContext) -> int | None:
+    """The pid of the running fork server (started again if it died), or None for a context without one."""
+    if context.get_start_method() != "forkserver":
+        return None
+    from multiprocessing import forkserver
+
+    server = forkserver._forkserver  # the process's ForkServer; multiprocessing has no public handle on its pid
+    server.ensure_running()
+    return getattr(server, "_forkserver_pid", None)
+
+
+#: What _collect returns for a task to run again (its worker died with the fork server).
+_AGAIN = object()
+
+_SERVER_DIED = (
+    "the fork server that starts the workers died while this task ran alone (its planner killed its worker's "
+    "parent process, or the system's OOM killer did); the worker died with it"
+)
+
+
 class _Lookahead:
     """An iterator whose next item can be built early, while the caller would otherwise wait."""
 
@@ -117,14 +144,20 @@ class LocalProcessExecutor:
         self.threads = threads or max(1, (os.cpu_count() or 1) // workers)
         self._context = _context()
         self._pool: list[_Worker] = []
+        self._again: deque[Task] = deque()  # tasks whose worker died with the fork server, to run alone
 
     def _start(self, planner: str) -> _Worker:
         parent, child = self._context.Pipe()
         process = self._context.Process(target=serve, args=(child, self.threads), name="roverbench-worker")
         with _main_module_hidden():
-            process.start()
+            try:
+                process.start()
+            except (EOFError, ConnectionError):  # the fork server died just now: start it again, once
+                time.sleep(0.1)
+                _fork_server(self._context)
+                process.start()
         child.close()
-        worker = _Worker(process, parent, planner)
+        worker = _Worker(process, parent, planner, _fork_server(self._context))
         self._pool.append(worker)
         return worker
 
@@ -157,18 +190,29 @@ class LocalProcessExecutor:
             for worker in busy:
                 task = worker.task
                 outcome = self._collect(worker)
-                if outcome is not None:
+                if outcome is _AGAIN:
+                    self._again.append(task)
+                elif outcome is not None:
                     finished.append((task, outcome))
                     worker.task = None
             self._fill(pending)  # workers start their next task while the caller handles these results
             yield from finished
 
     def _fill(self, pending: _Lookahead) -> None:
-        """Start tasks, in order, while fewer than ``workers`` run."""
-        while sum(w.task is not None for w in self._pool) < self.workers and pending.peek() is not None:
+        """Start tasks, in order, while fewer than ``workers`` run; a task to run again waits until it can run alone."""
+        while True:
+            running = [w for w in self._pool if w.task is not None]
+            if any(w.alone for w in running):
+                return
+            if self._again:
+                if not running:
+                    self._dispatch(self._again.popleft(), alone=True)
+                return
+            if len(running) >= self.workers or pending.peek() is None:
+                return
             self._dispatch(pending.take())
 
-    def _dispatch(self, task: Task) -> None:
+    def _dispatch(self, task: Task, alone: bool = False) -> None:
         """Send a task to an idle worker of its planner (a new one if there is none or it died)."""
         label = task.spec.label
         worker = next((w for w in self._pool if w.planner == label and w.task is None), None)
@@ -182,23 +226,19 @@ class LocalProcessExecutor:
             self._retire(worker)
             worker = self._start(label)
             worker.connection.send(task)
-        worker.task, worker.deadline = task, time.monotonic() + task.time_limit
+        worker.task, worker.deadline, worker.alone = task, time.monotonic() + task.time_limit, alone
 
-    def _collect(self, worker: _Worker) -> TaskResult | None:
-        """The worker's result if it has one, a failure if it died or ran out of time, else None."""
+    def _collect(self, worker: _Worker) -> TaskResult | object | None:
+        """The worker's result if it has one, a failure if it died or ran out of time, _AGAIN to run it again, else None."""
         if worker.connection.poll():
             try:
                 return worker.connection.recv()
             except (EOFError, OSError):
                 pass  # the pipe closed: the worker died
             worker.process.join(timeout=1.0)
-            result = TaskResult(CRASHED, message=_exit_reason(worker.process.exitcode), worker_pid=worker.process.pid or 0)
-            self._retire(worker)
-            return result
+            return self._died(worker)
         if not worker.process.is_alive():
-            result = TaskResult(CRASHED, message=_exit_reason(worker.process.exitcode), worker_pid=worker.process.pid or 0)
-            self._retire(worker)
-            return result
+            return self._died(worker)
         if time.monotonic() >= worker.deadline:
             limit = worker.task.time_limit if worker.task is not None else 0.0
             result = TaskResult(
@@ -210,6 +250,31 @@ class LocalProcessExecutor:
             self._retire(worker)
             return result
         return None
+
+    def _server_died(self, worker: _Worker) -> bool:
+        """Whether the fork server that forked this dead worker died too.
+
+        multiprocessing reports a worker as exit code 255 when it loses its
+        fork server; the server may still be exiting then, so that case waits
+        up to a second for it to be gone.
+        """
+        if worker.server is None:
+            return False
+        deadline = time.monotonic() + (1.0 if worker.process.exitcode == 255 else 0.0)
+        while _fork_server(self._context) == worker.server:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
+    def _died(self, worker: _Worker) -> TaskResult | object:
+        """A dead worker's task: CRASHED, or _AGAIN when its fork server died too (unless it already ran alone)."""
+        server_died = self._server_died(worker)
+        pid = worker.process.pid or 0
+        self._retire(worker)
+        if not server_died:
+            return TaskResult(CRASHED, message=_exit_reason(worker.process.exitcode), worker_pid=pid)
+        return TaskResult(CRASHED, message=_SERVER_DIED, worker_pid=pid) if worker.alone else _AGAIN
 
     def close(self) -> None:
         """Stop every worker now; a task still running is abandoned (it was never recorded)."""

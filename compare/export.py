@@ -26,11 +26,14 @@ from __future__ import annotations
 
 import csv
 import json
+import math
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from .store import Store
+from .summary import Summary, aggregate_rows, paired_rows
 from .tasks import DONE, TIME_LIMIT
 
 STATUSES = ("solved", "no_path", "timeout", "collision", "loop", "step_limit", "invalid", "error", "crashed", "time_limit")
@@ -53,27 +56,38 @@ ORDER BY p.position, r.k, r.map_index, r.goal_index
 """
 
 
-def _write_csv(path: Path, cursor: object) -> None:
+_AGGREGATE_COLUMNS = ("planner", "k", "family", "metric", "value", "ci_low", "ci_high", "n")
+_PAIRED_COLUMNS = ("planner", "baseline", "k", "family", "metric", "value", "ci_low", "ci_high", "n")
+
+
+def _write_csv(path: Path, header: Iterable[str], rows: Iterable[Iterable[object]]) -> None:
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow([d[0] for d in cursor.description])
-        writer.writerows(cursor)
+        writer.writerow(header)
+        writer.writerows(rows)
 
 
-def export_csv(store: Store, out: Path) -> list[Path]:
-    """queries.csv, runs.csv, aggregates.csv and paired.csv in ``out``."""
+def _table_rows(rows: list[tuple], order: tuple[int, ...]) -> list[tuple]:
+    """Rows as the store's tables hold them: NaN as empty (SQL NULL), sorted like ``ORDER BY``."""
+    cleaned = [tuple(None if isinstance(v, float) and math.isnan(v) else v for v in row) for row in rows]
+    return sorted(cleaned, key=lambda row: tuple(row[i] for i in order))
+
+
+def export_csv(store: Store, summary: Summary, out: Path) -> list[Path]:
+    """queries.csv and runs.csv from the store, aggregates.csv and paired.csv from ``summary``, in ``out``.
+
+    The aggregates come from the summary computed for this export, not from the
+    store's tables, so an experiment on a read-only medium exports as well.
+    """
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, sql in (
-        ("queries", _QUERIES_SQL),
-        ("runs", _RUNS_SQL),
-        ("aggregates", "SELECT * FROM aggregates ORDER BY planner, k, family, metric"),
-        ("paired", "SELECT * FROM paired ORDER BY planner, k, family, metric"),
-    ):
-        path = out / f"{name}.csv"
-        _write_csv(path, store.db.execute(sql))
-        written.append(path)
-    return written
+    for name, sql in (("queries", _QUERIES_SQL), ("runs", _RUNS_SQL)):
+        cursor = store.db.execute(sql)
+        _write_csv(out / f"{name}.csv", [d[0] for d in cursor.description], cursor)
+        written.append(out / f"{name}.csv")
+    _write_csv(out / "aggregates.csv", _AGGREGATE_COLUMNS, _table_rows(aggregate_rows(summary), (0, 1, 2, 3)))
+    _write_csv(out / "paired.csv", _PAIRED_COLUMNS, _table_rows(paired_rows(summary), (0, 2, 3, 4)))
+    return [*written, out / "aggregates.csv", out / "paired.csv"]
 
 
 def _value(x: object) -> str:

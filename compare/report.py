@@ -1,8 +1,8 @@
 """``compare report DIR``: a Markdown report with PNG figures, and one self-contained HTML page.
 
 The report is rebuilt from the results store alone (aggregates are
-recomputed first), so it can be made on another machine than the run and
-needs no planner code.  Both formats come from the same list of blocks.
+recomputed in memory; the store is opened read-only), so it can be made on
+another machine than the run, from an archived copy, and needs no planner code.  Both formats come from the same list of blocks.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from . import figures, formats
 from .runner import SAMPLE_MAPS, SAMPLE_ROVERS
 from .store import Store
-from .summary import ALL, PAIRED_METRICS, QUERY_METRICS, SOLVED_METRICS, TASK_METRICS, Summary, summarize
+from .summary import ALL, OVERRUN_TOLERANCE, PAIRED_METRICS, QUERY_METRICS, SOLVED_METRICS, TASK_METRICS, Summary, summarize
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ def _experiment_blocks(store: Store, summary: Summary) -> list[Block]:
         ["command", f"`{e.command}`"],
         ["suite", f"{e.suite_id}: {json.dumps(e.suite)}"],
         ["seed / maps / rovers per goal", f"{e.seed} / {e.maps} / {', '.join(map(str, e.rovers))}"],
-        ["budget per rover query", f"{e.budget_s:g} s" if e.budget_s is not None else "none"],
+        ["budget per rover query", _budget_text(e.budget_s, e.budget_count)],
         ["map given to non-learned planners", e.map_mode + (" (costs estimated from the image by terrain.perceive)" if e.map_mode == "perceived" else " (the ground-truth cost grid)")],
         ["scored on", "the ground-truth cost grid, always"],
         ["created", e.created_at],
@@ -145,6 +145,44 @@ def _timing_blocks(summary: Summary) -> list[Block]:
     ]
 
 
+def _budget_text(seconds: float | None, count: int | None) -> str:
+    parts = ([f"{seconds:g} s"] if seconds is not None else []) + ([f"{count} expansions"] if count is not None else [])
+    return " and ".join(parts) or "none"
+
+
+def _budget_blocks(store: Store, summary: Summary) -> list[Block]:
+    """Time used against the time budget, per planner and K, with the overruns of planners that promise to honour it."""
+    e = summary.experiment
+    heading = Block("h2", "Budget (time used against it)")
+    if e.budget_s is None:
+        count = _budget_text(None, e.budget_count)
+        return [heading, Block("p", f"No time budget ({count} per rover query): there is no time to compare with.")]
+    declared = {p["label"]: "ignores_budget" in p["tags"].split(",") for p in store.planners()}
+    rows = []
+    for label in summary.planners:
+        for k in summary.ks:
+            use, over = summary.get(label, k, "budget_use"), summary.get(label, k, "over_budget_rate")
+            if use is None or over is None:
+                continue
+            tasks = round(over.value * over.n)
+            if declared.get(label):
+                verdict = "no: tagged ignores_budget"
+            else:
+                verdict = f"**no: {tasks} task(s) over budget**" if tasks else "yes"
+            rows.append([label, str(k), formats.fixed(use, 2), f"{tasks} of {over.n}", verdict])
+    return [
+        heading,
+        Block(
+            "p",
+            f"Each rover query had {e.budget_s:g} s, so a task of K rovers may take (K + 1) x {e.budget_s:g} s: one budget "
+            "per rover and one for the shared setup. A task is over budget when its setup + planning time exceeds that by more "
+            f"than {OVERRUN_TOLERANCE - 1:.0%}. Planners tagged `ignores_budget` declare that they do not honour it; an overrun "
+            "by any other planner breaks the contract (docs/contract.md).",
+        ),
+        _table(["planner", "K", "budget use (median)", "tasks over budget", "honours the budget"], rows),
+    ]
+
+
 def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
     queries = store.query_rows()
     k = max(summary.ks) if summary.ks else 1
@@ -218,11 +256,12 @@ def _definitions() -> list[Block]:
 
 def build(store: Store, baseline: str | None = None) -> list[Block]:
     """Every block of the report of one stored experiment."""
-    summary = summarize(store, baseline)
+    summary = summarize(store, baseline, save=False)
     return [
         Block("h1", f"roverbench comparison: {summary.experiment.suite_id}"),
         *_quality_blocks(summary),
         *_timing_blocks(summary),
+        *_budget_blocks(store, summary),
         *_figure_blocks(store, summary),
         *_failure_blocks(summary),
         *_experiment_blocks(store, summary),
@@ -286,19 +325,23 @@ def to_html(blocks: list[Block]) -> str:
     return "\n".join(out)
 
 
-def write_report(directory: Path, baseline: str | None = None) -> tuple[Path, Path]:
-    """Write report.md (+ figures/*.png) and report.html into ``directory``."""
+def write_report(directory: Path, baseline: str | None = None, out: Path | None = None) -> tuple[Path, Path]:
+    """Write report.md (+ figures/*.png) and report.html into ``out`` (default: the experiment's ``directory``).
+
+    The store is only read, so an experiment on a read-only medium reports into another ``out``.
+    """
     store = Store.open_existing(directory)
     try:
         blocks = build(store, baseline)
     finally:
         store.close()
-    figure_dir = directory / "figures"
-    figure_dir.mkdir(exist_ok=True)
+    out = directory if out is None else out
+    figure_dir = out / "figures"
+    figure_dir.mkdir(parents=True, exist_ok=True)
     for block in blocks:
         if block.kind == "figure":
             (figure_dir / f"{block.name}.png").write_bytes(block.png)
-    markdown, page = directory / "report.md", directory / "report.html"
+    markdown, page = out / "report.md", out / "report.html"
     markdown.write_text(to_markdown(blocks, "figures"))
     page.write_text(to_html(blocks))
     return markdown, page

@@ -24,6 +24,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+import planners
 from planners.plan import Status
 
 from .executor_options import check_executor
@@ -236,20 +237,19 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     from .dataset_suite import DatasetSuite
     from .executor_options import open_executor
     from .runner import RunConfig, Runner, command_line
-    from .specs import resolve
     from .summary import summarize
 
     suite = DatasetSuite(dataset)
-    specs = [resolve(name, {}) for name in CLASSICAL] + [
-        replace(resolve(model, {"weights": str(runs / model / "weights.safetensors"), "device": device}), alias=model)
-        for model in MODELS
+    specs = [planners.spec(name) for name in CLASSICAL] + [
+        replace(planners.spec(model, weights=str(runs / model / "weights.safetensors")), alias=model) for model in MODELS
     ]
     store_dir = out.parent
-    planner_list = ",".join(CLASSICAL) + "," + ",".join(f"{s.name}:weights={s.params['weights']},device={device}" for s in specs[2:])
+    planner_list = ",".join(CLASSICAL) + "," + ",".join(f"{s.name}:weights={s.params['weights']}" for s in specs[2:])
     rovers = (suite.max_rovers,)
     command = command_line(planner_list, str(dataset), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, store_dir)
     pool = open_executor(executor, workers, ray_address)
-    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, pool.workers, store_dir, command)
+    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, pool.workers, store_dir, command,
+                       device=device)  # fmt: skip
     with pool:
         outcome = Runner(config, pool).run()
     summary = summarize(outcome.store)
@@ -295,7 +295,6 @@ def _save(figure, out: Path) -> Path:
 
 def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     """Fig. 5.1 analogue: each network's and A*'s paths from the stored starts of the first test Mars image."""
-    import planners
     import terrain
     from compare.figures import sample_paths
     from learned.evaluation import greedy_action_maps

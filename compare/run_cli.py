@@ -9,6 +9,7 @@ results directory that holds another experiment.
 from __future__ import annotations
 
 import contextlib
+import math
 import shlex
 import signal
 import sys
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
+from click.core import ParameterSource
 from rich.console import Console
 
 from .executor_options import executor_options
@@ -50,6 +52,26 @@ class OneLineCommand(click.Command):
             raise OneLineUsageError(error.format_message(), ctx) from None
 
 
+class FiniteFloat(click.FloatRange):
+    """A float range that also refuses nan and the infinities (``FloatRange`` lets nan through every bound)."""
+
+    name = "finite float"
+
+    def convert(self, value: object, param: click.Parameter | None, ctx: click.Context | None) -> float:
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+
+#: Upper bounds of the command line's numbers: far beyond any sensible run, well inside what the clocks and SQLite hold.
+MAX_BUDGET_S = 3600.0
+MAX_TASK_TIMEOUT_S = 7 * 24 * 3600.0
+MAX_SEED = 2**63 - 1
+#: Well inside the int64 counters of the search kernels.
+MAX_BUDGET_COUNT = 10**12
+
+
 def fail(message: str) -> None:
     """Stop with a one-line error and exit code 2."""
     raise OneLineUsageError(message)
@@ -69,8 +91,10 @@ def _rovers(_ctx: click.Context, _param: click.Parameter, text: str | None) -> t
     return tuple(sorted(values))
 
 
-def _default_out(suite: str, seed: int, maps: int, rovers: tuple[int, ...], budget: float, mode: str) -> Path:
-    return Path("results") / f"{suite}_s{seed}_m{maps}_k{'-'.join(map(str, rovers))}_b{budget:g}_{mode}"
+def _default_out(suite: str, seed: int, maps: int, rovers: tuple[int, ...], budget: float | None, mode: str,
+                 budget_count: int | None = None) -> Path:  # fmt: skip
+    budgets = ("" if budget is None else f"_b{budget:g}") + ("" if budget_count is None else f"_n{budget_count}")
+    return Path("results") / f"{suite}_s{seed}_m{maps}_k{'-'.join(map(str, rovers))}{budgets}_{mode}"
 
 
 def _check_device(device: str | None) -> None:
@@ -105,9 +129,11 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps [default: the suite's].")
 @click.option("--rovers", callback=_rovers, default=None,
               help="Rovers per goal; a list (1,10,100,1000) runs the multi-rover sweep [default: the suite's].")  # fmt: skip
-@click.option("--seed", type=click.IntRange(min=0), default=None, help="Suite instance: maps, queries and planner seeds [default: the suite's].")
-@click.option("--budget", type=click.FloatRange(min=0, min_open=True), default=DEFAULT_BUDGET_S, show_default=True,
-              help="Seconds per rover query (planners.Budget).")  # fmt: skip
+@click.option("--seed", type=click.IntRange(0, MAX_SEED), default=None, help="Suite instance: maps, queries and planner seeds [default: the suite's].")
+@click.option("--budget", type=FiniteFloat(0, MAX_BUDGET_S, min_open=True), default=DEFAULT_BUDGET_S, show_default=True,
+              help="Seconds per rover query (planners.Budget); with --budget-count, only if given.")  # fmt: skip
+@click.option("--budget-count", type=click.IntRange(1, MAX_BUDGET_COUNT), default=None,
+              help="Expansions (iterations, samples, in each planner's unit) per rover query: the reproducible budget.")  # fmt: skip
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Tasks at once: worker processes, or Ray workers of one CPU each [default: half the CPUs; "
                    "with --ray-address, every CPU of the cluster].")  # fmt: skip
@@ -117,20 +143,23 @@ def _sigterm_interrupts() -> Iterator[None]:
               help="What non-learned planners see: the true cost grid (oracle) or one estimated from the image (perceived); "
                    "learned planners read the image either way [default: the suite's].")  # fmt: skip
 @click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first listed].")
-@click.option("--task-timeout", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--task-timeout", type=FiniteFloat(0, MAX_TASK_TIMEOUT_S, min_open=True), default=None,
               help="Seconds before a task's worker is killed [default: 60 + 3 x budget x (K + 2)].")  # fmt: skip
 @click.option("--retry-failed", is_flag=True, help="Run again the tasks of these planners that failed (crashed, timed out, raised).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
 def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
-                budget: float, workers: int | None, executor: str, ray_address: str | None, device: str | None,
-                map_mode: str | None, baseline: str | None, task_timeout: float | None, retry_failed: bool,
-                out: Path | None) -> None:  # fmt: skip
+                budget: float, budget_count: int | None, workers: int | None, executor: str, ray_address: str | None,
+                device: str | None, map_mode: str | None, baseline: str | None, task_timeout: float | None,
+                retry_failed: bool, out: Path | None) -> None:  # fmt: skip
     """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
     from .console import print_summary
     from .summary import summarize
 
-    config = _config(planner_list, suite_name, maps, rovers, seed, budget, workers, device, map_mode, baseline, task_timeout, out)
+    if budget_count is not None and click.get_current_context().get_parameter_source("budget") is ParameterSource.DEFAULT:
+        budget = None  # a count budget alone: no wall clock decides a result, so the run is reproducible
+    config = _config(planner_list, suite_name, maps, rovers, seed, budget, workers, device, map_mode, baseline, task_timeout, out,
+                     budget_count)  # fmt: skip
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log or a pipe: keep table rows on one line
@@ -143,19 +172,20 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
 
 
 def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
-            budget: float, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
-            task_timeout: float | None, out: Path | None) -> RunConfig:  # fmt: skip
+            budget: float | None, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
+            task_timeout: float | None, out: Path | None, budget_count: int | None = None) -> RunConfig:  # fmt: skip
     """The run's configuration, with the suite's defaults filled in; bad names and parameters stop here."""
     import planners
+    from learned.storage import DatasetError
 
-    from .runner import RunConfig, command_line, default_workers
-    from .specs import PlannerSpecError, resolve_all
+    from .runner import HarnessError, RunConfig, check_limits, command_line, default_workers
+    from .specs import resolve_all
     from .suites import UnknownSuiteError, get_suite
 
     try:
         suite = get_suite(suite_name)
-        specs = resolve_all(planner_list, device)
-    except (UnknownSuiteError, planners.UnknownPlannerError, PlannerSpecError) as error:
+        specs = resolve_all(planner_list)
+    except (UnknownSuiteError, planners.UnknownPlannerError, planners.PlannerConfigError) as error:
         fail(str(error))
     _check_device(device)
     labels = [spec.label for spec in specs]
@@ -165,15 +195,22 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     rovers = rovers or (suite.rovers_per_goal,)
     seed = suite.default_seed if seed is None else seed
     map_mode = map_mode or suite.default_map_mode
-    out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode)
-    command = command_line(planner_list, suite_name, maps, rovers, seed, budget, map_mode, out)
-    return RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command, task_timeout)
+    out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode, budget_count)
+    command = command_line(planner_list, suite_name, maps, rovers, seed, budget, map_mode, out, budget_count)
+    config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command,
+                       task_timeout, device=device, budget_count=budget_count)  # fmt: skip
+    try:
+        check_limits(config)
+    except (HarnessError, DatasetError) as error:  # DatasetError: a damaged map of a --suite dataset
+        fail(str(error))
+    return config
 
 
 def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: str | None, workers: int | None) -> RunOutcome:
     """Run the configuration with a progress bar; input problems found on the way end as one-line errors."""
     from dataclasses import replace
 
+    from learned.storage import DatasetError
     from terrain import TerrainError
 
     from .console import progress_bar
@@ -186,7 +223,8 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
 
     errors = Console(stderr=True)
     running = False
-    if executor == "ray" and any(str(spec.params.get("device", "")).startswith("cuda") for spec in config.specs):
+    devices = [str(config.device or "")] + [str(spec.params.get("device", "")) for spec in config.specs]
+    if executor == "ray" and any(device.startswith("cuda") for device in devices):
         fail("--executor ray runs planners on CPUs (each Ray worker holds one CPU and no GPU); use --executor local for CUDA")
     try:
         pool = open_executor(executor, workers, ray_address)
@@ -218,7 +256,7 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
             running = True
             with _sigterm_interrupts():
                 return runner.run()
-    except (HarnessError, StoreError, SuiteUnavailableError, QuerySamplingError, TerrainError) as error:
+    except (HarnessError, StoreError, SuiteUnavailableError, QuerySamplingError, TerrainError, DatasetError) as error:
         fail(f"{error} (the tasks finished so far are saved in {config.out})" if running else str(error))
     except KeyboardInterrupt:
         errors.print(f"interrupted: finished tasks are saved in {config.out}; run the same command again to resume",
@@ -229,17 +267,25 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
 @click.command("report", cls=OneLineCommand)
 @click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first of the run].")
-def report_command(directory: Path, baseline: str | None) -> None:
-    """Write DIR/report.md (with DIR/figures/*.png) and a self-contained DIR/report.html."""
+@click.option("--to", "target", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder, e.g. for a read-only experiment [default: DIR].")  # fmt: skip
+def report_command(directory: Path, baseline: str | None, target: Path | None) -> None:
+    """Write DIR/report.md (with DIR/figures/*.png) and a self-contained DIR/report.html (or into --to)."""
     from .report import write_report
     from .store import StoreError
 
     try:
         _check_baseline(directory, baseline)
-        markdown, page = write_report(directory, baseline)
+        markdown, page = write_report(directory, baseline, target)
     except StoreError as error:
         fail(str(error))
+    except OSError as error:
+        fail(_unwritable(target or directory, error))
     click.echo(f"wrote {markdown} and {page}")
+
+
+def _unwritable(folder: Path, error: OSError) -> str:
+    return f"cannot write into {folder} ({error.strerror or error}); pass --to with a writable folder"
 
 
 @click.command("export", cls=OneLineCommand)
@@ -259,11 +305,12 @@ def export_command(directory: Path, as_csv: bool, as_ompl: bool, target: Path | 
         store = Store.open_existing(directory)
     except StoreError as error:
         fail(str(error))
+    target = target or directory / "export"
     try:
-        summarize(store)  # the aggregates tables are current before they are exported
-        written = (export_csv(store, target or directory / "export") if as_csv else []) + (
-            export_ompl(store, target or directory / "export") if as_ompl else []
-        )
+        summary = summarize(store, save=False)  # the store is only read: it may be archived read-only
+        written = (export_csv(store, summary, target) if as_csv else []) + (export_ompl(store, target) if as_ompl else [])
+    except OSError as error:
+        fail(_unwritable(target, error))
     finally:
         store.close()
     for path in written:

@@ -16,24 +16,24 @@ import platform
 import shlex
 import socket
 import time
+import traceback
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
 
 import terrain
-from planners import Budget
+from planners import Budget, PlannerSpec
 from terrain import Terrain
 
 from .executor import Executor, LocalProcessExecutor
 from .metrics import MapContext, ScoredRovers, failed_rovers, score_plan
 from .queries import GoalQueries
-from .specs import PlannerSpec
 from .store import Store
 from .suites import PERCEIVED, Suite
-from .tasks import DONE, Task, TaskKey, TaskResult
+from .tasks import DONE, ERROR, Task, TaskKey, TaskResult
 
 #: Maps whose first rovers' paths are stored for the report's figures.
 SAMPLE_MAPS = 3
@@ -61,6 +61,19 @@ class RunConfig:
     out: Path
     command: str = ""
     task_timeout: float | None = None
+    #: run context, not identity: the device planners that take one are built for (their own ``device`` parameter wins)
+    device: str | None = None
+    #: the count budget of each rover query (``planners.Budget.expansions``), the reproducible one; None: no count
+    budget_count: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("budget_s", "task_timeout"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and 0 < value < math.inf):
+                raise HarnessError(f"{name} must be a finite number of seconds > 0 or None; got {value!r}")
+        count = self.budget_count
+        if count is not None and (isinstance(count, bool) or not isinstance(count, int) or count < 1):
+            raise HarnessError(f"budget_count must be a positive integer or None; got {count!r}")
 
     def key(self) -> dict:
         """What makes two runs the same experiment (planners may be added to an experiment)."""
@@ -71,6 +84,8 @@ class RunConfig:
             "rovers": list(self.rovers),
             "budget_s": self.budget_s,
             "map_mode": self.map_mode,
+            # only when set, so that the experiments stored before the count budget existed still resume
+            **({"budget_count": self.budget_count} if self.budget_count is not None else {}),
         }
 
     def time_limit(self, k: int) -> float:
@@ -80,12 +95,14 @@ class RunConfig:
         return 600.0 if self.budget_s is None else 60.0 + 3.0 * self.budget_s * (k + 2)
 
 
-def command_line(planner_list: str, suite: str, maps: int, rovers: tuple[int, ...], seed: int, budget: float,
-                 map_mode: str, out: Path) -> str:  # fmt: skip
+def command_line(planner_list: str, suite: str, maps: int, rovers: tuple[int, ...], seed: int, budget: float | None,
+                 map_mode: str, out: Path, budget_count: int | None = None) -> str:  # fmt: skip
     """The ``compare run`` command that reproduces a configuration, every option written out (stored with the experiment)."""
+    seconds = [] if budget is None else ["--budget", f"{budget:g}"]
+    count = [] if budget_count is None else ["--budget-count", str(budget_count)]
     return shlex.join([
         "compare", "run", "--planners", planner_list, "--suite", suite, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
-        "--seed", str(seed), "--budget", f"{budget:g}", "--map", map_mode, "--out", str(out),
+        "--seed", str(seed), *seconds, *count, "--map", map_mode, "--out", str(out),
     ])  # fmt: skip
 
 
@@ -190,35 +207,85 @@ def _sample_paths(result: TaskResult, key: TaskKey) -> dict[int, tuple[str, list
     return out
 
 
-def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> ScoredRovers:
-    """Per-rover metrics of a task on the ground truth (a task without a plan fails every rover)."""
+def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> tuple[TaskResult, ScoredRovers]:
+    """Per-rover metrics of a task on the ground truth (a task without a plan fails every rover).
+
+    A plan the worker's checks let through but scoring cannot read is that
+    task's ERROR, never the harness's crash: the other tasks must still run.
+    """
     queries = work.queries[key.goal_index].take(key.k)
-    if result.status != DONE or result.plan is None:
-        return failed_rovers(result.status, result.message, key.k)
-    return score_plan(work.context, result.plan, queries.starts, queries.optimum)
+    if result.status == DONE and result.plan is not None:
+        try:
+            return result, score_plan(work.context, result.plan, queries.starts, queries.optimum)
+        except Exception as error:
+            message = f"the harness could not score this plan: {type(error).__name__}: {error}"
+            result = replace(result, status=ERROR, plan=None, message=message, detail=traceback.format_exc(), value_map=None)
+    return result, failed_rovers(result.status, result.message, key.k)
 
 
-def _check_limits(config: RunConfig) -> None:
-    """A suite with a finite store of maps or starts (an expert dataset) refuses a larger request up front."""
+#: The most tasks one experiment may hold: its task list lives in memory (split larger sweeps over several --out).
+MAX_TASKS = 2_000_000
+
+
+def check_limits(config: RunConfig) -> None:
+    """Refuse, before any work, a request the suite cannot serve or this machine cannot hold.
+
+    The suite must be usable here (and perception installed for a perceived
+    run); a suite with a finite store of maps or starts (an expert dataset) refuses
+    more; the task list must fit :data:`MAX_TASKS`; one task's rovers (queries,
+    paths in the worker, in transit and in the main process, metrics) must fit
+    the memory available now, estimated on the suite's first map.
+    """
     suite = config.suite
+    reason = suite.unavailable_reason()
+    if reason:
+        raise HarnessError(f"suite {suite.id} cannot run here: {reason}")
+    if config.map_mode == PERCEIVED and getattr(terrain, "perceive", None) is None:
+        raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
     if suite.max_maps is not None and config.maps > suite.max_maps:
         raise HarnessError(f"suite {suite.id} has {suite.max_maps} maps; --maps {config.maps} asks for more")
     if suite.max_rovers is not None and max(config.rovers) > suite.max_rovers:
         raise HarnessError(
             f"suite {suite.id} stores {suite.max_rovers} rover starts per goal; --rovers {max(config.rovers)} asks for more"
         )
+    tasks = config.maps * suite.goals_per_map * len(config.rovers) * len(config.specs)
+    if tasks > MAX_TASKS:
+        raise HarnessError(
+            f"this run would hold {tasks:,} tasks ({config.maps:,} maps x {suite.goals_per_map} goals x {len(config.rovers)} "
+            f"rover counts x {len(config.specs)} planners); one experiment holds at most {MAX_TASKS:,}: split it over several --out"
+        )
+    rows, cols = suite.terrain(0, config.seed).shape
+    needed = max(config.rovers) * _bytes_per_rover(rows, cols)
+    available = available_memory()
+    if available is not None and needed > available / 2:
+        raise HarnessError(
+            f"--rovers {max(config.rovers):,} needs about {needed / 2**30:.1f} GiB for one task on {rows}x{cols} maps; "
+            f"this machine has {available / 2**30:.1f} GiB available (at most half of it is used for one task)"
+        )
+
+
+def _bytes_per_rover(rows: int, cols: int) -> int:
+    """A rover's share of one task's memory: a path of up to rows + cols cells held three times, plus its query and metrics."""
+    return 3 * 16 * (rows + cols) + 400
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to new allocations (Linux's MemAvailable), or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
 
 
 class Runner:
     """Runs one configuration to completion (or interruption) against its store."""
 
     def __init__(self, config: RunConfig, executor: Executor | None = None, on_task: Callable[[TaskKey, str], None] | None = None):
-        reason = config.suite.unavailable_reason()
-        if reason:
-            raise HarnessError(f"suite {config.suite.id} cannot run here: {reason}")
-        _check_limits(config)
-        if config.map_mode == PERCEIVED and getattr(terrain, "perceive", None) is None:
-            raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
+        check_limits(config)
         self.config = config
         self.executor = executor or LocalProcessExecutor(config.workers)
         self.on_task = on_task or (lambda key, status: None)
@@ -267,7 +334,7 @@ class Runner:
     def _tasks(self, todo: list[TaskKey], outcome: RunOutcome) -> Iterator[Task]:
         config = self.config
         specs = {spec.label: spec for spec in config.specs}
-        budget = Budget(seconds=config.budget_s) if config.budget_s is not None else Budget()
+        budget = Budget(seconds=config.budget_s, expansions=config.budget_count)
         per_map: dict[int, int] = {}
         for key in todo:
             per_map[key.map_index] = per_map.get(key.map_index, 0) + 1
@@ -283,13 +350,14 @@ class Runner:
                 key, spec, world, queries.goal, queries.starts[: key.k], budget,
                 task_seed(config.seed, key.map_index, key.goal_index), config.time_limit(key.k),
                 want_value_map=key.map_index < VALUE_MAPS and key.goal_index == 0 and key.k == min(config.rovers),
+                device=config.device,
             )  # fmt: skip
 
     def _record(self, task: Task, result: TaskResult, outcome: RunOutcome, invocation: int) -> None:
         key = task.key
         work = self.work[key.map_index]
         started = time.perf_counter()
-        scored = score_task(work, key, result)
+        result, scored = score_task(work, key, result)
         outcome.score_s += time.perf_counter() - started
         started = time.perf_counter()
         self.store.record_task(key, self.ids[key.planner], task.seed, result, scored, _sample_paths(result, key), invocation)
@@ -319,6 +387,8 @@ class Runner:
             self.executor.close()
             outcome.wall_s = time.perf_counter() - started
             self.store.finish_invocation(invocation, status, outcome.tasks_run)
+            if status != "finished":
+                self.store.close()  # no outcome reaches the caller: release the directory's lock now
         return outcome
 
 

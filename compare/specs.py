@@ -1,57 +1,24 @@
-"""Planner specifications on the command line: ``astar,rrtstar:range=2,goal_bias=0.1,dijkstra``.
+"""Planner lists on the command line: ``astar,rrtstar:range=2,goal_bias=0.1,dijkstra``.
 
 Planners are separated by commas; ``name:key=value`` gives a planner
 keyword parameters, and a comma-separated item with ``=`` but no planner name
 continues the parameters of the planner before it.  Values read as JSON
 numbers, ``true``/``false``, ``none``, or else as strings.
 
-Every planner is looked up through the registry (``planners.make``) and built
-once here, which validates its name and parameters before any work starts;
-the constructor does no work, so this is cheap.  Workers receive the class's
-import path and the parameters, so planners registered in-process or by
-plugin reach them the same way.
+This module holds only that syntax: each entry becomes a
+:class:`planners.PlannerSpec` through :func:`planners.spec`, which validates
+the name and the parameters before any work starts.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 
 import planners
 
 
-class PlannerSpecError(ValueError):
-    """A planner list that cannot be parsed or names a planner that cannot be built."""
-
-
-@dataclass(frozen=True)
-class PlannerSpec:
-    """One planner configuration of a run."""
-
-    name: str
-    params: dict = field(default_factory=dict)
-    target: str = ""
-    tags: frozenset[str] = frozenset()
-    description: str = ""
-    #: a short name for tables in place of the parameters (``compare reproduce`` names its trained weights so)
-    alias: str = ""
-
-    @property
-    def label(self) -> str:
-        """The name shown in tables: the alias, else the planner name plus its parameters, if any."""
-        if self.alias:
-            return self.alias
-        if not self.params:
-            return self.name
-        return self.name + ":" + ",".join(f"{k}={_show(v)}" for k, v in sorted(self.params.items()))
-
-    @property
-    def params_json(self) -> str:
-        return json.dumps(self.params, sort_keys=True)
-
-
-def _show(value: object) -> str:
-    return json.dumps(value) if not isinstance(value, str) else value
+class PlannerSpecError(planners.PlannerConfigError):
+    """A planner list that cannot be parsed (or that lists one configuration twice)."""
 
 
 def _value(text: str) -> object:
@@ -102,31 +69,9 @@ def parse_planners(text: str) -> list[tuple[str, dict]]:
     return entries
 
 
-def resolve(name: str, params: dict, device: str | None = None) -> PlannerSpec:
-    """Build the planner once through the registry; bad names and parameters fail here.
-
-    ``device`` is passed to planners that take a ``device`` parameter, unless
-    the planner's own parameters already set it.
-    """
-    cls = planners.planner_class(name)  # UnknownPlannerError lists close matches
-    accepted = cls.param_names()
-    params = dict(params)
-    if device is not None and "device" in accepted and "device" not in params:
-        params["device"] = device
-    unknown = sorted(set(params) - set(accepted))
-    if unknown:
-        takes = f"it takes {', '.join(accepted)}" if accepted else "it takes no parameters"
-        raise PlannerSpecError(f"planner {name!r} has no parameter {', '.join(map(repr, unknown))}; {takes}")
-    try:
-        planners.make(name, **params)
-    except (TypeError, ValueError) as error:
-        raise PlannerSpecError(f"planner {name!r}: {error}") from None
-    return PlannerSpec(name, params, f"{cls.__module__}:{cls.__qualname__}", frozenset(cls.tags), cls.description)
-
-
-def resolve_all(text: str, device: str | None = None) -> list[PlannerSpec]:
-    """Parse and resolve a planner list; the same configuration twice is an error."""
-    specs = [resolve(name, params, device) for name, params in parse_planners(text)]
+def resolve_all(text: str) -> list[planners.PlannerSpec]:
+    """Parse a planner list and validate every entry; the same configuration twice is an error."""
+    specs = [planners.spec(name, **params) for name, params in parse_planners(text)]
     seen: set[str] = set()
     for spec in specs:
         if spec.label in seen:

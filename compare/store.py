@@ -3,14 +3,18 @@
 Every finished task is committed in one transaction (its run row, one row
 per rover, sample paths, a value map), in WAL mode, so an interrupted run
 (Ctrl-C, a crash, a killed process) loses at most the tasks in flight, and
-re-running the same command skips every task already stored.  The tables are
+re-running the same command skips every task already stored.  A run locks its
+directory (``results.lock``) so that a second run on it stops at once; report
+and export only read, through a read-only connection.  The tables are
 documented in docs/results-schema.md; arrays are stored as raw little-endian
 bytes next to their dtype and shape, so nothing needs pickle to read back.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -21,64 +25,69 @@ from pathlib import Path
 
 import numpy as np
 
+from planners import PlannerSpec
+
 from .metrics import ScoredRovers
 from .queries import GoalQueries
-from .specs import PlannerSpec
 from .tasks import TaskKey, TaskResult
 
 FORMAT = "roverbench-results"
 SCHEMA_VERSION = 1
 DB_NAME = "results.sqlite"
+#: Held (flock) by the run that has the directory open; the kernel drops it when that process dies.
+LOCK_NAME = "results.lock"
 
 _SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL) STRICT;
 CREATE TABLE IF NOT EXISTS experiment (
     id INTEGER PRIMARY KEY CHECK (id = 1),
     created_at TEXT NOT NULL, command TEXT NOT NULL, suite_id TEXT NOT NULL, suite_json TEXT NOT NULL,
     seed INTEGER NOT NULL, maps INTEGER NOT NULL, rovers_json TEXT NOT NULL, budget_s REAL,
-    map_mode TEXT NOT NULL, key_json TEXT NOT NULL, versions_json TEXT NOT NULL, host_json TEXT NOT NULL);
+    map_mode TEXT NOT NULL, key_json TEXT NOT NULL, versions_json TEXT NOT NULL, host_json TEXT NOT NULL) STRICT;
 CREATE TABLE IF NOT EXISTS invocations (
     id INTEGER PRIMARY KEY, command TEXT NOT NULL, started_at TEXT NOT NULL, finished_at TEXT,
     outcome TEXT NOT NULL, workers INTEGER NOT NULL, tasks_run INTEGER NOT NULL DEFAULT 0,
-    versions_json TEXT NOT NULL, host_json TEXT NOT NULL);
+    versions_json TEXT NOT NULL, host_json TEXT NOT NULL) STRICT;
 CREATE TABLE IF NOT EXISTS planners (
     id INTEGER PRIMARY KEY, label TEXT NOT NULL UNIQUE, name TEXT NOT NULL, params_json TEXT NOT NULL,
-    target TEXT NOT NULL, tags TEXT NOT NULL, description TEXT NOT NULL, position INTEGER NOT NULL);
+    target TEXT NOT NULL, tags TEXT NOT NULL, description TEXT NOT NULL, position INTEGER NOT NULL) STRICT;
 CREATE TABLE IF NOT EXISTS maps (
     map_index INTEGER PRIMARY KEY, family TEXT NOT NULL, spec_json TEXT NOT NULL, rows INTEGER NOT NULL,
     cols INTEGER NOT NULL, cell_px INTEGER NOT NULL, meters_per_cell REAL, obstacle_fraction REAL NOT NULL,
-    checksum TEXT NOT NULL);
+    checksum TEXT NOT NULL) STRICT;
 CREATE TABLE IF NOT EXISTS map_arrays (
     map_index INTEGER NOT NULL, name TEXT NOT NULL, dtype TEXT NOT NULL, shape_json TEXT NOT NULL, data BLOB NOT NULL,
-    PRIMARY KEY (map_index, name));
+    PRIMARY KEY (map_index, name)) STRICT;
 CREATE TABLE IF NOT EXISTS queries (
     map_index INTEGER NOT NULL, goal_index INTEGER NOT NULL, rover_index INTEGER NOT NULL,
     goal_row INTEGER NOT NULL, goal_col INTEGER NOT NULL, start_row INTEGER NOT NULL, start_col INTEGER NOT NULL,
-    band INTEGER NOT NULL, optimum REAL NOT NULL, PRIMARY KEY (map_index, goal_index, rover_index));
+    band INTEGER NOT NULL, optimum REAL NOT NULL, PRIMARY KEY (map_index, goal_index, rover_index)) STRICT;
 CREATE TABLE IF NOT EXISTS runs (
     id INTEGER PRIMARY KEY, planner_id INTEGER NOT NULL REFERENCES planners(id), map_index INTEGER NOT NULL,
     goal_index INTEGER NOT NULL, k INTEGER NOT NULL, status TEXT NOT NULL, message TEXT NOT NULL, detail TEXT NOT NULL,
     seed INTEGER NOT NULL, setup_s REAL, planning_s REAL, init_s REAL NOT NULL, setup_expansions INTEGER,
     expansions INTEGER, samples INTEGER, peak_rss_bytes INTEGER, rss_method TEXT NOT NULL, cuda_peak_bytes INTEGER,
     device TEXT, worker_pid INTEGER NOT NULL, worker_s REAL NOT NULL, invocation_id INTEGER NOT NULL,
-    finished_at TEXT NOT NULL, UNIQUE (planner_id, map_index, goal_index, k));
+    finished_at TEXT NOT NULL, UNIQUE (planner_id, map_index, goal_index, k)) STRICT;
 CREATE TABLE IF NOT EXISTS results (
     run_id INTEGER NOT NULL REFERENCES runs(id), rover_index INTEGER NOT NULL, status TEXT NOT NULL,
     success INTEGER NOT NULL, valid INTEGER NOT NULL, cost REAL, ratio REAL, optimal INTEGER NOT NULL,
     collisions INTEGER NOT NULL, length_cells REAL, length_m REAL, smoothness REAL, clearance REAL,
-    expansions INTEGER NOT NULL, samples INTEGER NOT NULL, message TEXT NOT NULL, PRIMARY KEY (run_id, rover_index));
+    expansions INTEGER NOT NULL, samples INTEGER NOT NULL, message TEXT NOT NULL, PRIMARY KEY (run_id, rover_index)) STRICT;
 CREATE TABLE IF NOT EXISTS paths (
     run_id INTEGER NOT NULL REFERENCES runs(id), rover_index INTEGER NOT NULL, kind TEXT NOT NULL,
-    points_json TEXT NOT NULL, PRIMARY KEY (run_id, rover_index));
+    points_json TEXT NOT NULL, PRIMARY KEY (run_id, rover_index)) STRICT;
 CREATE TABLE IF NOT EXISTS value_maps (
-    run_id INTEGER PRIMARY KEY REFERENCES runs(id), dtype TEXT NOT NULL, shape_json TEXT NOT NULL, data BLOB NOT NULL);
+    run_id INTEGER PRIMARY KEY REFERENCES runs(id), dtype TEXT NOT NULL, shape_json TEXT NOT NULL, data BLOB NOT NULL) STRICT;
 CREATE TABLE IF NOT EXISTS aggregates (
     planner TEXT NOT NULL, k INTEGER NOT NULL, family TEXT NOT NULL, metric TEXT NOT NULL, value REAL,
-    ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, k, family, metric));
+    ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, k, family, metric)) STRICT;
 CREATE TABLE IF NOT EXISTS paired (
     planner TEXT NOT NULL, baseline TEXT NOT NULL, k INTEGER NOT NULL, family TEXT NOT NULL, metric TEXT NOT NULL,
-    value REAL, ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, baseline, k, family, metric));
+    value REAL, ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, baseline, k, family, metric)) STRICT;
 """
+if sqlite3.sqlite_version_info < (3, 37):  # STRICT tables are newer; older SQLite gets the same tables, checked on reading
+    _SCHEMA = _SCHEMA.replace(" STRICT;", ";")
 
 
 _ROWS_PER_INSERT = 250
@@ -132,45 +141,124 @@ class Experiment:
     created_at: str
     versions: dict
     host: dict
+    budget_count: int | None = None  # from the experiment key (set only by --budget-count)
+
+
+def _lock(directory: Path) -> int:
+    """Lock ``directory`` for this process (an advisory flock on its lock file); returns the lock's descriptor.
+
+    A second run on the directory is refused with the first one's pid.  The
+    lock dies with its process (even under SIGKILL), so it never goes stale.
+    """
+    path = directory / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    except OSError as error:
+        raise StoreError(f"cannot write to the results directory {directory} ({error.strerror})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        os.close(fd)
+        raise StoreError(
+            f"{directory} is in use by another compare run (pid {holder}); wait for it to finish or pass another --out"
+        ) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
+
+
+def _read_only_connection(path: Path) -> sqlite3.Connection:
+    """A connection that cannot write: ``mode=ro``, or also ``immutable=1`` where a reader cannot even
+    create the WAL index (a read-only directory or medium, where no writer can be at work either)."""
+    uri = path.resolve().as_uri()
+    connection = sqlite3.connect(f"{uri}?mode=ro", uri=True, isolation_level=None)
+    try:
+        connection.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+    except sqlite3.OperationalError:
+        connection.close()
+        connection = sqlite3.connect(f"{uri}?mode=ro&immutable=1", uri=True, isolation_level=None)
+    except sqlite3.DatabaseError:
+        connection.close()
+        raise
+    return connection
 
 
 class Store:
     """One experiment's SQLite file."""
 
-    def __init__(self, path: Path, connection: sqlite3.Connection) -> None:
+    def __init__(self, path: Path, connection: sqlite3.Connection, lock: int | None = None) -> None:
         self.path = path
         self.db = connection
+        self._lock = lock
 
     # -- opening -------------------------------------------------------------------------
     @classmethod
-    def _connect(cls, path: Path) -> sqlite3.Connection:
-        connection = sqlite3.connect(path, isolation_level=None)
+    def _connect(cls, path: Path, read_only: bool = False) -> sqlite3.Connection:
+        if path.is_dir():
+            raise StoreError(f"{path} is a directory, not a results file")
+        try:
+            if read_only:
+                return _read_only_connection(path)
+            connection = sqlite3.connect(path, isolation_level=None)
+        except sqlite3.OperationalError as error:
+            raise StoreError(f"cannot open {path} ({error})") from None
+        except sqlite3.DatabaseError as error:
+            raise StoreError(f"{path} is not a roverbench results file ({error})") from None
         try:
             connection.execute("PRAGMA journal_mode=WAL")
             connection.execute("PRAGMA synchronous=NORMAL")
             connection.execute("PRAGMA foreign_keys=ON")
         except sqlite3.DatabaseError as error:
             connection.close()
+            if isinstance(error, sqlite3.OperationalError):  # unwritable file or directory, not a format problem
+                raise StoreError(f"cannot open {path} for writing ({error})") from None
             raise StoreError(f"{path} is not a roverbench results file ({error})") from None
         return connection
 
     @classmethod
     def create_or_open(cls, directory: Path, key: dict, command: str, versions: dict, host: dict) -> Store:
-        """Open the experiment in ``directory``, creating it; another experiment there is an error."""
-        directory.mkdir(parents=True, exist_ok=True)
-        path = directory / DB_NAME
-        existed = path.exists()
-        store = cls(path, cls._connect(path))
-        if existed:
-            store._check_format()
-            store._check_key(key)
-            return store
-        store.db.executescript("BEGIN IMMEDIATE;" + _SCHEMA)  # schema, format and experiment in one transaction
-        with _Committing(store.db):
-            store.db.executemany(
-                "INSERT INTO meta VALUES (?, ?)", [("format", FORMAT), ("schema_version", str(SCHEMA_VERSION))]
-            )
-            store.db.execute(
+        """Open the experiment in ``directory``, creating it; another experiment there is an error.
+
+        The directory stays locked until :meth:`close`.  A results file with no
+        tables (its creation failed) or whose experiment has no finished task
+        yet is created afresh: nothing in it can be lost.
+        """
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise StoreError(f"cannot create the results directory {directory} ({error.strerror})") from None
+        lock = _lock(directory)
+        try:
+            store = cls(directory / DB_NAME, cls._connect(directory / DB_NAME), lock)
+        except BaseException:
+            os.close(lock)
+            raise
+        try:
+            tables = [name for (name,) in store.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+            if tables:
+                store._check_format()
+                has_tasks = store.db.execute("SELECT EXISTS (SELECT 1 FROM runs)").fetchone()[0]
+                if has_tasks or store._stored_key() == json.loads(json.dumps(key)):
+                    store._check_key(key)
+                    store._check_writable()
+                    return store
+            store._create(key, command, versions, host, replacing=tables)
+        except sqlite3.OperationalError as error:
+            store.close()
+            raise StoreError(f"cannot write {store.path} ({error})") from None
+        except BaseException:
+            store.close()
+            raise
+        return store
+
+    def _create(self, key: dict, command: str, versions: dict, host: dict, replacing: list[str]) -> None:
+        """Schema, format and experiment in one transaction (dropping the tables of an experiment with no task)."""
+        drops = "".join(f'DROP TABLE "{name}";' for name in replacing)
+        self.db.executescript("BEGIN IMMEDIATE;" + drops + _SCHEMA)
+        with _Committing(self.db):
+            self.db.executemany("INSERT INTO meta VALUES (?, ?)", [("format", FORMAT), ("schema_version", str(SCHEMA_VERSION))])
+            self.db.execute(
                 "INSERT INTO experiment VALUES (1, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     now(), command, key["suite"]["id"], json.dumps(key["suite"]), key["seed"], key["maps"],
@@ -178,16 +266,19 @@ class Store:
                     json.dumps(versions), json.dumps(host),
                 ),
             )  # fmt: skip
-        return store
 
     @classmethod
     def open_existing(cls, directory: Path) -> Store:
-        """Open a stored experiment for reading (report, export)."""
+        """Open a stored experiment read-only (report, export): it may be archived on a read-only medium."""
         path = directory / DB_NAME if directory.is_dir() else directory
         if not path.exists():
             raise StoreError(f"no results in {directory}: {path.name} not found (run `compare run --out {directory}` first)")
-        store = cls(path, cls._connect(path))
-        store._check_format()
+        store = cls(path, cls._connect(path, read_only=True))
+        try:
+            store._check_format()
+        except StoreError:
+            store.close()
+            raise
         return store
 
     def _check_format(self) -> None:
@@ -200,8 +291,19 @@ class Store:
         if int(meta.get("schema_version", -1)) != SCHEMA_VERSION:
             raise StoreError(f"{self.path} has results schema {meta.get('schema_version')}; this roverbench reads {SCHEMA_VERSION}")
 
+    def _check_writable(self) -> None:
+        """Fail now, not at the run's first write, where the file is read-only."""
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            self.db.execute("UPDATE meta SET value = value WHERE key = 'format'")
+        finally:
+            self.db.execute("ROLLBACK")
+
+    def _stored_key(self) -> dict:
+        return json.loads(self.db.execute("SELECT key_json FROM experiment").fetchone()[0])
+
     def _check_key(self, key: dict) -> None:
-        stored = json.loads(self.db.execute("SELECT key_json FROM experiment").fetchone()[0])
+        stored = self._stored_key()
         key = json.loads(json.dumps(key, sort_keys=True))
         if stored == key:
             return
@@ -218,17 +320,21 @@ class Store:
         return _Transaction(self.db)
 
     def close(self) -> None:
+        """Close the file and release the directory's lock."""
         self.db.close()
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
 
     # -- experiment and invocations --------------------------------------------------------
     def experiment(self) -> Experiment:
         row = self.db.execute(
             "SELECT command, suite_id, suite_json, seed, maps, rovers_json, budget_s, map_mode, created_at, versions_json,"
-            " host_json FROM experiment"
+            " host_json, key_json FROM experiment"
         ).fetchone()
         return Experiment(
             row[0], row[1], json.loads(row[2]), row[3], row[4], json.loads(row[5]), row[6], row[7], row[8],
-            json.loads(row[9]), json.loads(row[10]),
+            json.loads(row[9]), json.loads(row[10]), json.loads(row[11]).get("budget_count"),
         )  # fmt: skip
 
     def begin_invocation(self, command: str, workers: int, versions: dict, host: dict) -> int:
@@ -438,8 +544,20 @@ def _columns(rows: list[tuple], names: list[str], text: set[str]) -> dict[str, n
         if name in text:
             out[name] = np.array(values, dtype=object)
         else:
-            out[name] = np.array([np.nan if v is None else v for v in values], dtype=np.float64)
+            out[name] = _numbers(name, values)
     return out
+
+
+def _numbers(name: str, values: list) -> np.ndarray:
+    """A numeric column as floats (NULL as nan); a stored value that is no number is a StoreError, not a crash."""
+    try:
+        return np.array([np.nan if v is None else v for v in values], dtype=np.float64)
+    except (TypeError, ValueError):
+        bad = next(v for v in values if not isinstance(v, (int, float, type(None))))
+        raise StoreError(
+            f"column {name!r} holds {bad!r}, which is not a number (a results file written before the harness "
+            "checked planners' answers); start a new experiment with another --out"
+        ) from None
 
 
 class _Committing:

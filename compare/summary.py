@@ -21,6 +21,9 @@ from .store import Experiment, Store
 from .tasks import DONE
 
 ALL = "all"
+#: A task is over its time budget when setup + planning exceeds (K + 1) x budget_s by more than this factor
+#: (docs/contract.md: each rover gets the budget, the shared setup one more; the margin absorbs clock and start-up noise).
+OVERRUN_TOLERANCE = 1.1
 
 #: name -> (statistic, what it is, unit); the order is the order of tables.
 QUERY_METRICS = {
@@ -46,6 +49,8 @@ TASK_METRICS = {
     "expansions_per_task": ("mean", "expansions of setup and all rovers of a task", ""),
     "peak_rss_mb": ("max", "peak resident memory of a worker during a task", "MB"),
     "cuda_peak_mb": ("max", "peak CUDA memory allocated during a task", "MB"),
+    "budget_use": ("median", "setup + planning over the task's time budget, (K + 1) x budget (above 1: over it)", ""),
+    "over_budget_rate": ("mean", f"fraction of tasks over (K + 1) x budget by more than {OVERRUN_TOLERANCE - 1:.0%}", ""),
 }
 PAIRED_METRICS = {
     "success_rate": "difference in success rate (planner - baseline), same queries",
@@ -99,7 +104,8 @@ def _query_values(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     }
 
 
-def _task_values(r: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def _task_values(r: dict[str, np.ndarray], budget_s: float | None) -> dict[str, np.ndarray]:
+    used = (r["setup_s"] + r["planning_s"]) / ((r["k"] + 1) * budget_s) if budget_s else np.full(len(r["k"]), np.nan)
     return {
         "setup_ms": r["setup_s"] * 1e3,
         "planning_ms": r["planning_s"] * 1e3,
@@ -109,6 +115,8 @@ def _task_values(r: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         "expansions_per_task": r["expansions"],
         "peak_rss_mb": r["peak_rss_bytes"] / 2**20,
         "cuda_peak_mb": r["cuda_peak_bytes"] / 2**20,
+        "budget_use": used,
+        "over_budget_rate": np.where(np.isnan(used), np.nan, used > OVERRUN_TOLERANCE),
     }
 
 
@@ -141,8 +149,11 @@ def _select(rows: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarr
     return {name: column[mask] for name, column in rows.items()}
 
 
-def summarize(store: Store, baseline: str | None = None) -> Summary:
-    """Compute every aggregate from the stored results and write them back to the store."""
+def summarize(store: Store, baseline: str | None = None, save: bool = True) -> Summary:
+    """Compute every aggregate from the stored results; ``save`` writes them back to the store's tables.
+
+    Report and export pass ``save=False``: they read an experiment, possibly an archived, read-only one.
+    """
     experiment = store.experiment()
     labels = [p["label"] for p in store.planners()]
     maps = store.maps()
@@ -154,7 +165,7 @@ def summarize(store: Store, baseline: str | None = None) -> Summary:
     groups = [(ALL, [m["map_index"] for m in maps])]
     if len(families) > 1:
         groups += [(f, [m["map_index"] for m in maps if m["family"] == f]) for f in families]
-    qvalues, tvalues = _query_values(queries), _task_values(runs)
+    qvalues, tvalues = _query_values(queries), _task_values(runs, experiment.budget_s)
     for family, members in groups:
         position = np.full(max([m["map_index"] for m in maps], default=0) + 1, -1)
         position[members] = np.arange(len(members))
@@ -187,7 +198,8 @@ def summarize(store: Store, baseline: str | None = None) -> Summary:
         failed = mine & (runs["status"] != DONE)
         reasons = Counter(zip(runs["status"][failed].tolist(), runs["message"][failed].tolist()))
         summary.failures[label] = [(status, message, count) for (status, message), count in reasons.most_common()]
-    store.write_summary(_aggregate_rows(summary), _paired_rows(summary))
+    if save:
+        store.write_summary(aggregate_rows(summary), paired_rows(summary))
     return summary
 
 
@@ -213,9 +225,11 @@ def _paired(summary: Summary, label: str, k: int, family: str, queries: dict, ru
         summary.paired[(label, k, family, "total_time_ratio")] = cluster_geometric_mean(total_a[keep] / total_b[keep], cluster, weights)
 
 
-def _aggregate_rows(summary: Summary) -> list[tuple]:
+def aggregate_rows(summary: Summary) -> list[tuple]:
+    """Rows of the ``aggregates`` table (docs/results-schema.md)."""
     return [(p, k, f, m, e.value, e.low, e.high, e.n) for (p, k, f, m), e in summary.aggregates.items()]
 
 
-def _paired_rows(summary: Summary) -> list[tuple]:
+def paired_rows(summary: Summary) -> list[tuple]:
+    """Rows of the ``paired`` table."""
     return [(p, summary.baseline, k, f, m, e.value, e.low, e.high, e.n) for (p, k, f, m), e in summary.paired.items()]

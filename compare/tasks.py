@@ -10,10 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners import Budget, Plan
+from planners import Budget, Plan, PlannerSpec
 from terrain import Terrain
-
-from .specs import PlannerSpec
 
 #: How a task ended, as stored in ``runs.status``.
 DONE = "done"  # the planner returned a Plan
@@ -46,6 +44,7 @@ class Task:
     seed: int
     time_limit: float
     want_value_map: bool = False
+    device: str | None = None  # run context for planners that take a device
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,11 +8,16 @@ import click
 
 from learned.models import MODELS
 
+from .run_cli import MAX_SEED, FiniteFloat, OneLineCommand
+
 
 class _UserError(click.ClickException):
     """A problem the user can fix: one line, exit code 2."""
 
     exit_code = 2
+
+    def show(self, file: object = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
 
 
 def _command_line(config, dataset: str, out: str, resume: bool) -> str:
@@ -31,7 +36,7 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
     return shlex.join(words + (["--resume"] if resume else []))
 
 
-@click.command("train")
+@click.command("train", cls=OneLineCommand)
 @click.option("--model", required=True, type=click.Choice(list(MODELS)), help="Network to train.")
 @click.option(
     "--dataset",
@@ -45,18 +50,18 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
 @click.option(
     "--batch-size", default=16, show_default=True, type=click.IntRange(min=1), help="Maps (map, goal samples) per step."
 )
-@click.option("--lr", default=1e-3, show_default=True, type=click.FloatRange(min=0, min_open=True), help="Adam learning rate.")
+@click.option("--lr", default=1e-3, show_default=True, type=FiniteFloat(0, 10, min_open=True), help="Adam learning rate.")
 @click.option(
     "--lr-decay",
     default=1.0,
     show_default=True,
-    type=click.FloatRange(min=0, max=1, min_open=True),
+    type=FiniteFloat(0, 1, min_open=True),
     help="Learning-rate factor per epoch.",
 )
 @click.option(
-    "--l2", default=1e-5, show_default=True, type=click.FloatRange(min=0), help="L2 coefficient on the weights (Eq. 7)."
+    "--l2", default=1e-5, show_default=True, type=FiniteFloat(0, 1), help="L2 coefficient on the weights (Eq. 7)."
 )
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="Seeds initialisation and data order.")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(0, MAX_SEED), help="Seeds initialisation and data order.")
 @click.option(
     "--cells",
     default="all",

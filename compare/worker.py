@@ -13,7 +13,7 @@ lifetime peak; the CUDA peak comes from torch when the planner used CUDA.
 
 from __future__ import annotations
 
-import importlib
+import multiprocessing
 import os
 import resource
 import signal
@@ -27,24 +27,15 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
-from planners import STATUSES, Plan, Planner, RoverBatch
+from planners import STATUSES, Plan, Planner, RoverBatch, Status
+from planners.plan import CODE
 from terrain import Terrain
 
-from .specs import PlannerSpec
 from .tasks import DONE, ERROR, Task, TaskResult
 
 #: rss_method values: the peak since this task started, or the process's lifetime peak.
 RSS_TASK = "task"
 RSS_PROCESS = "process"
-
-
-def build_planner(spec: PlannerSpec) -> Planner:
-    """The planner class at ``spec.target``, constructed with ``spec.params``."""
-    module_name, _, attribute = spec.target.partition(":")
-    cls = importlib.import_module(module_name)
-    for part in attribute.split("."):
-        cls = getattr(cls, part)
-    return cls(**spec.params)
 
 
 def _reset_peak_rss() -> str:
@@ -112,8 +103,15 @@ def plan_problem(plan: object, rovers: int) -> str:
         value = getattr(plan, name)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value < float("inf")):
             return f"Plan.{name} is {value!r}, not a finite number of seconds >= 0"
-    arrays = {"codes": (batch.codes, (rovers,)), "costs": (batch.costs, (rovers,)), "offsets": (batch.offsets, (rovers + 1,)),
-              "expansions": (batch.expansions, (rovers,)), "samples": (batch.samples, (rovers,))}  # fmt: skip
+    if isinstance(plan.setup_expansions, bool) or not isinstance(plan.setup_expansions, (int, np.integer)) or plan.setup_expansions < 0:
+        return f"Plan.setup_expansions is {plan.setup_expansions!r}, not a count"
+    if not isinstance(plan.device, str):
+        return f"Plan.device is {type(plan.device).__name__}, not text"
+    if not isinstance(plan.any_angle, (bool, np.bool_)):
+        return f"Plan.any_angle is {plan.any_angle!r}, not True or False"
+    arrays = {"starts": (batch.starts, (rovers, 2)), "codes": (batch.codes, (rovers,)), "costs": (batch.costs, (rovers,)),
+              "offsets": (batch.offsets, (rovers + 1,)), "expansions": (batch.expansions, (rovers,)),
+              "samples": (batch.samples, (rovers,))}  # fmt: skip
     for name, (array, shape) in arrays.items():
         if not isinstance(array, np.ndarray) or array.shape != shape:
             return f"RoverBatch.{name} has shape {getattr(array, 'shape', None)}, not {shape} for {rovers} rovers"
@@ -122,8 +120,16 @@ def plan_problem(plan: object, rovers: int) -> str:
     offsets = batch.offsets
     if not np.issubdtype(offsets.dtype, np.integer) or offsets[0] != 0 or (np.diff(offsets) < 0).any():
         return "RoverBatch.offsets is not a non-decreasing integer array starting at 0"
-    if not isinstance(batch.points, np.ndarray) or len(batch.points) != offsets[-1]:
-        return f"RoverBatch.points holds {len(batch.points)} points; offsets say {int(offsets[-1])}"
+    if not np.issubdtype(batch.costs.dtype, np.floating):
+        return f"RoverBatch.costs has dtype {batch.costs.dtype}, not floating point"
+    solved = batch.codes == CODE[Status.SOLVED]
+    if not (np.isfinite(batch.costs[solved]) & (batch.costs[solved] >= 0)).all():
+        return "RoverBatch.costs holds a cost of a solved rover that is not a finite number >= 0"
+    points = batch.points
+    if not isinstance(points, np.ndarray) or points.ndim != 2 or points.shape[1] != 2 or len(points) != offsets[-1]:
+        return f"RoverBatch.points has shape {getattr(points, 'shape', None)}; offsets say ({int(offsets[-1])}, 2)"
+    if not (np.issubdtype(points.dtype, np.integer) or np.issubdtype(points.dtype, np.floating)) or not np.isfinite(points).all():
+        return "RoverBatch.points holds values that are not finite numbers"
     for name in ("expansions", "samples"):
         counts = getattr(batch, name)
         if not np.issubdtype(counts.dtype, np.integer) or (counts < 0).any():
@@ -152,7 +158,7 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
         planner = planners_built.get(task.spec.label)
         if planner is None:
             began = time.perf_counter()
-            planner = build_planner(task.spec)
+            planner = task.spec.build(task.device)
             planner.plan(world, task.goal, task.starts[:1], task.budget, task.seed)
             init_seconds = time.perf_counter() - began
             planners_built[task.spec.label] = planner
@@ -221,6 +227,10 @@ def limit_threads(threads: int) -> None:
     """
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(name, str(threads))
+    if "fork" in multiprocessing.get_all_start_methods():
+        # numba's thread launch makes a lock of the default context; in a worker that is the fork server's, whose
+        # named semaphores outlive the worker ("leaked semaphore objects" at exit). A fork lock is unlinked at once.
+        multiprocessing.set_start_method("fork", force=True)
     import numba
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
@@ -231,7 +241,9 @@ def serve(connection: Connection, threads: int) -> None:
 
     The worker leads its own process group (so the executor can kill it with
     any processes it started), ignores Ctrl-C, which the main process handles,
-    and lets its planner use ``threads`` threads.
+    and lets its planner use ``threads`` threads.  A pipe that breaks (the main
+    process was killed or interrupted) ends the worker quietly: there is no one
+    left to read a traceback.
     """
     os.setpgrp()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -241,12 +253,14 @@ def serve(connection: Connection, threads: int) -> None:
     while True:
         try:
             task = connection.recv()
-        except EOFError:
+        except (EOFError, OSError):
             return
         if task is None:
             return
         result = run_task(task, planners_built)
         try:
             connection.send(result)
+        except OSError:
+            return
         except Exception as error:  # e.g. a plan that cannot be pickled
             connection.send(TaskResult(ERROR, message=f"the result could not be sent back: {type(error).__name__}: {error}"))

@@ -29,6 +29,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -202,21 +203,35 @@ def label_map(config: DatasetConfig, index: int) -> MapLabels:
 # -------------------------------------------------------------- the build
 
 
+#: Every array of a dataset: its dtype and its dimensions, each named by the manifest field that sets it.
+LAYOUT: dict[str, tuple[str, tuple[str | int, ...]]] = {
+    "map_seed": ("<i8", ("counts.maps",)),
+    "split": ("|u1", ("counts.maps",)),
+    "cost": ("<f8", ("counts.maps", "grid.shape[0]", "grid.shape[1]")),
+    "image": ("<f4", ("counts.maps", "image.shape[0]", "image.shape[1]", "image.shape[2]")),
+    "goal": ("<i4", ("counts.maps", "counts.goals_per_map", 2)),
+    "start": ("<i4", ("counts.maps", "counts.goals_per_map", "counts.starts_per_goal", 2)),
+    "cost_to_go": ("<f8", ("counts.maps", "counts.goals_per_map", "grid.shape[0]", "grid.shape[1]")),
+    "action_mask": ("|u1", ("counts.maps", "counts.goals_per_map", "grid.shape[0]", "grid.shape[1]")),
+    "label": ("|i1", ("counts.maps", "counts.goals_per_map", "grid.shape[0]", "grid.shape[1]")),
+    "reachable": ("|b1", ("counts.maps", "counts.goals_per_map", "grid.shape[0]", "grid.shape[1]")),
+}
+
+
+def _dimensions(maps: int, goals: int, starts: int, grid: tuple[int, ...], image: tuple[int, ...]) -> dict[str, int]:
+    """The values of the manifest fields that :data:`LAYOUT` names."""
+    dims = {"counts.maps": maps, "counts.goals_per_map": goals, "counts.starts_per_goal": starts}
+    dims |= {f"grid.shape[{i}]": int(v) for i, v in enumerate(grid)} | {f"image.shape[{i}]": int(v) for i, v in enumerate(image)}
+    return dims
+
+
+def _shape(dims: dict[str, int], names: tuple[str | int, ...]) -> tuple[int, ...]:
+    return tuple(dims[n] if isinstance(n, str) else n for n in names)
+
+
 def _array_layout(config: DatasetConfig, probe: Terrain) -> dict[str, tuple[tuple[int, ...], str]]:
-    n, g, k = config.maps, config.goals_per_map, config.starts_per_goal
-    grid = probe.shape
-    return {
-        "map_seed": ((n,), "<i8"),
-        "split": ((n,), "u1"),
-        "cost": ((n, *grid), "<f8"),
-        "image": ((n, *probe.image.shape), "<f4"),
-        "goal": ((n, g, 2), "<i4"),
-        "start": ((n, g, k, 2), "<i4"),
-        "cost_to_go": ((n, g, *grid), "<f8"),
-        "action_mask": ((n, g, *grid), "u1"),
-        "label": ((n, g, *grid), "i1"),
-        "reachable": ((n, g, *grid), "?"),
-    }
+    dims = _dimensions(config.maps, config.goals_per_map, config.starts_per_goal, probe.shape, probe.image.shape)
+    return {name: (_shape(dims, names), dtype) for name, (dtype, names) in LAYOUT.items()}
 
 
 def split_assignment(maps: int, seed: int) -> np.ndarray:
@@ -347,7 +362,9 @@ def build_dataset(
     The arrays are written into ``<out>.partial`` and the directory is renamed
     to ``out`` once its manifest is written, so a build that is killed (even
     with SIGKILL) leaves no half dataset under ``out``; the next build removes
-    the stale ``.partial`` and starts again.
+    the stale ``.partial`` and starts again -- only when its build marker shows
+    that a build made it (:func:`learned.storage.claim_scratch`): a
+    ``.partial`` holding anything else is refused, never deleted.
     """
     workers = default_workers() if workers is None else workers
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -358,7 +375,18 @@ def build_dataset(
     if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
         raise DatasetError(f"{directory}: already exists and is not an empty directory; choose a new output directory")
     scratch = directory.with_name(directory.name + PARTIAL_SUFFIX)
-    shutil.rmtree(scratch, ignore_errors=True)
+    lock = storage.claim_scratch(scratch, LAYOUT)
+    try:
+        return _build(config, directory, scratch, workers, progress, preset_name, fill or _run, started)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)  # our own scratch directory: no half-built dataset is left behind
+        raise
+    finally:
+        os.close(lock)
+
+
+def _build(config: DatasetConfig, directory: Path, scratch: Path, workers: int, progress: bool, preset_name: str | None,
+           fill: Callable[[Path, DatasetConfig, tuple, int, _Progress], None], started: float) -> Dataset:  # fmt: skip
     probe = label_map(config, 0).terrain
     layout = _array_layout(config, probe)
     split = split_assignment(config.maps, config.seed)
@@ -366,11 +394,7 @@ def build_dataset(
     arrays["split"][:] = split
     del arrays
     expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
-    try:
-        (fill or _run)(scratch, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
-    except BaseException:
-        shutil.rmtree(scratch, ignore_errors=True)  # no half-built dataset is left behind
-        raise
+    fill(scratch, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -412,6 +436,7 @@ def build_dataset(
     if directory.is_dir():
         directory.rmdir()  # empty (checked above); os.replace needs it gone
     os.replace(scratch, directory)
+    os.remove(directory / storage.BUILD_MARKER)
     return Dataset(directory)
 
 
@@ -451,14 +476,28 @@ class Dataset:
             raise DatasetError(
                 f"{directory}: dataset format version {self.manifest.get('format_version')!r}; this roverbench reads {FORMAT_VERSION}"
             )
-        missing = (set(_PER_MAP) | {"split"}) - set(self.store.names)
+        missing = set(LAYOUT) - set(self.store.names)
         if missing:
             raise DatasetCorruptError(f"{directory}: manifest lists no array {', '.join(sorted(missing))}")
+        _check_manifest(self.store)
         counts = self.manifest["counts"]
         self.maps, self.goals_per_map, self.starts_per_goal = counts["maps"], counts["goals_per_map"], counts["starts_per_goal"]
         grid = self.manifest["grid"]
         self.grid_shape, self.cell_px, self.meters_per_cell = tuple(grid["shape"]), grid["cell_px"], grid["meters_per_cell"]
         self.image_shape = tuple(self.manifest["image"]["shape"])
+        self._check_cells_on_grid()
+
+    def _check_cells_on_grid(self) -> None:
+        """Every goal and start lies on the grid: a re-signed manifest passes every checksum, so values are checked too."""
+        h, w = self.grid_shape
+        for name in ("goal", "start"):
+            cells = self.store.rows(name, 0, self.maps).reshape(self.maps, -1, 2)
+            outside = (cells < 0).any(axis=2) | (cells[..., 0] >= h) | (cells[..., 1] >= w)
+            if outside.any():
+                m, i = np.argwhere(outside)[0]
+                raise DatasetCorruptError(
+                    f"{self.directory}: {name} cell {tuple(cells[m, i].tolist())} of map {m} lies outside the {h}x{w} grid"
+                )
 
     @property
     def directory(self) -> Path:
@@ -480,6 +519,14 @@ class Dataset:
         if not 0 <= i < self.maps:
             raise IndexError(f"map {index} outside a dataset of {self.maps} maps")
         row = {name: self.store.rows(name, i)[0] for name in (*_PER_MAP, "split")}
+        for g, (goal, starts) in enumerate(zip(row["goal"], row["start"])):
+            if not np.isfinite(row["cost"][goal[0], goal[1]]):
+                raise DatasetCorruptError(f"{self.directory}: goal {tuple(goal.tolist())} of map {i} is an obstacle")
+            stuck = ~row["reachable"][g][starts[:, 0], starts[:, 1]]
+            if stuck.any():
+                raise DatasetCorruptError(
+                    f"{self.directory}: start {tuple(starts[np.argmax(stuck)].tolist())} of map {i}, goal {g} cannot reach its goal"
+                )
         world = Terrain(
             row["cost"],
             row["image"],
@@ -508,11 +555,87 @@ class Dataset:
         """Map indices of the ``"train"`` or ``"test"`` split."""
         if split not in ("train", "test"):
             raise DatasetError(f"split must be 'train' or 'test'; got {split!r}")
-        return np.flatnonzero(self.store.rows("split", 0, self.maps) == (TEST if split == "test" else TRAIN))
+        codes = self.store.rows("split", 0, self.maps)
+        if not np.isin(codes, (TRAIN, TEST)).all():
+            raise DatasetCorruptError(f"{self.directory}: array 'split' holds codes other than {TRAIN} (train) and {TEST} (test)")
+        return np.flatnonzero(codes == (TEST if split == "test" else TRAIN))
 
     def verify(self) -> None:
         """Hash every array file against the manifest (reads everything once)."""
         self.store.verify()
+
+
+def _is_count(value: object, least: int = 0) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least
+
+
+def _manifest_field(store: storage.ArrayStore, name: str, valid: Callable[[object], bool], what: str) -> Any:
+    """The manifest's dotted field ``name``, or a DatasetCorruptError naming it."""
+    value: Any = store.manifest
+    for part in name.split("."):
+        if not isinstance(value, dict) or part not in value:
+            raise DatasetCorruptError(f"{store.directory}: manifest field {name!r} is missing")
+        value = value[part]
+    if not valid(value):
+        raise DatasetCorruptError(f"{store.directory}: manifest field {name!r} must be {what}; got {value!r:.60}")
+    return value
+
+
+def _check_manifest(store: storage.ArrayStore) -> None:
+    """The manifest's fields against their schema, and the arrays against the shapes those fields give.
+
+    An edited manifest (counts, grid, goals per map, starts per goal) is caught
+    here, naming the field, before any array is used with the wrong shape.
+    """
+    maps = _manifest_field(store, "counts.maps", lambda v: _is_count(v, 1), "a positive integer")
+    goals = _manifest_field(store, "counts.goals_per_map", lambda v: _is_count(v, 1), "a positive integer")
+    starts = _manifest_field(store, "counts.starts_per_goal", _is_count, "a non-negative integer")
+    grid = _manifest_field(
+        store,
+        "grid.shape",
+        lambda v: isinstance(v, list) and len(v) == 2 and all(_is_count(n, 1) for n in v),
+        "[rows, cols], positive integers",
+    )
+    cell_px = _manifest_field(store, "grid.cell_px", lambda v: _is_count(v, 1), "a positive integer")
+    _manifest_field(
+        store,
+        "grid.meters_per_cell",
+        lambda v: v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf")),
+        "null or a positive number",
+    )
+    pixels = [grid[0] * cell_px, grid[1] * cell_px]
+    image = _manifest_field(
+        store,
+        "image.shape",
+        lambda v: isinstance(v, list) and len(v) == 3 and _is_count(v[0], 1) and v[1:] == pixels,
+        f"[channels, {pixels[0]}, {pixels[1]}] (grid.shape x grid.cell_px pixels)",
+    )
+    _manifest_field(
+        store, "image.channels", lambda v: isinstance(v, list) and all(isinstance(c, str) for c in v), "a list of names"
+    )
+    _manifest_field(store, "generator.id", lambda v: isinstance(v, str), "a generator id")
+    _manifest_field(store, "generator.params", lambda v: isinstance(v, dict), "an object of generator parameters")
+    _manifest_field(store, "preset", lambda v: v is None or isinstance(v, str), "null or a preset name")
+    _manifest_field(store, "seed", _is_count, "a non-negative integer")
+    _manifest_field(store, "roverbench_version", lambda v: isinstance(v, str), "a version string")
+    dims = _dimensions(maps, goals, starts, grid, image)
+    for name, (dtype, axes) in LAYOUT.items():
+        entry = store.entry(name)
+        if entry["dtype"] != dtype or len(entry["shape"]) != len(axes):
+            raise DatasetCorruptError(
+                f"{store.directory}: array {name!r} is {entry['dtype']} {entry['shape']}; a dataset stores a {dtype} array of "
+                f"shape ({', '.join(map(str, axes))})"
+            )
+        for axis, size in zip(axes, entry["shape"]):
+            expected = dims[axis] if isinstance(axis, str) else axis
+            if size != expected:
+                where = f"manifest field {axis!r} is {expected}" if isinstance(axis, str) else f"it needs {expected} there"
+                raise DatasetCorruptError(f"{store.directory}: array {name!r} has shape {entry['shape']} but the {where}")
+    _manifest_field(store, "counts.samples", lambda v: v == maps * goals, f"counts.maps x counts.goals_per_map = {maps * goals}")
+    train = _manifest_field(store, "split.train", _is_count, "a non-negative integer")
+    _manifest_field(
+        store, "split.test", lambda v: _is_count(v) and train + v == maps, f"counts.maps - split.train = {maps - train}"
+    )
 
 
 def open_dataset(directory: str | Path) -> Dataset:

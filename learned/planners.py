@@ -27,6 +27,20 @@ from terrain import Cell, Terrain
 
 from .inputs import terrain_input
 from .rollout import failure_messages, greedy_actions, rollout
+from .weights import verify
+
+
+def check_device(device: object) -> None:
+    """Refuse a device string torch would not take, without importing torch unless CUDA is asked for."""
+    text = str(device)
+    kind, _, index = text.partition(":")
+    if kind not in ("auto", "cpu", "cuda", "mps") or (index and not (kind == "cuda" and index.isdigit())) or text.endswith(":"):
+        raise ValueError(f"device {device!r}: expected auto, cpu, cuda, cuda:N or mps")
+    if kind == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {text!r}: torch sees no CUDA device on this machine")
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,9 +57,16 @@ class LearnedPlanner(Planner):
     """Base of the learned planners; subclasses name their ``model``."""
 
     model: ClassVar[str] = ""
-    tags = frozenset({"learned", "batched", "needs_weights"})
+    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says.
+    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget"})
 
     def __init__(self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None) -> None:
+        # Checked here, so that a bad value stops a run before any work rather than failing every task.
+        if str(weights) != "auto":
+            verify(weights, self.model)
+        check_device(device)
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 0):
+            raise ValueError(f"max_steps must be a non-negative integer or None; got {max_steps!r}")
         self.weights = weights
         self._device = device
         self.max_steps = max_steps
@@ -97,9 +118,6 @@ class LearnedPlanner(Planner):
         return self.q_values(terrain, goal).max(axis=0)
 
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Forward:
-        limit = self.max_steps
-        if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0):
-            raise ValueError(f"max_steps must be a non-negative integer or None; got {limit!r}")
         q = self.q_values(terrain, goal)
         return _Forward(terrain, goal, q, greedy_actions(q))
 

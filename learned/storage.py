@@ -24,9 +24,11 @@ covered by tiers 1 and 3 only.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
+import shutil
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,10 @@ from typing import Any
 import numpy as np
 
 MANIFEST = "manifest.json"
+#: Written first into a build's scratch directory and locked while the build runs (a POSIX lock: forked
+#: workers do not inherit it, so it dies with the build's own process).  Only a directory that carries it,
+#: unlocked, with nothing but the build's own files, is ever deleted.
+BUILD_MARKER = ".roverbench-build"
 #: Bytes per checksum block (tier 2).
 BLOCK_BYTES = 1 << 20
 _READ_CHUNK = 1 << 22
@@ -75,14 +81,55 @@ def _hash_file(path: Path, offset: int, block_bytes: int) -> tuple[str, list[str
     return whole.hexdigest(), blocks
 
 
+def claim_scratch(directory: str | Path, names: Iterable[str]) -> int:
+    """Create a build's scratch ``directory`` with its marker, locked; returns the lock's descriptor (close it when done).
+
+    A scratch directory left by a killed build (marker present and unlocked,
+    nothing in it but the build's own files) is removed first.  Anything else
+    -- a directory without the marker, foreign files, a build still running --
+    is refused, never deleted.
+    """
+    directory = Path(directory)
+    if directory.exists() or directory.is_symlink():
+        _remove_stale_scratch(directory, names)
+    try:
+        directory.mkdir(parents=True)
+        fd = os.open(directory / BUILD_MARKER, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    except OSError as error:
+        raise DatasetError(f"{directory}: cannot create the build directory ({error.strerror})") from None
+    fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
+
+
+def _remove_stale_scratch(directory: Path, names: Iterable[str]) -> None:
+    ours = {BUILD_MARKER, MANIFEST, f".{MANIFEST}.tmp", *(f"{name}.npy" for name in names)}
+    if directory.is_symlink() or not directory.is_dir() or not (directory / BUILD_MARKER).is_file():
+        raise DatasetError(f"{directory} exists and was not made by a dataset build; move or delete it yourself")
+    foreign = sorted(entry.name for entry in directory.iterdir() if entry.name not in ours or not entry.is_file())
+    if foreign:
+        raise DatasetError(
+            f"{directory} holds files a dataset build did not write ({', '.join(foreign[:3])}); move or delete it yourself"
+        )
+    fd = os.open(directory / BUILD_MARKER, os.O_RDWR | os.O_CLOEXEC)
+    try:
+        fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except (BlockingIOError, PermissionError):  # EAGAIN or EACCES: another process holds it
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        raise DatasetError(f"{directory} is being written by another dataset build (pid {holder})") from None
+    finally:
+        os.close(fd)
+    shutil.rmtree(directory)
+
+
 def allocate(directory: str | Path, arrays: dict[str, tuple[tuple[int, ...], Any]]) -> dict[str, np.memmap]:
     """Create ``<name>.npy`` files of the given (shape, dtype), zero-filled, open for writing.
 
-    ``directory`` must not exist yet or be empty, so a build never mixes with
-    an older one.
+    ``directory`` must not exist yet, be empty or hold only its build marker,
+    so a build never mixes with an older one.
     """
     directory = Path(directory)
-    if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
+    if directory.exists() and (not directory.is_dir() or {e.name for e in directory.iterdir()} - {BUILD_MARKER}):
         raise DatasetError(f"{directory}: already exists and is not an empty directory; choose a new output directory")
     directory.mkdir(parents=True, exist_ok=True)
     out = {}
@@ -118,6 +165,34 @@ def finalize(directory: str | Path, names: Iterable[str], manifest: dict) -> dic
     return manifest
 
 
+#: The JSON type of each field of an array's manifest entry.
+_ENTRY_FIELDS = {"file": str, "dtype": str, "shape": list, "header_bytes": int, "data_bytes": int, "sha256": str,
+                 "block_bytes": int, "block_sha256": list}  # fmt: skip
+
+
+def _entry_problem(entry: object) -> str | None:
+    """What is wrong with an array's manifest entry (types, dtype, sizes), or None: the checks before any file is read."""
+    if not isinstance(entry, dict):
+        return f"entry must be an object; got {entry!r:.60}"
+    for field, kind in _ENTRY_FIELDS.items():
+        value = entry.get(field)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            return f"field {field!r} must be a JSON {kind.__name__}; got {value!r:.60}"
+    if not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in entry["shape"]):
+        return f"field 'shape' must list non-negative integers; got {entry['shape']!r:.60}"
+    if entry["block_bytes"] < 1 or not all(isinstance(h, str) for h in entry["block_sha256"]):
+        return "fields 'block_bytes' / 'block_sha256' must be a positive size and a list of hashes"
+    try:
+        dtype = np.dtype(entry["dtype"])
+    except TypeError:
+        return f"field 'dtype' is not a NumPy dtype: {entry['dtype']!r:.60}"
+    if dtype.hasobject:
+        return f"dtype {dtype} holds Python objects, which are never unpickled"
+    if entry["data_bytes"] != int(np.prod(entry["shape"], dtype=np.int64)) * dtype.itemsize:
+        return f"field 'data_bytes' ({entry['data_bytes']}) is not the size of a {dtype.str} {entry['shape']} array"
+    return None
+
+
 class ArrayStore:
     """A store opened read-only: headers and sizes checked, data mapped, blocks verified on first use."""
 
@@ -133,6 +208,8 @@ class ArrayStore:
             entries = self.manifest["arrays"]
         except (ValueError, KeyError, TypeError) as error:
             raise DatasetCorruptError(f"{path}: not a valid manifest ({error})") from None
+        if not isinstance(entries, dict):
+            raise DatasetCorruptError(f"{path}: field 'arrays' must map array names to entries; got {entries!r:.60}")
         self._entries: dict[str, dict] = {}
         self._maps: dict[str, tuple[np.memmap, np.ndarray]] = {}
         self._verified: dict[str, set[int]] = {}
@@ -140,12 +217,12 @@ class ArrayStore:
             self._open(name, entry)
 
     def _open(self, name: str, entry: dict) -> None:
-        try:
-            path = self.directory / entry["file"]
-            shape, dtype = tuple(entry["shape"]), np.dtype(entry["dtype"])
-            offset, data_bytes = int(entry["header_bytes"]), int(entry["data_bytes"])
-        except (KeyError, TypeError, ValueError) as error:
-            raise DatasetCorruptError(f"{self.directory / MANIFEST}: bad entry for array {name!r} ({error})") from None
+        problem = _entry_problem(entry)
+        if problem:
+            raise DatasetCorruptError(f"{self.directory / MANIFEST}: array {name!r}: {problem}")
+        path = self.directory / entry["file"]
+        shape, dtype = tuple(entry["shape"]), np.dtype(entry["dtype"])
+        offset, data_bytes = entry["header_bytes"], entry["data_bytes"]
         if Path(entry["file"]).name != entry["file"]:
             raise DatasetCorruptError(
                 f"{self.directory / MANIFEST}: array {name!r} points outside the dataset ({entry['file']!r})"

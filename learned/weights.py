@@ -156,11 +156,7 @@ def load_state(weights: WeightsFile, expected: dict[str, tuple[int, ...]]) -> di
     from safetensors import SafetensorError
     from safetensors.torch import load
 
-    data = weights.tensors_path.read_bytes()
-    if _sha256(data) != weights.sidecar["sha256"]:
-        raise WeightsError(
-            f"{weights.tensors_path}: sha256 does not match its sidecar {weights.sidecar_path.name} (corrupted or replaced file)"
-        )
+    data = _checked_bytes(weights)
     try:
         state = load(data)
     except (SafetensorError, ValueError, RuntimeError) as error:
@@ -176,6 +172,29 @@ def load_state(weights: WeightsFile, expected: dict[str, tuple[int, ...]]) -> di
             f"{weights.tensors_path}: tensors do not fit a {weights.model} network: " + "; ".join(p for p in parts if p)
         )
     return state
+
+
+def _checked_bytes(weights: WeightsFile) -> bytes:
+    """The tensor file's bytes, after checking that they hash to the sidecar's sha256."""
+    data = weights.tensors_path.read_bytes()
+    if _sha256(data) != weights.sidecar["sha256"]:
+        raise WeightsError(
+            f"{weights.tensors_path}: sha256 does not match its sidecar {weights.sidecar_path.name} (corrupted or replaced file)"
+        )
+    return data
+
+
+def verify(source: str | Path, model: str) -> WeightsFile:
+    """The weights ``source`` names, checked to be ``model``'s and intact (what a planner checks when it is built)."""
+    weights = _of_model(find(source, model), model)
+    _checked_bytes(weights)
+    return weights
+
+
+def _of_model(weights: WeightsFile, model: str) -> WeightsFile:
+    if weights.model != model:
+        raise WeightsError(f"{weights.tensors_path}: weights of model {weights.model!r}, but the planner is {model!r}")
+    return weights
 
 
 def shipped() -> dict[str, WeightsFile]:
@@ -240,9 +259,7 @@ def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -
             )
         weights = fitting[0]
     else:
-        weights = find(source, model)
-    if weights.model != model:
-        raise WeightsError(f"{weights.tensors_path}: weights of model {weights.model!r}, but the planner is {model!r}")
+        weights = _of_model(find(source, model), model)
     config = weights.config
     if (config.image_channels, config.cell_px) != (image_channels, cell_px):
         raise WeightsError(

@@ -8,7 +8,18 @@
 from .base import KNOWN_TAGS, BudgetExhausted, Planner
 from .checks import PlannerCheckError, check_planner, planner_checks
 from .plan import STATUSES, Budget, Plan, RoverBatch, RoverPlan, Status
-from .registry import ENTRY_POINT_GROUP, PlannerInfo, UnknownPlannerError, available, make, planner_class, register, unregister
+from .registry import (
+    ENTRY_POINT_GROUP,
+    PlannerInfo,
+    UnknownParameterError,
+    UnknownPlannerError,
+    available,
+    make,
+    planner_class,
+    register,
+    unregister,
+)
+from .spec import PlannerConfigError, PlannerSpec, spec
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -18,11 +29,14 @@ __all__ = [
     "Plan",
     "Planner",
     "PlannerCheckError",
+    "PlannerConfigError",
     "PlannerInfo",
+    "PlannerSpec",
     "RoverBatch",
     "RoverPlan",
     "STATUSES",
     "Status",
+    "UnknownParameterError",
     "UnknownPlannerError",
     "available",
     "check_planner",
@@ -30,5 +44,6 @@ __all__ = [
     "planner_checks",
     "planner_class",
     "register",
+    "spec",
     "unregister",
 ]

@@ -26,8 +26,11 @@ from terrain.moves import cells_free
 from .plan import CODE, Budget, Plan, RoverBatch, RoverPlan, Status
 from .seeds import rover_seeds
 
-#: The promises a planner may make; `check_planner` tests each one.
-KNOWN_TAGS = frozenset({"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights"})
+#: The promises a planner may make; `check_planner` tests each one.  Every planner honours the
+#: Budget (seconds and count) unless it declares ``ignores_budget`` (docs/contract.md, "Budgets").
+KNOWN_TAGS = frozenset(
+    {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget"}
+)
 
 
 class BudgetExhausted(Exception):

@@ -5,7 +5,11 @@ raises AssertionError with a message saying what broke.  Which checks apply
 follows from the planner's tags: an ``optimal`` planner must match an exact
 optimum computed here with scipy, independently of our kernels; a
 ``stochastic`` one must be reproducible for a fixed seed and count budget; a
-``learned`` one need not prove a goal unreachable.
+``learned`` one need not prove a goal unreachable.  Every status is checked
+against that exact reference too: NO_PATH is a proof, so it is wrong wherever
+a path exists.  Small fixture maps miss what only shows at scale, so the
+checks also plan on maps of thousands of cells and with dozens of rovers in
+one call.
 
 Run them all with ``check_planner(planner)``, or one test per check with
 ``planners.testing.parametrize_with_checks``.
@@ -16,6 +20,7 @@ from __future__ import annotations
 import copy
 import math
 import pickle
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -23,7 +28,7 @@ import numpy as np
 
 import terrain
 from terrain import Terrain, TerrainError
-from terrain.geometry import cell_centre, polyline_blocked, polyline_length
+from terrain.geometry import cell_centre, polyline_blocked, polyline_cost
 from terrain.moves import move_graph, path_violation
 
 from .base import Planner
@@ -31,6 +36,12 @@ from .plan import Budget, Plan, Status
 
 #: Budget given to stochastic planners, so every check ends and is reproducible.
 CHECK_BUDGET = Budget(seconds=5.0, expansions=5000)
+#: Count budget of a stochastic planner's rovers when a check plans dozens of them: most still solve the small map.
+MANY_ROVERS_BUDGET = Budget(seconds=5.0, expansions=300)
+#: Rovers in one call where the checks plan many: well past any small batch a planner might get right by accident.
+MANY_ROVERS = 40
+#: Relative tolerance between an any-angle rover's reported cost and its path's line integral.
+LINE_COST_RTOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -59,6 +70,18 @@ def check_maps() -> list[Terrain]:
     ]
 
 
+def large_maps() -> list[Terrain]:
+    """Maps of thousands of cells with obstacles and walled-off pockets, one non-square, one weighted.
+
+    A planner may be right on every small fixture and wrong at scale (a
+    fixed-size buffer, a heuristic that only holds nearby): these catch it.
+    """
+    return [
+        terrain.make("grid-random-v1", size=(40, 111), density=0.3, seed=21),
+        terrain.make("grid-random-v1", size=64, density=0.25, cost_range=(1.0, 5.0), seed=22),
+    ]
+
+
 def _exact_costs(map_: Terrain, goal: tuple[int, int]) -> np.ndarray:
     """Optimal cost from every cell to ``goal``, by scipy on the move graph."""
     from scipy.sparse import csgraph
@@ -68,8 +91,12 @@ def _exact_costs(map_: Terrain, goal: tuple[int, int]) -> np.ndarray:
     return dist.reshape(h, w)  # moves are symmetric, so dist from goal = cost to goal
 
 
-def _queries(map_: Terrain, count: int = 6, seed: int = 0) -> tuple[tuple[int, int], list[tuple[int, int]]]:
-    """A goal in the largest connected region and starts that can reach it."""
+def _queries(map_: Terrain, count: int = 6, seed: int = 0, unreachable: int = 0) -> tuple[tuple[int, int], list[tuple[int, int]]]:
+    """A goal in the largest connected region and ``count`` starts that can reach it.
+
+    With ``unreachable``, that many more starts (as many as exist) from the
+    other regions are shuffled in, so that a call mixes both kinds.
+    """
     from scipy.sparse import csgraph
 
     _, labels = csgraph.connected_components(move_graph(map_.cost), directed=False)
@@ -80,7 +107,12 @@ def _queries(map_: Terrain, count: int = 6, seed: int = 0) -> tuple[tuple[int, i
     rng = np.random.default_rng(seed)
     picked = cells[rng.choice(len(cells), size=min(len(cells), count + 1), replace=False)]
     goal = (int(picked[0, 0]), int(picked[0, 1]))
-    return goal, [(int(r), int(c)) for r, c in picked[1:]]
+    starts = picked[1:]
+    if unreachable:
+        others = np.argwhere(free & (labels != biggest))
+        starts = np.concatenate([starts, others[rng.choice(len(others), size=min(len(others), unreachable), replace=False)]])
+        starts = starts[rng.permutation(len(starts))]
+    return goal, [(int(r), int(c)) for r, c in starts]
 
 
 def _plan(planner: Planner, map_: Terrain, goal, starts, seed: int = 0) -> Plan:
@@ -88,8 +120,9 @@ def _plan(planner: Planner, map_: Terrain, goal, starts, seed: int = 0) -> Plan:
     return planner.plan(map_, goal, starts, budget=budget, seed=seed)
 
 
-def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover) -> None:
-    where = f"{planner!r} on {map_!r}, start {rover.start} -> goal {goal}"
+def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover, where: str = "") -> None:
+    """``where`` names the query in the message (built once per call by callers checking many rovers)."""
+    where = where or f"{planner!r} on {map_!r}, start {rover.start} -> goal {goal}"
     if "any_angle" in planner.tags:
         points = np.asarray(rover.path, dtype=float)
         assert points.ndim == 2 and points.shape[1] == 2 and len(points) >= 1, f"{where}: waypoints have shape {points.shape}"
@@ -97,9 +130,9 @@ def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover) -> None
         assert np.allclose(points[-1], cell_centre(goal)), f"{where}: path ends at {points[-1]}, not the goal centre"
         bad = polyline_blocked(map_.cost, points)
         assert bad < 0, f"{where}: segment {bad} {points[bad]} -> {points[bad + 1]} touches an obstacle"
-        lower = polyline_length(points) * float(map_.cost[map_.free].min())
-        assert math.isfinite(rover.cost) and rover.cost >= lower - 1e-9, (
-            f"{where}: cost {rover.cost} below its length bound {lower}"
+        line_cost = polyline_cost(map_.cost, points)  # what the metrics recompute for any-angle paths
+        assert math.isclose(rover.cost, line_cost, rel_tol=LINE_COST_RTOL), (
+            f"{where}: reported cost {rover.cost} differs from the path's line-integral cost {line_cost}"
         )
         return
     path = np.asarray(rover.path)
@@ -111,6 +144,34 @@ def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover) -> None
     assert math.isclose(rover.cost, terrain.path_cost(map_.cost, path), rel_tol=1e-9), (
         f"{where}: reported cost {rover.cost} differs from the path's cost {terrain.path_cost(map_.cost, path)}"
     )
+
+
+def _unreachable_statuses(planner: Planner) -> set[Status]:
+    """What a rover may report when no path exists: a search planner proves it (NO_PATH); others may just fail."""
+    if "learned" in planner.tags:
+        return set(Status) - {Status.SOLVED, Status.INVALID}
+    if "stochastic" in planner.tags:
+        return {Status.NO_PATH, Status.TIMEOUT}
+    return {Status.NO_PATH}
+
+
+def _assert_every_rover(planner: Planner, map_: Terrain, goal, starts: list[tuple[int, int]], plan: Plan) -> None:
+    """Each rover of one call: in its slot, a valid path if solved, a status true to the exact reference."""
+    assert len(plan) == len(starts), f"{planner!r}: {len(plan)} results for {len(starts)} starts"
+    exact = _exact_costs(map_, goal)
+    call = f"{planner!r} on {map_!r}"  # reprs are slow: once per call, not per rover
+    for k, (rover, start) in enumerate(zip(plan.rovers, starts)):
+        where = f"{call}, rover {k} of {len(starts)}, start {start} -> goal {goal}"
+        assert rover.start == start, f"{where}: result for {rover.start} in this slot"
+        optimum = float(exact[start])
+        if rover.solved:
+            _assert_valid_solution(planner, map_, goal, rover, where)
+        elif rover.status is Status.INVALID:
+            raise AssertionError(f"{where}: a valid start reported INVALID")
+        elif rover.status is Status.NO_PATH:
+            assert not math.isfinite(optimum), f"{where}: false NO_PATH, a path of cost {optimum:.6g} exists"
+        if not math.isfinite(optimum):
+            assert rover.status in _unreachable_statuses(planner), f"{where}: no path exists, but it reported {rover.status}"
 
 
 # -- the checks ------------------------------------------------------------------
@@ -126,17 +187,26 @@ def check_params(planner: Planner) -> None:
 
 
 def check_valid_paths(planner: Planner) -> None:
-    """Every solved path starts and ends right, obeys the move rule, avoids obstacles."""
+    """Every solved path starts and ends right, obeys the move rule, avoids obstacles; no false NO_PATH."""
     for i, map_ in enumerate(check_maps()):
         goal, starts = _queries(map_, seed=i)
-        plan = _plan(planner, map_, goal, starts)
-        assert len(plan) == len(starts), f"{planner!r}: {len(plan)} results for {len(starts)} starts"
-        for rover, start in zip(plan.rovers, starts):
-            assert rover.start == start, f"{planner!r}: result for {rover.start} in the slot of start {start}"
-            if rover.solved:
-                _assert_valid_solution(planner, map_, goal, rover)
-            else:
-                assert rover.status is not Status.INVALID, f"{planner!r}: valid start {start} reported INVALID"
+        _assert_every_rover(planner, map_, goal, starts, _plan(planner, map_, goal, starts))
+
+
+def check_large_maps(planner: Planner) -> None:
+    """On maps of thousands of cells, dozens of rovers, some walled off, get valid and truthful answers.
+
+    A stochastic planner plans two rovers on the first map only, under the
+    count budget: each of its rovers is a sampling run.
+    """
+    maps = large_maps()
+    if "stochastic" in planner.tags:
+        goal, starts = _queries(maps[0], count=2, seed=30)
+        _assert_every_rover(planner, maps[0], goal, starts, _plan(planner, maps[0], goal, starts))
+        return
+    for i, map_ in enumerate(maps):
+        goal, starts = _queries(map_, count=MANY_ROVERS - 4, seed=30 + i, unreachable=4)
+        _assert_every_rover(planner, map_, goal, starts, _plan(planner, map_, goal, starts))
 
 
 def check_non_square_map(planner: Planner) -> None:
@@ -211,27 +281,38 @@ def check_unreachable_goal(planner: Planner) -> None:
     blocked[5:8, 5:8] = False  # a free pocket at the centre, walled in
     map_ = Terrain.from_obstacles(blocked)
     plan = _plan(planner, map_, (6, 6), [(0, 0), (11, 2)])
-    allowed = {Status.NO_PATH}
-    if "stochastic" in planner.tags:
-        allowed.add(Status.TIMEOUT)
-    if "learned" in planner.tags:
-        allowed = set(Status) - {Status.SOLVED, Status.INVALID}
-    assert set(plan.statuses) <= allowed, f"{planner!r}: a walled-in goal gave {plan.statuses}"
+    assert set(plan.statuses) <= _unreachable_statuses(planner), f"{planner!r}: a walled-in goal gave {plan.statuses}"
 
 
 def check_multi_rover(planner: Planner) -> None:
-    """K rovers in one call get what each would get alone (deterministic planners)."""
+    """Every one of dozens of rovers in one call is valid and, if deterministic, gets what it gets alone.
+
+    Each rover is also compared with itself in the call of the starts in
+    reverse order, so that no slot of a call changes an answer.  A ``batched``
+    planner's call repeats its shared work (a forward pass), so only its
+    first, middle and last rovers are also planned alone.
+    """
     map_ = check_maps()[1]
-    goal, starts = _queries(map_, count=5, seed=5)
-    together = _plan(planner, map_, goal, starts)
+    goal, starts = _queries(map_, count=MANY_ROVERS, seed=5)
     if "stochastic" in planner.tags:
-        assert len(together) == len(starts)
+        plan = planner.plan(map_, goal, starts, budget=MANY_ROVERS_BUDGET, seed=0)
+        _assert_every_rover(planner, map_, goal, starts, plan)
         return
-    for start, rover in zip(starts, together.rovers):
-        alone = _plan(planner, map_, goal, [start])[0]
-        assert alone.status == rover.status and (alone.cost == rover.cost or not rover.solved), (
-            f"{planner!r}: start {start} alone gave {alone.status}/{alone.cost}, with others {rover.status}/{rover.cost}"
-        )
+    together = _plan(planner, map_, goal, starts)
+    _assert_every_rover(planner, map_, goal, starts, together)
+    k = len(starts)
+    reverse = _plan(planner, map_, goal, starts[::-1]).rovers[::-1]
+    alone = (0, k // 2, k - 1) if "batched" in planner.tags else range(k)
+    for i, (start, rover) in enumerate(zip(starts, together.rovers)):
+        others = [("in reverse order", reverse[i])]
+        if i in alone:
+            others.append(("alone", _plan(planner, map_, goal, [start])[0]))
+        for how, other in others:
+            same = other.status == rover.status and (not rover.solved or math.isclose(other.cost, rover.cost, rel_tol=1e-9))
+            assert same, (
+                f"{planner!r}: rover {i} of {k} (start {start}) gave {rover.status}/{rover.cost} in the call, "
+                f"{other.status}/{other.cost} {how}"
+            )
 
 
 def check_pickle(planner: Planner) -> None:
@@ -245,22 +326,67 @@ def check_pickle(planner: Planner) -> None:
 
 
 def check_optimal_cost(planner: Planner) -> None:
-    """An ``optimal`` planner's cost equals the exact optimum (scipy) on every query."""
-    for i, map_ in enumerate(check_maps()):
-        goal, starts = _queries(map_, seed=20 + i)
+    """An ``optimal`` planner's cost equals the exact optimum (scipy) for every rover.
+
+    On the fixture maps, and for dozens of rovers per call on the large maps.
+    """
+    queries = [(map_, *_queries(map_, seed=20 + i)) for i, map_ in enumerate(check_maps())]
+    queries += [(map_, *_queries(map_, count=MANY_ROVERS - 4, seed=40 + i, unreachable=4)) for i, map_ in enumerate(large_maps())]
+    for map_, goal, starts in queries:
         exact = _exact_costs(map_, goal)
         plan = _plan(planner, map_, goal, starts)
-        for rover in plan.rovers:
+        call = f"{planner!r} on {map_!r}"
+        for k, rover in enumerate(plan.rovers):
             best = exact[rover.start]
-            assert rover.solved == math.isfinite(best), f"{planner!r}: {rover.status} where the optimum is {best}"
-            assert math.isclose(rover.cost, best, rel_tol=1e-9), (
-                f"{planner!r}: cost {rover.cost}, optimum {best} from {rover.start}"
-            )
+            where = f"{call}, rover {k} of {len(starts)}, start {rover.start}"
+            assert rover.solved == math.isfinite(best), f"{where}: {rover.status} where the optimum is {best}"
+            assert math.isclose(rover.cost, best, rel_tol=1e-9), f"{where}: cost {rover.cost}, optimum {best}"
+
+
+#: check_budget's limits: the count per rover, and the seconds per rover with the slack allowed on top.
+BUDGET_CHECK_COUNT = 30
+BUDGET_CHECK_SECONDS = 0.1
+BUDGET_CHECK_SLACK_S = 1.0
+
+
+def check_budget(planner: Planner) -> None:
+    """(Unless tagged ``ignores_budget``) a count budget bounds the work and fixes the plan; a time budget bounds the call.
+
+    Count: with ``Budget(expansions=n)`` no rover and no setup reports more
+    than n expansions, and two calls with the same seed give the same plan
+    (the reproducible budget of docs/contract.md).  Time: a call of K rovers
+    with ``Budget(seconds=s)`` returns, by the wall clock, within the
+    (K + 1) x s the contract gives it (each rover s, the shared setup s),
+    plus a slack for process start-up and scheduling.  The count calls run
+    first, so a planner's one-off start-up (a fork server) is not timed.
+    """
+    map_ = check_maps()[0]
+    goal, starts = _queries(map_, count=2, seed=9)
+    count = Budget(expansions=BUDGET_CHECK_COUNT)
+    first, again = (planner.plan(map_, goal, starts, budget=count, seed=3) for _ in range(2))
+    worst = max(first.setup_expansions, *first.batch.expansions.tolist())
+    assert worst <= BUDGET_CHECK_COUNT, (
+        f"{planner!r}: reported {worst} expansions under Budget(expansions={BUDGET_CHECK_COUNT}); "
+        "honour the count or tag the planner ignores_budget"
+    )
+    for a, b in zip(first.rovers, again.rovers):
+        same = a.status == b.status and a.expansions == b.expansions and np.array_equal(a.path, b.path)
+        assert same, f"{planner!r}: two calls with seed 3 and Budget(expansions={BUDGET_CHECK_COUNT}) differ for start {a.start}"
+    seconds = Budget(seconds=BUDGET_CHECK_SECONDS)
+    started = time.perf_counter()
+    planner.plan(map_, goal, starts, budget=seconds, seed=3)
+    took = time.perf_counter() - started
+    allowed = (len(starts) + 1) * BUDGET_CHECK_SECONDS
+    assert took <= allowed + BUDGET_CHECK_SLACK_S, (
+        f"{planner!r}: {len(starts)} rovers with Budget(seconds={BUDGET_CHECK_SECONDS:g}) took {took:.2f} s, over the "
+        f"{allowed:.2f} s the budget gives (+ {BUDGET_CHECK_SLACK_S:g} s slack); honour it or tag the planner ignores_budget"
+    )
 
 
 _ALL = [
     check_params,
     check_valid_paths,
+    check_large_maps,
     check_non_square_map,
     check_start_is_goal,
     check_bad_queries,
@@ -277,6 +403,8 @@ def planner_checks(planner: Planner) -> list[Check]:
     functions = list(_ALL)
     if "optimal" in planner.tags:
         functions.append(check_optimal_cost)
+    if "ignores_budget" not in planner.tags:
+        functions.append(check_budget)
     return [Check(f.__name__, f) for f in functions]
 
 

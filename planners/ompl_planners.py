@@ -79,8 +79,12 @@ class OMPLPlanner(Planner):
     ompl_class: ClassVar[str] = ""
     #: What one unit of ``Budget.expansions`` (and of ``iterations``) counts.
     count_unit: ClassVar[str] = "iterations"
+    #: The count when neither ``iterations`` nor the budget gives one (an unlimited budget must still end).
+    default_iterations: ClassVar[int] = 5000
 
-    def __init__(self, *, margin: float = 0.05, iterations: int = 5000, simplify: bool = False, processes: int = 1) -> None:
+    def __init__(
+        self, *, margin: float = 0.05, iterations: int | None = None, simplify: bool = False, processes: int = 1
+    ) -> None:
         self.margin = margin
         self.iterations = iterations
         self.simplify = simplify
@@ -96,26 +100,44 @@ class OMPLPlanner(Planner):
         return {}
 
     # -- validation ------------------------------------------------------------------
+    #: Accepted values of the OMPL settings that are numbers: (low, high, whether low itself is allowed).
+    _RANGES: ClassVar[dict[str, tuple[float, float, bool]]] = {
+        "range": (0.0, math.inf, False),
+        "goal_bias": (0.0, 1.0, True),
+        "rewire_factor": (0.0, math.inf, False),
+        "radius_multiplier": (0.0, math.inf, False),
+    }
+    #: OMPL settings that count (positive integers); every other setting is a switch (true or false).
+    _COUNTS: ClassVar[frozenset[str]] = frozenset({"samples_per_batch"})
+
     def _validate(self) -> None:
-        if isinstance(self.margin, bool) or not (isinstance(self.margin, (int, float)) and 0.0 <= self.margin < 0.5):
-            raise ValueError(
-                f"{self.name}: margin must be in [0, 0.5) cell widths, so that cell centres stay valid; got {self.margin!r}"
-            )
-        for name in ("iterations", "processes"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{self.name}: {name} must be a positive integer; got {value!r}")
+        """Reject bad hyperparameters when the planner is built, naming the parameter and what it accepts.
+
+        Called at the end of every constructor, so that ``compare run`` refuses a
+        bad value before any work instead of recording every task as an error.
+        """
+        if not (_is_number(self.margin) and 0.0 <= self.margin < 0.5):
+            raise ValueError(f"margin must be in [0, 0.5) cell widths, so that cell centres stay valid; got {self.margin!r}")
+        if self.iterations is not None and not _is_count(self.iterations):
+            raise ValueError(f"iterations must be a positive integer or None; got {self.iterations!r}")
+        if not _is_count(self.processes):
+            raise ValueError(f"processes must be a positive integer; got {self.processes!r}")
         if not isinstance(self.simplify, bool):
-            raise ValueError(f"{self.name}: simplify must be True or False; got {self.simplify!r}")
+            raise ValueError(f"simplify must be true or false; got {self.simplify!r}")
         for name, value in self.ompl_params().items():
-            if isinstance(value, bool):
-                continue
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{self.name}: {name} must be a positive number; got {value!r}")
+            if name in self._COUNTS:
+                if not _is_count(value):
+                    raise ValueError(f"{name} must be a positive integer; got {value!r}")
+            elif name in self._RANGES:
+                low, high, closed = self._RANGES[name]
+                if not (_is_number(value) and (value >= low if closed else value > low) and value <= high):
+                    bounds = f"in [{low:g}, {high:g}]" if math.isfinite(high) else (f">= {low:g}" if closed else f"> {low:g}")
+                    raise ValueError(f"{name} must be a finite number {bounds}; got {value!r}")
+            elif not isinstance(value, bool):
+                raise ValueError(f"{name} must be true or false; got {value!r}")
 
     # -- the contract ------------------------------------------------------------------
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Query:
-        self._validate()
         problem = ompl_problem()
         if problem:
             raise OMPLUnavailable(problem)
@@ -140,8 +162,20 @@ class OMPLPlanner(Planner):
         return results  # type: ignore[return-value]
 
     # -- helpers -----------------------------------------------------------------------
+    def _count(self, budget: Budget) -> int | None:
+        """The solve's count: the smaller of the budget's and ``iterations``, whichever are set.
+
+        With neither, a time budget alone decides (None); with no budget at
+        all, ``default_iterations``.  So ``iterations`` is honoured under
+        ``compare run``'s time budget too, and a count budget is never exceeded.
+        """
+        given = [n for n in (budget.expansions, self.iterations) if n is not None]
+        if given:
+            return int(min(given))
+        return None if budget.seconds is not None else self.default_iterations
+
     def _job(self, state: _Query, start: Cell | None, budget: Budget, seed: int | None, kind: str = "solve") -> Job:
-        count = budget.expansions if budget.expansions is not None else (self.iterations if budget.seconds is None else None)
+        count = self._count(budget)
         return Job(
             kind,
             np.array(state.terrain.cost),
@@ -174,6 +208,14 @@ class OMPLPlanner(Planner):
         )
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _is_count(value: object) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1
+
+
 def _fresh_seed() -> int:
     """A seed from OS entropy, so that unseeded runs are independent but still seeded explicitly."""
     return int(np.random.SeedSequence().generate_state(1, dtype=np.uint32)[0])
@@ -197,7 +239,7 @@ class RRTStarPlanner(OMPLPlanner):
         rewire_factor: float = 1.1,
         k_nearest: bool = False,
         margin: float = 0.05,
-        iterations: int = 5000,
+        iterations: int | None = None,
         simplify: bool = False,
         processes: int = 1,
     ) -> None:
@@ -206,6 +248,7 @@ class RRTStarPlanner(OMPLPlanner):
         self.goal_bias = goal_bias
         self.rewire_factor = rewire_factor
         self.k_nearest = k_nearest
+        self._validate()
 
     def ompl_params(self) -> dict[str, Any]:
         return {
@@ -230,6 +273,7 @@ class BITStarPlanner(OMPLPlanner):
     name = "bitstar"
     description = "OMPL BIT*, asymptotically optimal (not exact), any-angle; one solve per rover"
     ompl_class = "BITstar"
+    default_iterations = 20000
 
     def __init__(
         self,
@@ -237,13 +281,14 @@ class BITStarPlanner(OMPLPlanner):
         samples_per_batch: int = 100,
         rewire_factor: float = 1.1,
         margin: float = 0.05,
-        iterations: int = 20000,
+        iterations: int | None = None,
         simplify: bool = False,
         processes: int = 1,
     ) -> None:
         super().__init__(margin=margin, iterations=iterations, simplify=simplify, processes=processes)
         self.samples_per_batch = samples_per_batch
         self.rewire_factor = rewire_factor
+        self._validate()
 
     def ompl_params(self) -> dict[str, Any]:
         return {"samples_per_batch": self.samples_per_batch, "rewire_factor": self.rewire_factor}
@@ -256,6 +301,10 @@ class FMTStarPlanner(OMPLPlanner):
     time budget alone, FMT* adds samples after a failed pass until the deadline.
     ``heuristics`` orders the search by cost-to-come plus an admissible
     cost-to-go (OMPL's option), which reaches the goal after far fewer cost evaluations.
+
+    OMPL's FMT* uses the objective's motion cost as the distance of its
+    neighbour searches too, so on weighted maps it gets a cost that is finite
+    through obstacles (see ``planners.ompl_worker.GridSpace.objective``).
     """
 
     name = "fmt"
@@ -269,23 +318,22 @@ class FMTStarPlanner(OMPLPlanner):
         radius_multiplier: float = 1.1,
         heuristics: bool = True,
         margin: float = 0.05,
-        iterations: int = 5000,
+        iterations: int | None = None,
         simplify: bool = False,
         processes: int = 1,
     ) -> None:
         super().__init__(margin=margin, iterations=iterations, simplify=simplify, processes=processes)
         self.radius_multiplier = radius_multiplier
         self.heuristics = heuristics
+        self._validate()
 
     def ompl_params(self) -> dict[str, Any]:
         return {"radius_multiplier": self.radius_multiplier, "heuristics": self.heuristics}
 
     def _job(self, state: _Query, start: Cell | None, budget: Budget, seed: int | None, kind: str = "solve") -> Job:
         job = super()._job(state, start, budget, seed, kind)
-        samples = budget.expansions if budget.expansions is not None else self.iterations
-        return dataclasses.replace(
-            job, iterations=int(samples), open_ended=budget.expansions is None and budget.seconds is not None
-        )
+        count = job.iterations  # None: a time budget alone, which may add samples to the default batch
+        return dataclasses.replace(job, iterations=self.default_iterations if count is None else count, open_ended=count is None)
 
 
 class RRTConnectPlanner(OMPLPlanner):
@@ -296,10 +344,17 @@ class RRTConnectPlanner(OMPLPlanner):
     ompl_class = "RRTConnect"
 
     def __init__(
-        self, *, range: float = 4.0, margin: float = 0.05, iterations: int = 5000, simplify: bool = False, processes: int = 1
+        self,
+        *,
+        range: float = 4.0,
+        margin: float = 0.05,
+        iterations: int | None = None,
+        simplify: bool = False,
+        processes: int = 1,
     ) -> None:
         super().__init__(margin=margin, iterations=iterations, simplify=simplify, processes=processes)
         self.range = range
+        self._validate()
 
     def ompl_params(self) -> dict[str, Any]:
         return {"range": self.range}
@@ -318,9 +373,11 @@ class PRMStarPlanner(OMPLPlanner):
     description = "OMPL PRM*, asymptotically optimal (not exact), any-angle; one roadmap in setup serves all rovers"
     ompl_class = "PRMstar"
     count_unit = "milestones"
+    default_iterations = 2000
 
-    def __init__(self, *, margin: float = 0.05, iterations: int = 2000, simplify: bool = False) -> None:
+    def __init__(self, *, margin: float = 0.05, iterations: int | None = None, simplify: bool = False) -> None:
         super().__init__(margin=margin, iterations=iterations, simplify=simplify, processes=1)
+        self._validate()
 
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Query:
         query = super().setup(terrain, goal, budget, seed)

@@ -118,9 +118,24 @@ class GridSpace:
         free = cost[np.isfinite(cost)]
         self.uniform = bool(free.min() == free.max())
 
-    def objective(self) -> ob.OptimizationObjective:
+    def objective(self, finite: bool = False) -> ob.OptimizationObjective:
+        """Path length on uniform maps; on weighted maps the line integral, ``finite`` through obstacles if asked.
+
+        FMT* (``finite``) uses the motion cost as the distance of its
+        neighbour searches (OMPL's ``FMT::distanceFunction``), and its GNAT
+        prunes by the triangle inequality: an infinite cost for a blocked
+        segment leaves every neighbourhood empty, so no query is ever solved.
+        With obstacle cells costed as the dearest free cell, the cost of a
+        segment is finite, within [cheapest, dearest] x its length (a metric
+        up to that factor), and exactly the line integral on every motion the
+        exact validator accepts: FMT* checks a connection before it joins the
+        tree, so the paths and their costs are unchanged.
+        """
         if self.uniform:
             return ob.PathLengthOptimizationObjective(self.si)
+        if finite:
+            free = self.cost[np.isfinite(self.cost)]
+            return CostIntegralObjective(self.si, np.where(np.isfinite(self.cost), self.cost, free.max()))
         return CostIntegralObjective(self.si, self.cost)
 
     def state(self, point: tuple[float, float]) -> ob.State:
@@ -128,10 +143,10 @@ class GridSpace:
         state[0], state[1] = float(point[0]), float(point[1])
         return state
 
-    def problem(self, start: tuple[float, float], goal: tuple[float, float]) -> ob.ProblemDefinition:
+    def problem(self, start: tuple[float, float], goal: tuple[float, float], finite: bool = False) -> ob.ProblemDefinition:
         pdef = ob.ProblemDefinition(self.si)
         pdef.setStartAndGoalStates(self.state(start), self.state(goal))
-        pdef.setOptimizationObjective(self.objective())
+        pdef.setOptimizationObjective(self.objective(finite))
         return pdef
 
     @property
@@ -278,7 +293,7 @@ class Session:
     def solve(self, job: Job) -> Reply:
         """One single-query solve from a fresh planner."""
         grid = GridSpace(job.cost, job.margin)
-        pdef = grid.problem(job.start, job.goal)
+        pdef = grid.problem(job.start, job.goal, finite=job.ompl_class == "FMT")
         started = time.perf_counter()
         count = run_planner(grid, pdef, job)
         outcome, points, simplified = _outcome(grid, pdef, job, job.start, job.goal, accept_zero_gap=False)
@@ -312,13 +327,14 @@ class Session:
         self.roadmap.clearQuery()
         pdef = self.grid.problem(job.start, self.roadmap_job.goal)
         self.roadmap.setProblemDefinition(pdef)
-        before = self.grid.counters
+        before, milestones = self.grid.counters, self.roadmap.milestoneCount()
         started = time.perf_counter()
         self.roadmap.solve(ob.plannerAlwaysTerminatingCondition())
         outcome, points, simplified = _outcome(self.grid, pdef, job, job.start, self.roadmap_job.goal, accept_zero_gap=True)
         seconds = time.perf_counter() - started
         used = {k: v - before[k] for k, v in self.grid.counters.items()}
-        return Reply(outcome, points, self.roadmap.milestoneCount(), seconds, simplified, **used)
+        # the query's own milestones (its start and goal joining): the roadmap's are the setup's expansions
+        return Reply(outcome, points, self.roadmap.milestoneCount() - milestones, seconds, simplified, **used)
 
 
 class _TimedValidator(ExactMotionValidator):

@@ -46,6 +46,10 @@ class UnknownPlannerError(KeyError):
         return str(self.args[0])
 
 
+class UnknownParameterError(TypeError):
+    """The planner takes no parameter of that name; the message lists those it takes."""
+
+
 @dataclass(frozen=True)
 class PlannerInfo:
     """What ``available()`` says about one registered planner."""
@@ -91,7 +95,9 @@ def _targets() -> dict[str, tuple[str | type[Planner], str]]:
 def _load(name: str, target: str | type[Planner]) -> type[Planner]:
     if isinstance(target, str):
         module_name, _, attribute = target.partition(":")
-        cls = getattr(importlib.import_module(module_name), attribute)
+        cls = importlib.import_module(module_name)
+        for part in attribute.split("."):
+            cls = getattr(cls, part)
     else:
         cls = target
     if not (isinstance(cls, type) and issubclass(cls, Planner)):
@@ -116,7 +122,7 @@ def make(name: str, **params: Any) -> Planner:
     unknown = sorted(set(params) - set(accepted))
     if unknown:
         takes = f"it takes {', '.join(accepted)}" if accepted else "it takes no parameters"
-        raise TypeError(f"planner {name!r} has no parameter {', '.join(map(repr, unknown))}; {takes}")
+        raise UnknownParameterError(f"planner {name!r} has no parameter {', '.join(map(repr, unknown))}; {takes}")
     return cls(**params)
 
 

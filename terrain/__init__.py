@@ -8,6 +8,7 @@ from .generators import available_generators, make, register_generator
 from .grid import Cell, Terrain, TerrainError, as_cell, as_cells
 from .loaders import TerrainFileError, load_occupancy, load_orbital
 from .moves import ACTION_DELTAS, ACTION_LENGTHS, ACTION_NAMES, N_ACTIONS, move_graph, path_cost, path_violation
+from .movingai import Scenarios, load_movingai, read_scenarios
 from .perception import obstacle_recovery, perceive
 
 __all__ = [
@@ -18,10 +19,12 @@ __all__ = [
     "Cell",
     "Terrain",
     "TerrainError",
+    "Scenarios",
     "TerrainFileError",
     "as_cell",
     "as_cells",
     "available_generators",
+    "load_movingai",
     "load_occupancy",
     "load_orbital",
     "make",
@@ -30,5 +33,6 @@ __all__ = [
     "path_cost",
     "path_violation",
     "perceive",
+    "read_scenarios",
     "register_generator",
 ]

@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import math
 from pathlib import Path
+from typing import BinaryIO
 
 import cv2
 import numpy as np
@@ -36,6 +37,14 @@ MAX_RELIEF_M = 40_000.0
 MAX_MID_GRAY = 0.2
 PDS_SUFFIXES = {".img", ".lbl"}
 TIFF_SUFFIXES = {".tif", ".tiff"}
+#: Images above this many pixels are refused from their header, before any decoding: a small
+#: compressed file can claim a size whose pixels would not fit in memory (a decompression bomb).
+MAX_PIXELS = 100_000_000
+#: Leading bytes of the image formats whose size is read from the header (TIFF: tifffile).
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+_TIFF_MAGIC = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
+#: JPEG start-of-frame markers (every SOFn but DHT C4, JPG C8 and DAC CC): they carry the size.
+_JPEG_FRAME_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 #: GeoTIFF tags: ModelPixelScale (pixel size in CRS units) and GDAL's no-data value.
 _MODEL_PIXEL_SCALE = 33550
 _GDAL_NODATA = 42113
@@ -66,23 +75,78 @@ def _file_record(path: Path) -> dict:
     return {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
+def _check_pixels(path: Path, rows: int, cols: int) -> None:
+    """Refuse an image whose header claims more than :data:`MAX_PIXELS` pixels."""
+    if rows * cols > MAX_PIXELS:
+        raise TerrainFileError(
+            path,
+            f"is {rows}x{cols} px ({rows * cols / 1e6:.0f} megapixels), above the loaders' limit of {MAX_PIXELS / 1e6:.0f} "
+            "megapixels (terrain.loaders.MAX_PIXELS); crop or downsample it",
+        )
+
+
+def _jpeg_size(handle: BinaryIO) -> tuple[int, int] | None:
+    """(rows, cols) from a JPEG's start-of-frame segment, walking the segments without decoding any."""
+    handle.seek(2)
+    while True:
+        marker = handle.read(2)
+        if len(marker) < 2 or marker[0] != 0xFF:
+            return None
+        if marker[1] in (0x01, *range(0xD0, 0xD8)):  # markers without a length
+            continue
+        length = handle.read(2)
+        if len(length) < 2:
+            return None
+        if marker[1] in _JPEG_FRAME_MARKERS:
+            frame = handle.read(5)
+            return (int.from_bytes(frame[1:3], "big"), int.from_bytes(frame[3:5], "big")) if len(frame) == 5 else None
+        handle.seek(int.from_bytes(length, "big") - 2, 1)
+
+
+def _header_size(path: Path) -> tuple[int, int] | None:
+    """(rows, cols) of a PNG, JPEG or BMP file from its header; None for another format or a short header."""
+    with path.open("rb") as handle:
+        head = handle.read(26)
+        if head.startswith(_PNG_MAGIC) and head[12:16] == b"IHDR" and len(head) >= 24:
+            return int.from_bytes(head[20:24], "big"), int.from_bytes(head[16:20], "big")
+        if head.startswith(b"\xff\xd8"):
+            return _jpeg_size(handle)
+        if head.startswith(b"BM") and len(head) >= 26:
+            if int.from_bytes(head[14:18], "little") == 12:  # OS/2 core header: 16-bit sizes
+                return int.from_bytes(head[20:22], "little"), int.from_bytes(head[18:20], "little")
+            return abs(int.from_bytes(head[22:26], "little", signed=True)), int.from_bytes(head[18:22], "little", signed=True)
+    return None
+
+
 def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
     import tifffile
 
     try:
         with tifffile.TiffFile(path) as tif:
             page = tif.pages[0]
+            _check_pixels(path, int(page.imagelength), int(page.imagewidth))
             tags = {tag.code: tag.value for tag in page.tags.values() if tag.code in (_MODEL_PIXEL_SCALE, _GDAL_NODATA)}
             return page.asarray(), tags
+    except TerrainFileError:
+        raise
     except (tifffile.TiffFileError, ValueError, OSError, IndexError) as error:
         raise TerrainFileError(path, f"not a readable TIFF ({error})") from None
 
 
 def _read_raster(path: Path) -> np.ndarray:
-    """Pixels of an image file as stored (2-D, or (H, W, C) for colour)."""
-    if path.suffix.lower() in TIFF_SUFFIXES:
+    """Pixels of an image file as stored (2-D, or (H, W, C) for colour); the size is checked before decoding."""
+    with path.open("rb") as handle:
+        is_tiff = handle.read(4) in _TIFF_MAGIC
+    if is_tiff or path.suffix.lower() in TIFF_SUFFIXES:
         return _read_tiff(path)[0]
-    pixels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    size = _header_size(path)
+    if size is None:
+        raise TerrainFileError(path, "not a readable image (not a PNG, JPEG, BMP or TIFF file, or a corrupt header)")
+    _check_pixels(path, *size)
+    try:
+        pixels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    except cv2.error as error:
+        raise TerrainFileError(path, f"not a readable image (OpenCV: {error.err})") from None
     if pixels is None:
         raise TerrainFileError(path, "not a readable image (unknown format or corrupt data)")
     if pixels.ndim == 3 and pixels.shape[2] >= 3:
@@ -133,6 +197,7 @@ def _read_pds(path: Path) -> tuple[np.ndarray, float | None, float | None]:
         raise TerrainFileError(path, "reading PDS .IMG DTMs needs rasterio: pip install 'roverbench[geo]'") from None
     try:
         with rasterio.open(path) as source:
+            _check_pixels(path, source.height, source.width)
             band = source.read(1, masked=True)
             georeferenced = source.crs is not None or not source.transform.is_identity
             res = tuple(abs(float(v)) for v in source.res) if georeferenced else None

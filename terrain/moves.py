@@ -125,6 +125,34 @@ def _largest_finite(cost: np.ndarray) -> float:
     return largest
 
 
+@njit(cache=True)
+def uniform_cost(cost: np.ndarray) -> float:
+    """The one cost every free cell shares, or 0.0 when free cells differ (or none is free).
+
+    On such a map every move costs its length times that cost, so there are
+    only two move costs: what jump-point search and the heap-free all-cells
+    search rely on.  One pass, no copy.
+    """
+    common = 0.0
+    for value in cost.ravel():
+        if np.isfinite(value):
+            if common == 0.0:
+                common = value
+            elif value != common:
+                return 0.0
+    return common
+
+
+def max_finite_cost(shape: tuple[int, int]) -> float:
+    """The largest finite cell cost an (h, w) map may hold.
+
+    Above it even the coarsest scale (2**MIN_SCALE_EXPONENT) would let a path
+    through every cell pass :data:`INTEGER_COST_LIMIT`, so exact integer search
+    could overflow; ``Terrain`` refuses such costs up front.
+    """
+    return INTEGER_COST_LIMIT / 2**MIN_SCALE_EXPONENT / (math.sqrt(2.0) * shape[0] * shape[1])
+
+
 def fixed_point_scale(cost: np.ndarray) -> float:
     """The power of two that turns this map's move costs into exact integers.
 
@@ -134,14 +162,14 @@ def fixed_point_scale(cost: np.ndarray) -> float:
     largest = _largest_finite(cost)
     if largest == 0.0:  # no free cell
         return float(2**MAX_SCALE_EXPONENT)
+    if largest > max_finite_cost(cost.shape):
+        raise ValueError(
+            f"cell costs up to {largest:g} on a {cost.shape[0]}x{cost.shape[1]} map are too large for exact integer search "
+            f"(at most {max_finite_cost(cost.shape):.4g}); rescale the costs"
+        )
     worst_path = math.sqrt(2.0) * largest * cost.size
     exponent = min(MAX_SCALE_EXPONENT, math.floor(math.log2(INTEGER_COST_LIMIT / worst_path)))
-    if exponent < MIN_SCALE_EXPONENT:
-        raise ValueError(
-            f"cell costs up to {largest:g} on a {cost.shape[0]}x{cost.shape[1]} map "
-            "are too large for exact integer search; rescale the costs"
-        )
-    return float(2**exponent)
+    return float(2 ** max(MIN_SCALE_EXPONENT, exponent))  # max(): log2 rounding at the limit itself
 
 
 def move_cost(cost: np.ndarray, u: tuple[int, int], v: tuple[int, int]) -> float:

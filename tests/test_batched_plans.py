@@ -167,7 +167,7 @@ def test_the_worker_names_what_is_wrong_with_a_plan() -> None:
     plan = planners.make("dijkstra").plan(world, tuple(free[0]), free[1:5])
     assert plan_problem(plan, 4) == ""
     assert "not a planners.Plan" in plan_problem(None, 4)
-    assert "codes has shape (4,), not (5,)" in plan_problem(plan, 5)
+    assert "starts has shape (4, 2), not (5, 2)" in plan_problem(plan, 5)
     bad_codes = RoverBatch.build(plan.batch.starts, np.full(4, len(STATUSES)), plan.batch.costs, plan.batch.offsets, plan.batch.points)
     assert "status codes" in plan_problem(Plan("x", plan.goal, bad_codes, 0.0, 0.0), 4)
     assert "setup_seconds" in plan_problem(Plan("x", plan.goal, plan.batch, float("nan"), 0.0), 4)

@@ -10,6 +10,7 @@ import pytest
 from click.testing import CliRunner
 from reference import legal_moves, networkx_costs_to
 
+from learned import storage
 from learned.datasets import (
     PRESETS,
     DatasetConfig,
@@ -323,7 +324,7 @@ def test_cli_build_and_info(tmp_path):
 def test_cli_errors_are_one_line_with_exit_code_2(tmp_path, arguments):
     result = CliRunner().invoke(cli(), [a.replace("{tmp}", str(tmp_path)) for a in arguments])
     assert result.exit_code == 2, result.output
-    assert "Traceback" not in result.output and "Error" in result.output
+    assert "Traceback" not in result.output and "error: " in result.output.lower()
 
 
 @pytest.fixture()
@@ -352,8 +353,9 @@ def test_a_killed_build_leaves_no_dataset_and_the_next_build_starts_clean(tmp_pa
     import learned.datasets as datasets
 
     out = tmp_path / "grid"
-    stale = tmp_path / "grid.partial"  # what SIGKILL mid-build leaves behind
+    stale = tmp_path / "grid.partial"  # what SIGKILL mid-build leaves behind: the build's marker and some arrays
     stale.mkdir()
+    (stale / storage.BUILD_MARKER).write_text("12345\n")
     (stale / "cost.npy").write_bytes(b"half written")
 
     def interrupted(*args, **kwargs):
@@ -365,6 +367,7 @@ def test_a_killed_build_leaves_no_dataset_and_the_next_build_starts_clean(tmp_pa
     assert not out.exists() and not stale.exists()
     monkeypatch.undo()
     stale.mkdir()
+    (stale / storage.BUILD_MARKER).write_text("12345\n")
     (stale / "cost.npy").write_bytes(b"half written")
     data = build_dataset(preset("tiny-grid16", maps=3), out, workers=1, progress=False)
     assert not stale.exists() and len(data) == 3

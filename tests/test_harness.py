@@ -315,13 +315,17 @@ def test_interrupted_and_killed_runs_resume_and_same_seed_gives_identical_metric
     _wait_for_tasks(db, 2)
     ctrl_c.send_signal(signal.SIGINT)
     assert ctrl_c.wait(timeout=60) == 130
-    assert "run the same command again to resume" in ctrl_c.stderr.read()
+    said = ctrl_c.stderr.read()
+    assert "run the same command again to resume" in said
+    assert "Traceback" not in said and "leaked semaphore" not in said, said
     after_ctrl_c = _rows(db, "SELECT id, finished_at FROM runs ORDER BY id")
 
-    killed = subprocess.Popen(_cli_process(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    killed = subprocess.Popen(_cli_process(out), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     _wait_for_tasks(db, len(after_ctrl_c) + 2)
     os.kill(killed.pid, signal.SIGKILL)
     killed.wait(timeout=30)
+    orphans_said = killed.stderr.read()  # the workers hold the pipe too: this returns once they are gone
+    assert "Traceback" not in orphans_said and "leaked semaphore" not in orphans_said, orphans_said
     before = _rows(db, "SELECT id, finished_at FROM runs ORDER BY id")
     assert len(after_ctrl_c) < len(before) < SLOW_TASKS, "the runs were not interrupted mid-way"
     assert before[: len(after_ctrl_c)] == after_ctrl_c

@@ -6,24 +6,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 
 import planners
 import terrain
 from compare import run_cli, suites
 from compare.cli import cli
-from compare.specs import PlannerSpec, PlannerSpecError, parse_planners
-from planners import registry
-
-
-def _fails(args: list[str], *expected: str) -> str:
-    result = CliRunner().invoke(cli, args)
-    output = result.output.strip()
-    assert result.exit_code == 2, output
-    assert "Traceback" not in output and len(output.splitlines()) == 1, output
-    for text in expected:
-        assert text in output, output
-    return output
+from compare.specs import PlannerSpecError, parse_planners
+from planners import PlannerSpec, registry
 
 
 @pytest.mark.parametrize(
@@ -38,9 +29,9 @@ def _fails(args: list[str], *expected: str) -> str:
         (["--planners", "astar,astar"], ("'astar' is listed twice",)),
         (["--planners", "weight=2,astar"], ("comes before any planner name",)),
         (["--maps", "0"], ("'--maps'", "0 is not in the range x>=1")),
-        (["--budget", "-1"], ("'--budget'", "x>0")),
+        (["--budget", "-1"], ("'--budget'", "0<x<=3600")),
         (["--workers", "0"], ("'--workers'", "x>=1")),
-        (["--seed", "-3"], ("'--seed'", "x>=0")),
+        (["--seed", "-3"], ("'--seed'", "0<=x<=")),
         (["--rovers", "0,10"], ("'--rovers'", "every rover count must be >= 1")),
         (["--rovers", "ten"], ("'--rovers'", "comma-separated list of positive integers")),
         (["--map", "guessed"], ("'--map'", "'oracle', 'perceived'")),
@@ -49,25 +40,25 @@ def _fails(args: list[str], *expected: str) -> str:
     ],
 )
 def test_bad_run_input_exits_2_with_one_line(args: list[str], expected: tuple[str, ...], tmp_path: Path) -> None:
-    _fails(["run", *args, "--out", str(tmp_path / "never")], *expected)
+    fails_with_one_line(["run", *args, "--out", str(tmp_path / "never")], *expected)
     assert not (tmp_path / "never").exists()  # nothing was started
 
 
 def test_invalid_parameter_value_names_the_parameter_and_range(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(registry, "_extra", dict(registry._extra))  # the registration ends with the test
     planners.register("slow", "harness_planners:SlowPlanner")
-    _fails(["run", "--planners", "slow:delay=-1", "--out", str(tmp_path / "x")], "planner 'slow'", "delay must be", "[0, 60]", "-1")
+    fails_with_one_line(["run", "--planners", "slow:delay=-1", "--out", str(tmp_path / "x")], "planner 'slow'", "delay must be", "[0, 60]", "-1")
 
 
 def test_perceived_map_without_perception_says_so(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delattr(terrain, "perceive")
-    _fails(["run", "--suite", "grid16-v1", "--map", "perceived", "--out", str(tmp_path / "x")], "needs terrain.perceive")
+    fails_with_one_line(["run", "--suite", "grid16-v1", "--map", "perceived", "--out", str(tmp_path / "x")], "needs terrain.perceive")
 
 
 def test_unavailable_suite_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     missing = suites.GeneratedSuite("nowhere-v1", "test", (suites.Family("x", "no-such-generator-v1"),), 1, 1, 1)
     monkeypatch.setitem(suites._SUITES, missing.id, missing)
-    _fails(["run", "--suite", "nowhere-v1", "--out", str(tmp_path / "x")], "cannot run here", "no-such-generator-v1")
+    fails_with_one_line(["run", "--suite", "nowhere-v1", "--out", str(tmp_path / "x")], "cannot run here", "no-such-generator-v1")
     listing = CliRunner().invoke(cli, ["list", "--suites"], terminal_width=250)
     assert listing.exit_code == 0 and "unavailable" in listing.output
 
@@ -76,17 +67,17 @@ def test_another_experiment_in_the_same_directory_is_refused(tmp_path: Path) -> 
     out = tmp_path / "exp"
     first = CliRunner().invoke(cli, ["run", "--suite", "grid16-v1", "--maps", "1", "--planners", "dijkstra", "--workers", "1", "--out", str(out)])
     assert first.exit_code == 0, first.output
-    _fails(["run", "--suite", "grid16-v1", "--maps", "1", "--seed", "7", "--planners", "dijkstra", "--out", str(out)],
+    fails_with_one_line(["run", "--suite", "grid16-v1", "--maps", "1", "--seed", "7", "--planners", "dijkstra", "--out", str(out)],
            "holds another experiment", "seed 0 there, 7 now", "--out")  # fmt: skip
-    _fails(["report", str(out), "--baseline", "astar"], "not a planner of this experiment")
-    _fails(["export", str(out)], "--csv, --ompl")
+    fails_with_one_line(["report", str(out), "--baseline", "astar"], "not a planner of this experiment")
+    fails_with_one_line(["export", str(out)], "--csv, --ompl")
 
 
 def test_report_and_export_of_a_directory_without_results(tmp_path: Path) -> None:
-    _fails(["report", str(tmp_path)], "no results in")
-    _fails(["export", str(tmp_path), "--csv"], "no results in")
+    fails_with_one_line(["report", str(tmp_path)], "no results in")
+    fails_with_one_line(["export", str(tmp_path), "--csv"], "no results in")
     (tmp_path / "results.sqlite").write_text("not a database")
-    _fails(["report", str(tmp_path)], "is not a roverbench results file")
+    fails_with_one_line(["report", str(tmp_path)], "is not a roverbench results file")
 
 
 def test_list_suites_and_cli_defaults_match_the_registry() -> None:

@@ -33,7 +33,7 @@ def test_learned_planner_runs_in_workers_and_its_value_maps_are_stored(tmp_path:
     result = CliRunner().invoke(cli, ["run", "--suite", "grid16-v1", "--maps", "2", "--planners", spec, "--device", "cpu",
                                       "--workers", "1", "--out", str(out)])  # fmt: skip
     assert result.exit_code == 0, result.output
-    label = f"vin:device=cpu,max_steps=64,weights={weights}"
+    label = f"vin:max_steps=64,weights={weights}"  # --device is run context, not part of the label
     with sqlite3.connect(out / "results.sqlite") as db:
         runs = db.execute("SELECT r.status, r.device, r.init_s, r.map_index FROM runs r JOIN planners p ON p.id = r.planner_id"
                           " WHERE p.label = ?", (label,)).fetchall()  # fmt: skip

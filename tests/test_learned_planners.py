@@ -82,12 +82,13 @@ def test_step_limit_and_bad_hyperparameters():
     plan = planners.make("dbcnn-coord", device="cpu", max_steps=1).plan(world, goal, starts)
     far = [r for r in plan.rovers if max(abs(r.start[0] - goal[0]), abs(r.start[1] - goal[1])) > 1]
     assert far and all(r.status in {Status.STEP_LIMIT, Status.COLLISION, Status.LOOP} for r in far)
+    # refused when built, before any map is seen
     with pytest.raises(ValueError, match="max_steps"):
-        planners.make("dbcnn", max_steps=-2).plan(world, goal, starts)
+        planners.make("dbcnn", max_steps=-2)
     with pytest.raises(WeightsError, match="neither a shipped name"):
-        planners.make("resnet", weights="missing-weights").plan(world, goal, starts)
-    with pytest.raises(ValueError, match="unknown device"):
-        planners.make("dcnn", device="tpu9").plan(world, goal, starts)
+        planners.make("resnet", weights="missing-weights")
+    with pytest.raises(ValueError, match="device 'tpu9'"):
+        planners.make("dcnn", device="tpu9")
 
 
 def test_auto_weights_follow_the_map_kind():

@@ -200,6 +200,7 @@ class _FakeSource:
 
     def __init__(self, dem):
         self.dem = dem
+        self.height, self.width = dem.shape
         self.crs = "EQUIRECTANGULAR MARS"
         self.transform = types.SimpleNamespace(is_identity=False)
         self.res = (1.0, -1.0)

@@ -7,6 +7,7 @@ with a plain Liang-Barsky clip of every segment against every obstacle square.
 from __future__ import annotations
 
 import math
+import re
 import sys
 
 import numpy as np
@@ -188,6 +189,7 @@ def test_prmstar_builds_one_roadmap_for_all_rovers():
     starts = [tuple(int(v) for v in reachable[i]) for i in (0, 5, 10, 20)]
     plan = planners.make("prmstar").plan(map_, goal, starts, budget=Budget(expansions=800), seed=2)
     assert plan.setup_expansions == 800, "the roadmap holds exactly the budgeted milestones"
+    assert all(1 <= r.expansions <= 2 for r in plan.rovers), "a rover counts its own query's milestones, not the roadmap"
     assert all(r.solved for r in plan.rovers), plan.statuses
     for rover in plan.rovers:
         assert_valid_path(map_, goal, rover, 0.05)
@@ -214,6 +216,53 @@ def test_bad_hyperparameters_are_named():
     ]:
         with pytest.raises(ValueError, match=word):
             planners.make(name, **params).plan(map_, (7, 7), (0, 0))
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "expected"),
+    [
+        ("rrtstar", {"range": -1}, "range must be a finite number > 0; got -1"),
+        ("rrtconnect", {"range": math.nan}, "range must be a finite number > 0; got nan"),
+        ("rrtstar", {"goal_bias": 5}, "goal_bias must be a finite number in [0, 1]; got 5"),
+        ("informed_rrtstar", {"rewire_factor": 0.0}, "rewire_factor must be a finite number > 0"),
+        ("rrtstar", {"k_nearest": 3}, "k_nearest must be true or false"),
+        ("bitstar", {"samples_per_batch": 2.5}, "samples_per_batch must be a positive integer; got 2.5"),
+        ("fmt", {"radius_multiplier": math.inf}, "radius_multiplier must be a finite number > 0"),
+        ("fmt", {"heuristics": "yes"}, "heuristics must be true or false"),
+        ("rrtconnect", {"iterations": 2.5}, "iterations must be a positive integer or None"),
+        ("prmstar", {"margin": 0.5}, "margin must be in [0, 0.5)"),
+    ],
+)
+def test_bad_hyperparameters_fail_at_construction(name, params, expected):
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        planners.make(name, **params)
+
+
+def test_iterations_bound_the_solve_under_a_time_budget():
+    """``compare run`` always passes a time budget: ``iterations`` (and a count budget) must still end the solve."""
+    map_ = terrain.make("grid-random-v1", size=20, density=0.2, seed=4)
+    goal, start = (19, 19), (0, 0)
+    long = Budget(seconds=60.0)
+    assert planners.make("rrtstar", iterations=40).plan(map_, goal, start, budget=long, seed=1)[0].expansions == 40
+    both = Budget(seconds=60.0, expansions=25)
+    assert planners.make("rrtstar", iterations=40).plan(map_, goal, start, budget=both, seed=1)[0].expansions == 25
+    assert planners.make("fmt", iterations=60).plan(map_, goal, start, budget=long, seed=1)[0].expansions == 60
+    roadmap = planners.make("prmstar", iterations=50).plan(map_, goal, start, budget=long, seed=1)
+    assert roadmap.setup_expansions == 50
+
+
+def test_fmt_solves_weighted_maps():
+    """Issue 15, row 20: with an infinite cost for blocked segments as its neighbour distance, FMT* solved nothing here."""
+    map_ = terrain.make("grid-random-v1", size=(17, 61), density=0.3, cost_range=(1, 5), seed=0)
+    goal = tuple(int(v) for v in np.argwhere(map_.free)[-1])
+    field = cost_to_go(map_, goal)
+    reachable = np.argwhere(field.reachable)
+    starts = [tuple(int(v) for v in reachable[i]) for i in (0, len(reachable) // 3, len(reachable) // 2)]
+    plan = planners.make("fmt").plan(map_, goal, starts, budget=Budget(expansions=500), seed=1)
+    assert all(r.solved for r in plan.rovers), [r.message for r in plan.rovers]
+    for rover in plan.rovers:
+        assert_valid_path(map_, goal, rover, 0.05)  # the cost is the line integral on the true map
+        assert rover.cost < 1.5 * field.cost[rover.start], (rover.start, rover.cost, field.cost[rover.start])
 
 
 def test_a_worker_error_is_raised_and_the_next_plan_works():

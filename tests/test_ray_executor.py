@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 from test_harness import _alive, _wait_for_tasks
 
@@ -50,14 +51,6 @@ def _run(*args: str) -> None:
     assert result.exit_code == 0, result.output
 
 
-def _fails(args: list[str], *expected: str) -> None:
-    result = CliRunner().invoke(cli, args)
-    output = result.output.strip()
-    assert result.exit_code == 2 and len(output.splitlines()) == 1 and "Traceback" not in output, output
-    for text in expected:
-        assert text in output, output
-
-
 def _stored(db: Path) -> dict[str, list]:
     """Every table's rows without the columns of NOT_RESULTS, runs named by their key instead of their id, sorted."""
     with sqlite3.connect(db) as connection:
@@ -86,7 +79,7 @@ def _stored(db: Path) -> dict[str, list]:
 
 def test_ray_stores_the_rows_of_a_local_run_except_timings(ray_cluster: str, tmp_path: Path) -> None:
     # No wall-time budget: with one, OMPL planners plan for the time they are given and no two runs agree.
-    specs = tuple(resolve_all(DETERMINISTIC, "cpu"))
+    specs = tuple(resolve_all(DETERMINISTIC))
     stores = {}
     for name, executor in (("local", LocalProcessExecutor(2)), ("ray", RayExecutor(2))):
         config = RunConfig(get_suite("grid64-v1"), specs, 1, (1, 4), 0, None, "oracle", 2, tmp_path / name)
@@ -158,8 +151,8 @@ def test_ctrl_c_stops_the_cluster_and_the_same_command_resumes(ray_cluster: str,
 
 def test_without_ray_installed_the_option_says_how_to_install_it(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now raises ImportError
-    _fails(["run", "--executor", "ray", "--out", str(tmp_path / "run")], "--executor ray needs Ray", "pip install '.[ray]'")
-    _fails(["dataset", "build", "--preset", "tiny-grid16", "--executor", "ray", "--out", str(tmp_path / "data")], "pip install")
+    fails_with_one_line(["run", "--executor", "ray", "--out", str(tmp_path / "run")], "--executor ray needs Ray", "pip install '.[ray]'")
+    fails_with_one_line(["dataset", "build", "--preset", "tiny-grid16", "--executor", "ray", "--out", str(tmp_path / "data")], "pip install")
     assert not (tmp_path / "run").exists() and not (tmp_path / "data").exists()
 
 
@@ -170,11 +163,14 @@ def test_an_unreachable_cluster_or_a_stray_address_is_one_line(monkeypatch: pyte
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         closed = f"127.0.0.1:{probe.getsockname()[1]}"  # nothing listens there once the socket is closed
-    _fails(["run", "--executor", "ray", "--ray-address", closed, "--out", str(tmp_path / "a")], f"--ray-address {closed}", "cannot reach")
-    _fails(["run", "--ray-address", "auto", "--out", str(tmp_path / "b")], "--ray-address needs --executor ray")
-    _fails(["run", "--executor", "nonsense", "--out", str(tmp_path / "c")], "'--executor'", "'local', 'ray'")
-    _fails(["run", "--executor", "ray", "--planners", "dbcnn:device=cuda", "--out", str(tmp_path / "e")], "use --executor local for CUDA")
-    _fails(["dataset", "build", "--preset", "tiny-grid16", "--executor", "ray", "--ray-address", closed, "--out", str(tmp_path / "d")],
+    fails_with_one_line(["run", "--executor", "ray", "--ray-address", closed, "--out", str(tmp_path / "a")], f"--ray-address {closed}", "cannot reach")
+    fails_with_one_line(["run", "--ray-address", "auto", "--out", str(tmp_path / "b")], "--ray-address needs --executor ray")
+    fails_with_one_line(["run", "--executor", "nonsense", "--out", str(tmp_path / "c")], "'--executor'", "'local', 'ray'")
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)  # so that the Ray check, not the missing GPU, speaks
+    fails_with_one_line(["run", "--executor", "ray", "--planners", "dbcnn:device=cuda", "--out", str(tmp_path / "e")], "use --executor local for CUDA")
+    fails_with_one_line(["dataset", "build", "--preset", "tiny-grid16", "--executor", "ray", "--ray-address", closed, "--out", str(tmp_path / "d")],
            "cannot reach")  # fmt: skip
     assert not any(tmp_path.iterdir())
 

@@ -138,10 +138,12 @@ def test_an_interrupted_run_continues_with_the_missing_steps_only(tiny):
 def test_a_stale_partial_dataset_is_rebuilt(tmp_path):
     from compare.reproduce import build_dataset_step
     from learned.datasets import open_dataset
+    from learned.storage import BUILD_MARKER
 
     target = tmp_path / "grid"
-    scratch = tmp_path / "grid.partial"
+    scratch = tmp_path / "grid.partial"  # what a build killed mid-way leaves: its marker and some arrays
     scratch.mkdir()
+    (scratch / BUILD_MARKER).write_text("12345\n")
     (scratch / "cost.npy").write_bytes(b"half written")
     build_dataset_step(SCALES["tiny"], "grid", target, workers=1, progress=False)
     assert not scratch.exists()
