@@ -100,7 +100,7 @@ def single_query_tools(map_: Terrain, start, goal, slow: bool):
 
 def all_cells_tools(map_: Terrain, goal):
     h, w = map_.shape
-    yield "roverbench dijkstra (field + action masks)", SAME, lambda: None, lambda _: cost_to_go(map_, goal)
+    yield "roverbench dijkstra (field + action masks)", SAME, lambda: None, lambda _: cost_to_go(map_, goal).action_mask
     yield (
         "scipy csgraph.dijkstra",
         SAME,

@@ -8,6 +8,7 @@ index, which makes the expansion order, and the path, deterministic.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 
@@ -22,8 +23,57 @@ from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED, astar_expand, o
 from .plan import CODE, Budget, RoverBatch, Status
 
 
+class SearchCells:
+    """What a forward search's workspace does between rovers; A* and JPS share it.
+
+    The workspace holds the padded flat map's ``offsets``, the ``goal`` index,
+    the move units and the arrays ``g``, ``parent``, ``closed`` and ``touched``.
+    """
+
+    def reset(self, start: int) -> None:
+        """Undo the previous rover's search on the cells it touched, then seed ``start``."""
+        touched = self.touched[1 : self.touched[0] + 1]
+        self.g[touched] = UNREACHED
+        self.closed[touched] = False
+        self.touched[0] = 1
+        self.touched[1] = start
+        self.g[start] = 0
+        self.parent[start] = start
+
+    def index(self, cell: Cell) -> int:
+        return (cell[0] + 1) * int(self.offsets[1]) + cell[1] + 1
+
+    def heuristic(self, cell: int) -> int:
+        width = int(self.offsets[1])
+        return int(octile(cell // width, cell % width, self.goal // width, self.goal % width, self.unit_orth, self.unit_diag))
+
+
+def search_each(starts: np.ndarray, search: Callable[[Cell, Budget], tuple[int, int, np.ndarray]], budget: Budget,
+                cost: np.ndarray) -> RoverBatch:  # fmt: skip
+    """One ``search(start, budget) -> (outcome, expansions, path)`` per rover, the paths costed together in one
+    compiled pass; A* and JPS share it."""
+    k = len(starts)
+    codes = np.full(k, CODE[Status.SOLVED])
+    expansions = np.zeros(k, dtype=np.int64)
+    paths = []
+    messages = {}
+    for i, (r, c) in enumerate(starts.tolist()):
+        outcome, expansions[i], path = search((r, c), budget)
+        if outcome == OUT_OF_BUDGET:
+            codes[i], messages[i] = CODE[Status.TIMEOUT], "budget ended before the goal"
+        elif outcome == EXHAUSTED:
+            codes[i], messages[i] = CODE[Status.NO_PATH], "search exhausted: goal unreachable"
+        paths.append(path)
+    offsets = np.zeros(k + 1, dtype=np.int64)
+    np.cumsum([len(path) for path in paths], out=offsets[1:])
+    cells = np.concatenate(paths) if paths else np.empty((0, 2), dtype=np.int64)
+    costs = path_costs(cost, cells, offsets)
+    costs[codes != CODE[Status.SOLVED]] = np.inf
+    return RoverBatch.build(starts, codes, costs, offsets, cells, expansions, messages=messages)
+
+
 @dataclass(eq=False)
-class _Workspace:
+class _Workspace(SearchCells):
     """Per-(map, goal) constants and the arrays every rover's search reuses."""
 
     terrain: Terrain
@@ -58,22 +108,6 @@ class _Workspace:
             np.zeros(padded.size + 1, dtype=np.int64),
         )
 
-    def reset(self, start: int) -> None:
-        """Undo the previous rover's search on the cells it touched, then seed ``start``."""
-        touched = self.touched[1 : self.touched[0] + 1]
-        self.g[touched] = UNREACHED
-        self.closed[touched] = False
-        self.touched[0] = 1
-        self.touched[1] = start
-        self.g[start] = 0
-        self.parent[start] = start
-
-    def index(self, cell: Cell) -> int:
-        return (cell[0] + 1) * int(self.offsets[1]) + cell[1] + 1
-
-    def heuristic(self, cell: int) -> int:
-        width = int(self.offsets[1])
-        return int(octile(cell // width, cell % width, self.goal // width, self.goal % width, self.unit_orth, self.unit_diag))
 
 
 class AStarPlanner(Planner):
@@ -88,24 +122,7 @@ class AStarPlanner(Planner):
 
     def solve_batch(self, state: _Workspace, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
         """One search per rover; the paths are then costed together in one compiled pass."""
-        k = len(starts)
-        codes = np.full(k, CODE[Status.SOLVED])
-        expansions = np.zeros(k, dtype=np.int64)
-        paths = []
-        messages = {}
-        for i, (r, c) in enumerate(starts.tolist()):
-            outcome, expansions[i], path = self._search(state, (r, c), budget)
-            if outcome == OUT_OF_BUDGET:
-                codes[i], messages[i] = CODE[Status.TIMEOUT], "budget ended before the goal"
-            elif outcome == EXHAUSTED:
-                codes[i], messages[i] = CODE[Status.NO_PATH], "search exhausted: goal unreachable"
-            paths.append(path)
-        offsets = np.zeros(k + 1, dtype=np.int64)
-        np.cumsum([len(path) for path in paths], out=offsets[1:])
-        cells = np.concatenate(paths) if paths else np.empty((0, 2), dtype=np.int64)
-        costs = path_costs(state.terrain.cost, cells, offsets)
-        costs[codes != CODE[Status.SOLVED]] = np.inf
-        return RoverBatch.build(starts, codes, costs, offsets, cells, expansions, messages=messages)
+        return search_each(starts, partial(self._search, state), budget, state.terrain.cost)
 
     @staticmethod
     def _search(state: _Workspace, start: Cell, budget: Budget) -> tuple[int, int, np.ndarray]:

@@ -29,7 +29,7 @@ from .seeds import rover_seeds
 #: The promises a planner may make; `check_planner` tests each one.  Every planner honours the
 #: Budget (seconds and count) unless it declares ``ignores_budget`` (docs/contract.md, "Budgets").
 KNOWN_TAGS = frozenset(
-    {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget"}
+    {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget", "uniform_costs"}
 )
 
 

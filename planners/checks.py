@@ -82,6 +82,13 @@ def large_maps() -> list[Terrain]:
     ]
 
 
+def _plannable(planner: Planner, maps: list[Terrain]) -> list[Terrain]:
+    """The maps a planner is asked to plan on: a ``uniform_costs`` planner gets the uniform-cost ones only."""
+    if "uniform_costs" not in planner.tags:
+        return maps
+    return [map_ for map_ in maps if np.unique(map_.cost[map_.free]).size == 1]
+
+
 def _exact_costs(map_: Terrain, goal: tuple[int, int]) -> np.ndarray:
     """Optimal cost from every cell to ``goal``, by scipy on the move graph."""
     from scipy.sparse import csgraph
@@ -188,7 +195,7 @@ def check_params(planner: Planner) -> None:
 
 def check_valid_paths(planner: Planner) -> None:
     """Every solved path starts and ends right, obeys the move rule, avoids obstacles; no false NO_PATH."""
-    for i, map_ in enumerate(check_maps()):
+    for i, map_ in enumerate(_plannable(planner, check_maps())):
         goal, starts = _queries(map_, seed=i)
         _assert_every_rover(planner, map_, goal, starts, _plan(planner, map_, goal, starts))
 
@@ -199,7 +206,7 @@ def check_large_maps(planner: Planner) -> None:
     A stochastic planner plans two rovers on the first map only, under the
     count budget: each of its rovers is a sampling run.
     """
-    maps = large_maps()
+    maps = _plannable(planner, large_maps())
     if "stochastic" in planner.tags:
         goal, starts = _queries(maps[0], count=2, seed=30)
         _assert_every_rover(planner, maps[0], goal, starts, _plan(planner, maps[0], goal, starts))
@@ -252,8 +259,8 @@ def check_bad_queries(planner: Planner) -> None:
 
 
 def check_map_untouched(planner: Planner) -> None:
-    """Planning leaves the map's arrays exactly as they were."""
-    map_ = check_maps()[2]
+    """Planning leaves the map's arrays exactly as they were (on the weighted map, unless the planner needs uniform costs)."""
+    map_ = check_maps()[0 if "uniform_costs" in planner.tags else 2]
     cost, image = map_.cost.copy(), map_.image.copy()
     goal, starts = _queries(map_)
     _plan(planner, map_, goal, starts)
@@ -330,8 +337,11 @@ def check_optimal_cost(planner: Planner) -> None:
 
     On the fixture maps, and for dozens of rovers per call on the large maps.
     """
-    queries = [(map_, *_queries(map_, seed=20 + i)) for i, map_ in enumerate(check_maps())]
-    queries += [(map_, *_queries(map_, count=MANY_ROVERS - 4, seed=40 + i, unreachable=4)) for i, map_ in enumerate(large_maps())]
+    queries = [(map_, *_queries(map_, seed=20 + i)) for i, map_ in enumerate(_plannable(planner, check_maps()))]
+    queries += [
+        (map_, *_queries(map_, count=MANY_ROVERS - 4, seed=40 + i, unreachable=4))
+        for i, map_ in enumerate(_plannable(planner, large_maps()))
+    ]
     for map_, goal, starts in queries:
         exact = _exact_costs(map_, goal)
         plan = _plan(planner, map_, goal, starts)
@@ -383,6 +393,18 @@ def check_budget(planner: Planner) -> None:
     )
 
 
+def check_refuses_weighted_maps(planner: Planner) -> None:
+    """A ``uniform_costs`` planner refuses a weighted map with a ValueError that says so, rather than plan it wrongly."""
+    map_ = check_maps()[2]
+    goal, starts = _queries(map_)
+    try:
+        _plan(planner, map_, goal, starts)
+    except ValueError as error:
+        assert "uniform" in str(error), f"{planner!r}: refused a weighted map without saying why: {error}"
+    else:
+        raise AssertionError(f"{planner!r} is tagged uniform_costs but planned a weighted map")
+
+
 _ALL = [
     check_params,
     check_valid_paths,
@@ -405,6 +427,8 @@ def planner_checks(planner: Planner) -> list[Check]:
         functions.append(check_optimal_cost)
     if "ignores_budget" not in planner.tags:
         functions.append(check_budget)
+    if "uniform_costs" in planner.tags:
+        functions.append(check_refuses_weighted_maps)
     return [Check(f.__name__, f) for f in functions]
 
 

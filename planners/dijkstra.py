@@ -13,17 +13,19 @@ from functools import cached_property, partial
 import numpy as np
 
 from terrain import Cell, Terrain
-from terrain.moves import fixed_point_scale, padded_cost, padded_offsets
+from terrain.moves import edge_weight, fixed_point_scale, padded_cost, padded_offsets, uniform_cost
 
 from .base import BudgetExhausted, Planner
-from .kernels import HeapSearch
+from .kernels import HeapSearch, run_budgeted
 from .kernels.search import (
+    EXHAUSTED,
     OUT_OF_BUDGET,
     UNREACHED,
     canonical_paths_table,
     dijkstra_expand,
     follow_actions,
     optimal_action_masks,
+    two_queue_expand,
     walk_canonical_paths,
 )
 from .plan import CODE, Budget, RoverBatch, Status
@@ -38,8 +40,9 @@ class CostToGo:
     derives the rest on first use, each once: ``integer``, the fixed-point
     cost of every cell (``UNREACHED`` where no path exists); ``cost``, that
     over ``scale`` (inf where unreachable); ``action_mask``, bit a set where
-    action a is optimal (the goal and unreachable cells have none); and
-    :meth:`paths`, the table rovers' optimal paths are read from.
+    action a is optimal (the goal and unreachable cells have none; the
+    two-queue search of uniform maps makes them as it goes, into ``masks``);
+    and :meth:`paths`, the table rovers' optimal paths are read from.
     """
 
     goal: Cell
@@ -48,6 +51,7 @@ class CostToGo:
     dist: np.ndarray  # fixed-point cost-to-go over the padded map, flat
     scale: float
     expansions: int
+    masks: np.ndarray | None = None  # padded flat action masks, when the search made them (uniform maps)
 
     @cached_property
     def integer(self) -> np.ndarray:
@@ -56,6 +60,9 @@ class CostToGo:
 
     @cached_property
     def action_mask(self) -> np.ndarray:
+        if self.masks is not None:
+            h, w = self.shape
+            return self.masks.reshape(h + 2, w + 2)[1:-1, 1:-1].copy()
         return optimal_action_masks(self.padded, padded_offsets(self.shape[1]), self.shape, self.scale, self.dist)
 
     @property
@@ -115,25 +122,65 @@ class OptimalPaths:
         return offsets, cells, costs
 
 
-def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None) -> CostToGo:
+def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None, *, queue: str = "auto") -> CostToGo:
     """Run the backward search from ``goal`` over the whole map.
 
-    Raises BudgetExhausted if ``budget`` ends before every reachable cell is settled.
+    ``queue`` picks the frontier: ``"heap"`` (any map), ``"two_queue"``
+    (uniform maps only: :func:`~planners.kernels.search.two_queue_expand`,
+    no heap), or ``"auto"``, the two queues on uniform maps and the heap
+    otherwise.  Both settle every cell at the same exact cost, so the result
+    is the same either way.  Raises BudgetExhausted if ``budget`` ends before
+    every reachable cell is settled.
     """
+    if queue not in ("auto", "heap", "two_queue"):
+        raise ValueError(f"queue must be 'auto', 'heap' or 'two_queue'; got {queue!r}")
     h, w = terrain.shape
     padded = padded_cost(terrain.cost)
     scale = fixed_point_scale(terrain.cost)
     dist = np.full(padded.size, UNREACHED, dtype=np.int64)
-    closed = np.zeros(padded.size, dtype=np.bool_)
     goal_index = (goal[0] + 1) * (w + 2) + goal[1] + 1
     dist[goal_index] = 0
-    search = HeapSearch(padded.size // 4)
-    search.push(goal_index, 0)
-    kernel = partial(dijkstra_expand, padded, padded_offsets(w), scale, dist, closed)
-    outcome, expansions = search.run(kernel, budget or Budget())
+    offsets = padded_offsets(w)
+    uniform = uniform_cost(terrain.cost)
+    if queue == "two_queue" and uniform == 0.0:
+        raise ValueError("the two-queue search needs a uniform-cost map (every free cell the same cost); use queue='heap'")
+    budget = budget or Budget()
+    if queue == "heap" or uniform == 0.0:
+        outcome, expansions, masks = *_heap_search(padded, offsets, scale, dist, goal_index, budget), None
+    else:
+        outcome, expansions, masks = _two_queue_search(padded, offsets, uniform, scale, dist, goal_index, budget)
     if outcome == OUT_OF_BUDGET:
         raise BudgetExhausted(f"Dijkstra settled {expansions} cells before the budget ended")
-    return CostToGo(goal, (h, w), padded, dist, scale, expansions)
+    return CostToGo(goal, (h, w), padded, dist, scale, expansions, masks)
+
+
+def _heap_search(padded: np.ndarray, offsets: np.ndarray, scale: float, dist: np.ndarray, goal_index: int,
+                 budget: Budget) -> tuple[int, int]:  # fmt: skip
+    """Dijkstra with a binary heap (any costs); fills ``dist``, returns (outcome, expansions)."""
+    closed = np.zeros(padded.size, dtype=np.bool_)
+    search = HeapSearch(padded.size // 4)
+    search.push(goal_index, 0)
+    return search.run(partial(dijkstra_expand, padded, offsets, scale, dist, closed), budget)
+
+
+def _two_queue_search(padded: np.ndarray, offsets: np.ndarray, uniform: float, scale: float, dist: np.ndarray,
+                      goal_index: int, budget: Budget) -> tuple[int, int, np.ndarray]:  # fmt: skip
+    """Dijkstra without a heap on a uniform map: one FIFO queue per move cost; also returns the action masks."""
+    state = np.isfinite(padded).view(np.uint8)  # BLOCKED or OPEN, then SETTLED as the search goes
+    index = np.int32 if padded.size < 2**31 else np.int64  # half the queue memory on all but huge maps
+    straight = np.empty(padded.size, dtype=index)
+    diagonal = np.empty(padded.size, dtype=index)
+    straight[0] = goal_index
+    ends = np.array([0, 1, 0, 0], dtype=np.int64)
+    masks = np.zeros(padded.size, dtype=np.uint8)
+    units = tuple(int(edge_weight(uniform, uniform, action, scale)) for action in (0, 4))
+
+    def step(limit: int) -> tuple[bool, int]:
+        result, used = two_queue_expand(state, offsets, *units, dist, masks, straight, diagonal, ends, limit)
+        return result != OUT_OF_BUDGET, used
+
+    finished, expansions = run_budgeted(step, budget)
+    return (EXHAUSTED if finished else OUT_OF_BUDGET), expansions, masks
 
 
 class DijkstraPlanner(Planner):

@@ -28,6 +28,7 @@ ENTRY_POINT_GROUP = "roverbench.planners"
 _BUILTIN = {
     "dijkstra": "planners.dijkstra:DijkstraPlanner",
     "astar": "planners.astar:AStarPlanner",
+    "jps": "planners.jps:JumpPointPlanner",
     "dstar_lite": "planners.dstar_lite:DStarLitePlanner",
     "theta_star": "planners.theta_star:ThetaStarPlanner",
     "rrtstar": "planners.ompl_planners:RRTStarPlanner",

@@ -133,14 +133,13 @@ def uniform_cost(cost: np.ndarray) -> float:
     only two move costs: what jump-point search and the heap-free all-cells
     search rely on.  One pass, no copy.
     """
-    common = 0.0
-    for value in cost.ravel():
-        if np.isfinite(value):
-            if common == 0.0:
-                common = value
-            elif value != common:
-                return 0.0
-    return common
+    lowest = np.inf  # obstacles are inf, so this ends as the cheapest free cell
+    largest = 0.0
+    for value in cost.ravel():  # no early exit: a branch-free pass is faster than one that can stop
+        lowest = min(lowest, value)
+        if value > largest and value != np.inf:
+            largest = value
+    return lowest if lowest == largest else 0.0
 
 
 def max_finite_cost(shape: tuple[int, int]) -> float:

@@ -10,8 +10,11 @@ from reference import legal_moves, networkx_costs_to, random_free_cell, random_m
 from scipy.sparse import csgraph
 
 import planners
+from planners.base import BudgetExhausted
 from planners.dijkstra import cost_to_go
+from planners.kernels.search import optimal_action_masks
 from terrain import Terrain, move_graph, path_cost, path_violation
+from terrain.moves import padded_offsets
 
 REL = 1e-9
 
@@ -169,3 +172,45 @@ def test_same_call_gives_identical_bytes():
         a, b = planner.plan(Terrain(cost), goal, starts), planner.plan(Terrain(cost), goal, starts)
         for x, y in zip(a.rovers, b.rovers):
             assert x.status == y.status and np.array_equal(x.path, y.path) and x.expansions == y.expansions
+
+
+def uniform_fields(seed: int, count: int, sides: tuple[int, int]):
+    """(map, goal) pairs on uniform maps (cost 1 or 3 on every free cell) of random shape and density."""
+    rng = np.random.default_rng(seed)
+    while count:
+        h, w = (int(v) for v in rng.integers(sides[0], sides[1] + 1, size=2))
+        cost = np.full((h, w), float(rng.choice([1.0, 3.0])))
+        cost[rng.random((h, w)) < rng.choice([0.0, 0.1, 0.25, 0.4])] = np.inf
+        goal = random_free_cell(rng, cost)
+        if goal is not None:
+            count -= 1
+            yield Terrain(cost), goal
+
+
+@pytest.mark.parametrize(("seed", "count", "sides"), [(300, 300, (1, 30)), (5, 300, (2, 30)), (301, 4, (200, 260))])
+def test_two_queue_search_is_identical_to_the_heap(seed, count, sides):
+    """Costs, expansions, action masks and canonical paths, bit for bit, on uniform maps (the large maps have
+    more cells than one budget chunk, so a time budget resumes the search)."""
+    for world, goal in uniform_fields(seed, count, sides):
+        heap, queues = cost_to_go(world, goal, queue="heap"), cost_to_go(world, goal, queue="two_queue")
+        assert queues.masks is not None and heap.masks is None and np.array_equal(queues.dist, heap.dist)
+        assert queues.expansions == heap.expansions == int(np.count_nonzero(heap.reachable))
+        general = optimal_action_masks(heap.padded, padded_offsets(world.shape[1]), world.shape, heap.scale, heap.dist)
+        assert np.array_equal(queues.action_mask, general)
+        for ours, theirs in zip(vars(queues.paths()).values(), vars(heap.paths()).values()):
+            assert np.array_equal(ours, theirs)
+        resumed = cost_to_go(world, goal, planners.Budget(seconds=60), queue="two_queue")
+        assert np.array_equal(resumed.dist, heap.dist) and resumed.expansions == heap.expansions
+        assert np.array_equal(resumed.action_mask, general)
+        for queue in ("heap", "two_queue"):  # a budget of exactly the cells to settle is enough for both
+            assert cost_to_go(world, goal, planners.Budget(expansions=heap.expansions), queue=queue).expansions == heap.expansions
+
+
+def test_weighted_maps_keep_the_heap_and_budgets_end_both_searches():
+    weighted = Terrain(np.array([[1.0, 2.0], [1.0, 1.0]]))
+    assert cost_to_go(weighted, (0, 0)).masks is None
+    with pytest.raises(ValueError, match="uniform-cost map"):
+        cost_to_go(weighted, (0, 0), queue="two_queue")
+    for queue in ("heap", "two_queue"):
+        with pytest.raises(BudgetExhausted, match="settled 10 cells"):
+            cost_to_go(Terrain(np.ones((9, 9))), (4, 4), planners.Budget(expansions=10), queue=queue)

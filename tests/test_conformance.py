@@ -90,6 +90,12 @@ class TenfoldCost(Corrupted, ThetaStarPlanner):
         return dataclasses.replace(rover, cost=10 * rover.cost) if rover.solved else rover
 
 
+class ClaimsUniformCostsOnly(AStarPlanner):
+    """Tagged uniform_costs, yet plans weighted maps: the tag would hide them from the suite for nothing."""
+
+    tags = AStarPlanner.tags | {"uniform_costs"}
+
+
 def failures(planner: planners.Planner) -> str:
     with pytest.raises(planners.PlannerCheckError) as caught:
         check_planner(planner)
@@ -131,6 +137,11 @@ def test_an_any_angle_planner_reporting_ten_times_its_cost_is_caught():
     report = failures(TenfoldCost())
     assert "check_valid_paths: AssertionError" in report, report
     assert "differs from the path's line-integral cost" in report, report
+
+
+def test_a_uniform_costs_tag_must_be_earned_by_refusing_weighted_maps():
+    report = failures(ClaimsUniformCostsOnly())
+    assert "check_refuses_weighted_maps: AssertionError" in report and "planned a weighted map" in report, report
 
 
 @pytest.mark.parametrize("planner", [DijkstraPlanner(), AStarPlanner(), ThetaStarPlanner()])

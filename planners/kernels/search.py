@@ -26,6 +26,9 @@ NEED_SPACE = 3  # the heap arrays are full: grow them and call again
 #: Entries one expansion may push (one per action).
 _MAX_PUSHES = 8
 
+#: Per diagonal action, the bits (1 << straight action) of the two cells beside it, which must be free.
+DIAGONAL_SIDES = np.array([0, 0, 0, 0, 0b0011, 0b1001, 0b0110, 0b1100], dtype=np.int64)
+
 
 @njit(cache=True)
 def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, size, max_expansions):
@@ -36,13 +39,16 @@ def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, siz
     """
     expansions = 0
     while size > 0:
+        if closed[cells[0]]:
+            # A stale copy (the cell was settled at a lower cost), dropped before the budget test:
+            # a search with only stale copies left is complete.
+            _, size = pop(key1, key2, cells, size)
+            continue
         if expansions >= max_expansions:
             return OUT_OF_BUDGET, size, expansions
         if size + _MAX_PUSHES > len(cells):
             return NEED_SPACE, size, expansions
         u, size = pop(key1, key2, cells, size)
-        if closed[u]:
-            continue  # a stale copy: the cell was settled at a lower cost
         closed[u] = True
         expansions += 1
         for action in range(8):
@@ -56,6 +62,85 @@ def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, siz
                 dist[v] = candidate
                 size = push(key1, key2, cells, size, candidate, 0, v)
     return EXHAUSTED, size, expansions
+
+
+#: Cell states of :func:`two_queue_expand`'s map.
+BLOCKED, OPEN, SETTLED = 0, 1, 2
+
+
+@njit(cache=True)
+def two_queue_expand(state, offsets, unit_orth, unit_diag, dist, masks, straight, diagonal, ends, max_expansions):
+    """:func:`dijkstra_expand` for a uniform map, with two FIFO queues instead of a heap.
+
+    A uniform map has two move costs, so a cell enters ``straight`` at its
+    parent's cost + unit_orth and ``diagonal`` at + unit_diag.  Parents are
+    settled in cost order, so each queue is sorted by construction and the
+    cheaper of the two heads is the next cell to settle: an exact Dijkstra on
+    integer costs, each push and pop O(1).  A head's cost is read from
+    ``dist`` (its best cost through either queue); a settled head is a stale
+    copy and is dropped.  A cell enters each queue at most once (a later push
+    through the same queue cannot be cheaper), so each queue needs one slot
+    per cell.  ``state`` is the padded map as BLOCKED / OPEN / SETTLED bytes
+    (one small array instead of the float map and a closed array: fewer cache
+    misses).  ``ends`` holds (straight head, straight tail, diagonal head,
+    diagonal tail) and is updated in place, so the search resumes where a
+    budget stopped it.  Returns (outcome, expansions).
+
+    A cell's optimal actions lead to neighbours settled before it (their
+    cost is lower), so its :func:`optimal_action_masks` bits are known when
+    it is settled, from the costs the relaxation reads anyway: they are
+    written to ``masks`` (padded layout) then, not in a second pass.
+    """
+    head_s, tail_s, head_d, tail_d = ends[0], ends[1], ends[2], ends[3]
+    expansions = 0
+    outcome = EXHAUSTED
+    while True:
+        while head_s < tail_s and state[straight[head_s]] == SETTLED:
+            head_s += 1
+        while head_d < tail_d and state[diagonal[head_d]] == SETTLED:
+            head_d += 1
+        if head_s == tail_s and head_d == tail_d:
+            break
+        if expansions >= max_expansions:
+            outcome = OUT_OF_BUDGET
+            break
+        if head_d == tail_d or (head_s < tail_s and dist[straight[head_s]] <= dist[diagonal[head_d]]):
+            u = straight[head_s]
+            head_s += 1
+        else:
+            u = diagonal[head_d]
+            head_d += 1
+        state[u] = SETTLED
+        expansions += 1
+        # A settled neighbour never improves (its cost is at most dist[u]), so it needs no test.
+        here = dist[u]
+        optimal = 0
+        free_sides = 0  # bit a: straight neighbour a is free, for the corner rule of the diagonals
+        for action in range(4):
+            v = u + offsets[action]
+            if state[v] != BLOCKED:
+                free_sides |= 1 << action
+                there = dist[v]
+                if here + unit_orth < there:
+                    dist[v] = here + unit_orth
+                    straight[tail_s] = v
+                    tail_s += 1
+                elif there == here - unit_orth:
+                    optimal |= 1 << action
+        for action in range(4, 8):
+            sides = DIAGONAL_SIDES[action]
+            v = u + offsets[action]
+            if free_sides & sides == sides and state[v] != BLOCKED:
+                there = dist[v]
+                if here + unit_diag < there:
+                    dist[v] = here + unit_diag
+                    diagonal[tail_d] = v
+                    tail_d += 1
+                elif there == here - unit_diag:
+                    optimal |= 1 << action
+        masks[u] = optimal
+    ends[0], ends[1], ends[2], ends[3] = head_s, tail_s, head_d, tail_d
+    return outcome, expansions
 
 
 @njit(cache=True, inline="always")
