@@ -122,7 +122,8 @@ def test_failures_on_ray_are_those_of_a_local_run(ray_cluster: str, tmp_path: Pa
 def test_ctrl_c_stops_the_cluster_and_the_same_command_resumes(ray_cluster: str, tmp_path: Path) -> None:
     out = tmp_path / "interrupted"
     db = out / "results.sqlite"
-    args = ["run", "--suite", "grid16-v1", "--maps", "2", "--rovers", "1", "--planners", "slow:delay=0.5,astar", "--workers", "2",
+    # 12 tasks, 6 of them 1 s long on 2 workers: seconds of work are left when the Ctrl-C comes, even on a loaded machine
+    args = ["run", "--suite", "grid16-v1", "--maps", "3", "--rovers", "1", "--planners", "slow:delay=1.0,astar", "--workers", "2",
             "--executor", "ray", "--ray-address", ray_cluster, "--out", str(out)]  # fmt: skip
     code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli import main; main()"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
@@ -135,7 +136,7 @@ def test_ctrl_c_stops_the_cluster_and_the_same_command_resumes(ray_cluster: str,
     with sqlite3.connect(db) as connection:
         before = connection.execute("SELECT id, finished_at FROM runs ORDER BY id").fetchall()
         pids = {pid for (pid,) in connection.execute("SELECT DISTINCT worker_pid FROM runs")}
-    assert 2 <= len(before) < 2 * 2 * 2, "the run was not interrupted mid-way"
+    assert 2 <= len(before) < 3 * 2 * 2, "the run was not interrupted mid-way"
     deadline = time.monotonic() + 10
     while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -145,7 +146,7 @@ def test_ctrl_c_stops_the_cluster_and_the_same_command_resumes(ray_cluster: str,
     _run(*args[1:])
     with sqlite3.connect(db) as connection:
         assert connection.execute("SELECT id, finished_at FROM runs WHERE id <= ? ORDER BY id", (before[-1][0],)).fetchall() == before
-        assert connection.execute("SELECT COUNT(*) FROM runs WHERE status = 'done'").fetchone()[0] == 2 * 2 * 2
+        assert connection.execute("SELECT COUNT(*) FROM runs WHERE status = 'done'").fetchone()[0] == 3 * 2 * 2
         assert connection.execute("SELECT outcome FROM invocations ORDER BY id").fetchall() == [("interrupted",), ("finished",)]
 
 
