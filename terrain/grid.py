@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .moves import _largest_finite, max_finite_cost
+from .moves import max_finite_cost
 
 Cell = tuple[int, int]
 
@@ -38,8 +38,9 @@ def _validated_cost(cost: Any) -> np.ndarray:
         r, c = np.argwhere(low)[0]
         raise TerrainError(f"finite cell costs must be >= 1; found {array[r, c]:g} at cell {(int(r), int(c))}")
     limit = max_finite_cost(array.shape)
-    if _largest_finite(array) > limit:
-        r, c = np.argwhere(np.isfinite(array) & (array > limit))[0]
+    too_large = np.isfinite(array) & (array > limit)  # numpy, not a compiled pass: a first Terrain loads no JIT cache
+    if too_large.any():
+        r, c = np.argwhere(too_large)[0]
         raise TerrainError(
             f"finite cell costs must be <= {limit:.4g} on a {array.shape[0]}x{array.shape[1]} map, or exact integer "
             f"search would overflow; found {array[r, c]:g} at cell {(int(r), int(c))} (rescale the costs)"
