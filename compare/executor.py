@@ -102,7 +102,9 @@ def _fork_server(context: multiprocessing.context.BaseContext) -> int | None:
         return None
     from multiprocessing import forkserver
 
-    server = forkserver._forkserver  # the process's ForkServer; multiprocessing has no public handle on its pid
+    server = getattr(forkserver, "_forkserver", None)  # the process's ForkServer; there is no public handle on its pid
+    if server is None:
+        return None
     server.ensure_running()
     return getattr(server, "_forkserver_pid", None)
 
