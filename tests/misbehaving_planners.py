@@ -19,13 +19,10 @@ from planners.dijkstra import DijkstraPlanner
 
 
 class _Corrupting(DijkstraPlanner):
-    """Plans correctly, then hands ``corrupt`` the Plan; whatever it returns is the answer."""
+    """Plans correctly, then returns whatever the subclass's ``corrupt(plan)`` makes of the Plan."""
 
     def plan(self, terrain, goal, starts, budget=None, seed=None):
         return self.corrupt(super().plan(terrain, goal, starts, budget, seed))
-
-    def corrupt(self, plan):
-        raise NotImplementedError
 
 
 class ReturnsNone(_Corrupting):
