@@ -19,7 +19,7 @@ from terrain.moves import edge_weight, fixed_point_scale, padded_cost, padded_of
 
 from .base import Planner
 from .kernels import HeapSearch
-from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED, astar_expand, octile, trace_parents
+from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED, astar_expand, octile, reset_touched, trace_parents
 from .plan import CODE, Budget, RoverBatch, Status
 
 
@@ -32,9 +32,7 @@ class SearchCells:
 
     def reset(self, start: int) -> None:
         """Undo the previous rover's search on the cells it touched, then seed ``start``."""
-        touched = self.touched[1 : self.touched[0] + 1]
-        self.g[touched] = UNREACHED
-        self.closed[touched] = False
+        reset_touched(self.g, self.closed, self.touched)
         self.touched[0] = 1
         self.touched[1] = start
         self.g[start] = 0

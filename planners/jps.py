@@ -1,7 +1,8 @@
 """Jump-point search: exact A* on uniform-cost maps, expanding only jump points.
 
 The search is :mod:`planners.kernels.jps` (Harabor & Grastien's JPS for the
-no-corner-cutting rule); the octile heuristic, the integer costs and the
+no-corner-cutting rule, with straight jumps looked up in a per-map table and
+diagonal cells kept off the queue); the octile heuristic, the integer costs and the
 tie-breaking are A*'s (:mod:`planners.astar`), so the cost is the same
 optimum.  Pruning symmetric paths is only sound when every free cell costs
 the same, so on any other map ``setup`` raises ValueError (in the harness: a
@@ -22,7 +23,7 @@ from terrain.moves import edge_weight, fixed_point_scale, padded_offsets, unifor
 from .astar import SearchCells, search_each
 from .base import Planner
 from .kernels import HeapSearch
-from .kernels.jps import START, jps_expand, jump_path
+from .kernels.jps import START, jps_expand, jump_path, max_pushes, straight_jumps
 from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED
 from .plan import Budget, RoverBatch
 
@@ -38,6 +39,8 @@ class _Workspace(SearchCells):
     owner: ref[Terrain]
     cost: np.ndarray
     free: np.ndarray  # padded flat map, 1 = free
+    jumps: np.ndarray  # (cells, 4): straight jump distances, kernels.jps.straight_jumps
+    room: int  # kernels.jps.max_pushes of the map
     offsets: np.ndarray
     goal: int
     unit_orth: int
@@ -47,6 +50,7 @@ class _Workspace(SearchCells):
     arrived: np.ndarray
     closed: np.ndarray
     touched: np.ndarray  # [count, cell, cell, ...]: the jump points the last search set
+    pending: np.ndarray  # the search's stack of jump points at the least f (kernels.jps.jps_expand)
 
     @classmethod
     def allocate(cls, terrain: Terrain) -> _Workspace:
@@ -62,19 +66,26 @@ class _Workspace(SearchCells):
         free[1:-1, 1:-1] = terrain.free
         scale = fixed_point_scale(terrain.cost)
         size = free.size
+        offsets = padded_offsets(w)
+        # int16 holds every distance on maps below 32 767 cells a side, at half int32's cache footprint.
+        jumps = np.empty((size, 4), dtype=np.int16 if max(h, w) + 2 < np.iinfo(np.int16).max else np.int32)
+        straight_jumps(free.ravel(), offsets, jumps)
         return cls(
             ref(terrain),
             terrain.cost,
             free.ravel(),
-            padded_offsets(w),
+            jumps,
+            max_pushes((h, w)),
+            offsets,
             -1,  # the goal: set per call by setup
             int(edge_weight(common, common, 0, scale)),
             int(edge_weight(common, common, 4, scale)),
             np.full(size, UNREACHED, dtype=np.int64),
-            np.empty(size, dtype=np.int64),
+            np.empty(size, dtype=np.int32),  # parent: int32 keeps the working set small (cells < 2**31)
             np.empty(size, dtype=np.int8),
             np.zeros(size, dtype=np.bool_),
             np.zeros(size + 1, dtype=np.int64),
+            np.empty(size, dtype=np.int64),
         )
 
     def reset(self, start: int) -> None:
@@ -109,11 +120,11 @@ class JumpPointPlanner(Planner):
         """(outcome, expansions, path) of one rover's search; the path is empty unless the goal was found."""
         start_index = state.index(start)
         state.reset(start_index)
-        search = HeapSearch(256)
+        search = HeapSearch(2 * state.room)
         search.push(start_index, state.heuristic(start_index), 0)
         kernel = partial(
-            jps_expand, state.free, state.offsets, state.goal, state.unit_orth, state.unit_diag,
-            state.g, state.parent, state.arrived, state.closed, state.touched,
+            jps_expand, state.free, state.jumps, state.offsets, state.goal, state.unit_orth, state.unit_diag,
+            state.g, state.parent, state.arrived, state.closed, state.touched, state.pending, state.room,
         )  # fmt: skip
         outcome, expansions = search.run(kernel, budget)
         if outcome in (OUT_OF_BUDGET, EXHAUSTED):

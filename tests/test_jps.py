@@ -164,3 +164,50 @@ def test_reused_workspace_gives_the_same_answers_and_frees_with_the_map():
     del world
     gc.collect()
     assert len(_SPARE) < count
+
+
+def brute_force_jump(free: np.ndarray, row: int, col: int, d_row: int, d_col: int) -> int:
+    """The straight-jump entry of (row, col) by walking the grid: +k at the first cell ahead with a forced
+    neighbour, -k when k free cells lie ahead before an obstacle or the edge."""
+    h, w = free.shape
+
+    def is_free(r: int, c: int) -> bool:
+        return 0 <= r < h and 0 <= c < w and bool(free[r, c])
+
+    k = 0
+    while is_free(row + (k + 1) * d_row, col + (k + 1) * d_col):
+        k += 1
+        r, c = row + k * d_row, col + k * d_col
+        for s_row, s_col in ((d_col, d_row), (-d_col, -d_row)):  # the two sides, at right angles
+            if is_free(r + s_row, c + s_col) and not is_free(r - d_row + s_row, c - d_col + s_col):
+                return k
+    return -k
+
+
+def test_jump_table_agrees_with_walking_the_grid():
+    """The per-map table the search looks straight jumps up in, against a plain walk, on random maps of any shape."""
+    from planners.jps import _Workspace
+    from terrain.moves import ACTION_DELTAS
+
+    rng = np.random.default_rng(12)
+    for _ in range(40):
+        h, w = (int(v) for v in rng.integers(1, 16, size=2))
+        world = Terrain.from_obstacles(rng.random((h, w)) < rng.choice([0.1, 0.3, 0.5]))
+        table = _Workspace.allocate(world).jumps.reshape(h + 2, w + 2, 4)[1:-1, 1:-1]
+        for r, c in np.argwhere(world.free).tolist():
+            expected = [brute_force_jump(world.free, r, c, *ACTION_DELTAS[a]) for a in range(4)]
+            assert table[r, c].tolist() == expected, f"cell {(r, c)} of a {h}x{w} map"
+
+
+def test_a_search_cut_into_many_chunks_ends_as_one_uncut(monkeypatch):
+    """A time budget runs the kernel in chunks: what it holds between them (heap and least-f stack) must survive."""
+    import planners.kernels
+
+    world = Terrain.from_obstacles(np.random.default_rng(13).random((120, 140)) < 0.25)
+    cells = np.argwhere(world.free)
+    goal, starts = tuple(cells[-1]), cells[:: len(cells) // 12]
+    whole = planners.make("jps").plan(Terrain(world.cost), goal, starts).batch
+    monkeypatch.setattr(planners.kernels, "CHUNK", 3)
+    cut = planners.make("jps").plan(Terrain(world.cost), goal, starts, budget=Budget(seconds=60)).batch
+    assert np.array_equal(cut.codes, whole.codes) and np.array_equal(cut.points, whole.points)
+    assert np.array_equal(cut.expansions, whole.expansions)

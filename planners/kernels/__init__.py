@@ -37,17 +37,17 @@ def run_budgeted(step: Callable[[int], tuple[bool, int]], budget: Budget) -> tup
 class HeapSearch:
     """The frontier of one resumable search, grown whenever the kernel runs short.
 
-    ``kernel(key1, key2, cells, size, limit)`` is a search kernel with every
+    ``kernel(heap, size, limit)`` is a search kernel with every
     other argument bound; it returns (outcome, size, expansions).
     """
 
     def __init__(self, capacity: int) -> None:
-        self.arrays = frontier.allocate(max(64, capacity))
+        self.heap = frontier.allocate(max(64, capacity))
         self.size = 0
         self.outcome = OUT_OF_BUDGET
 
     def push(self, cell: int, key1: int, key2: int = 0) -> None:
-        self.size = frontier.push(*self.arrays, self.size, key1, key2, cell)
+        self.size = frontier.push(self.heap, self.size, key1, key2, cell)
 
     def run(self, kernel: Callable[..., tuple[int, int, int]], budget: Budget) -> tuple[int, int]:
         """Run to an outcome other than NEED_SPACE; returns (outcome, expansions)."""
@@ -55,11 +55,11 @@ class HeapSearch:
         def step(limit: int) -> tuple[bool, int]:
             used_here = 0
             while True:
-                self.outcome, self.size, used = kernel(*self.arrays, self.size, limit - used_here)
+                self.outcome, self.size, used = kernel(self.heap, self.size, limit - used_here)
                 used_here += used
                 if self.outcome != NEED_SPACE:
                     return self.outcome != OUT_OF_BUDGET, used_here
-                self.arrays = frontier.grown(self.arrays, self.size)
+                self.heap = frontier.grown(self.heap, self.size)
 
         _, expansions = run_budgeted(step, budget)
         return self.outcome, expansions

@@ -31,7 +31,7 @@ DIAGONAL_SIDES = np.array([0, 0, 0, 0, 0b0011, 0b1001, 0b0110, 0b1100], dtype=np
 
 
 @njit(cache=True)
-def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, size, max_expansions):
+def dijkstra_expand(padded, offsets, scale, dist, closed, heap, size, max_expansions):
     """Settle cells in cost order; returns (outcome, heap size, expansions).
 
     The outcome is EXHAUSTED once every reachable cell is settled.  Moves are
@@ -39,16 +39,16 @@ def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, siz
     """
     expansions = 0
     while size > 0:
-        if closed[cells[0]]:
+        if closed[heap[0, 2]]:
             # A stale copy (the cell was settled at a lower cost), dropped before the budget test:
             # a search with only stale copies left is complete.
-            _, size = pop(key1, key2, cells, size)
+            _, size = pop(heap, size)
             continue
         if expansions >= max_expansions:
             return OUT_OF_BUDGET, size, expansions
-        if size + _MAX_PUSHES > len(cells):
+        if size + _MAX_PUSHES > len(heap):
             return NEED_SPACE, size, expansions
-        u, size = pop(key1, key2, cells, size)
+        u, size = pop(heap, size)
         closed[u] = True
         expansions += 1
         for action in range(8):
@@ -60,7 +60,7 @@ def dijkstra_expand(padded, offsets, scale, dist, closed, key1, key2, cells, siz
             candidate = dist[u] + edge_weight(padded[u], padded[v], action, scale)
             if candidate < dist[v]:
                 dist[v] = candidate
-                size = push(key1, key2, cells, size, candidate, 0, v)
+                size = push(heap, size, candidate, 0, v)
     return EXHAUSTED, size, expansions
 
 
@@ -154,7 +154,7 @@ def octile(r, c, goal_r, goal_c, unit_orth, unit_diag):
 
 
 @njit(cache=True)
-def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, closed, touched, key1, key2, cells, size, max_expansions):
+def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, closed, touched, heap, size, max_expansions):
     """Run A* until the goal is popped, the queue empties or the budget ends.
 
     Returns (outcome, heap size, expansions).  Ties in f go to the larger g
@@ -169,9 +169,9 @@ def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, 
     while size > 0:
         if expansions >= max_expansions:
             return OUT_OF_BUDGET, size, expansions
-        if size + _MAX_PUSHES > len(cells):
+        if size + _MAX_PUSHES > len(heap):
             return NEED_SPACE, size, expansions
-        u, size = pop(key1, key2, cells, size)
+        u, size = pop(heap, size)
         if closed[u]:
             continue
         if u == goal:
@@ -193,8 +193,20 @@ def astar_expand(padded, offsets, scale, goal, unit_orth, unit_diag, g, parent, 
                 parent[v] = u
                 vr = v // width
                 estimate = candidate + octile(vr, v - vr * width, goal_r, goal_c, unit_orth, unit_diag)
-                size = push(key1, key2, cells, size, estimate, -candidate, v)
+                size = push(heap, size, estimate, -candidate, v)
     return EXHAUSTED, size, expansions
+
+
+@njit(cache=True)
+def reset_touched(g, closed, touched):
+    """Mark unreached and open again the cells ``touched`` lists (slot 0 holds their count).
+
+    Compiled because numpy's fancy indexing costs a tenth of a millisecond per
+    rover at 10 000 cells: on rooms and street maps, more than the search.
+    """
+    for i in range(1, touched[0] + 1):
+        g[touched[i]] = UNREACHED
+        closed[touched[i]] = False
 
 
 @njit(cache=True)
