@@ -31,7 +31,6 @@ import torch
 
 import planners
 import terrain
-from learned.datasets import largest_region
 from learned.models import MODELS, model_config
 from learned.networks import build_network, memory_format, resolve_device
 from learned.training import Step, train_one_epoch
@@ -46,7 +45,7 @@ def make_samples(count: int, seed: int, starts: int = 8):
     queries = []
     for i in range(count):
         world = terrain.make("grid-rects-v1", size=MAP_SIZE, seed=seed * 100_000 + i)
-        region = largest_region(world.free)
+        region = np.flatnonzero(terrain.largest_region(world.free))
         cells = np.stack(np.unravel_index(rng.choice(region, starts + 1, replace=False), world.shape), axis=-1)
         queries.append((world, (int(cells[0, 0]), int(cells[0, 1])), cells[1:]))
     return queries

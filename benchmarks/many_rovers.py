@@ -35,7 +35,6 @@ import torch
 
 import planners
 import terrain
-from compare.queries import largest_region
 from learned.rollout import rollout
 
 LEARNED = ("dbcnn-coord-ctx", "dbcnn")
@@ -47,7 +46,7 @@ def scene(kind: str, seed: int) -> tuple[terrain.Terrain, tuple[int, int], np.nd
         world = terrain.make("grid-rects-v1", size=64, seed=seed)
     else:
         world = terrain.make("mars-synth-v1", size=128, cell_px=4, seed=seed)
-    region = np.argwhere(largest_region(world.free))
+    region = np.argwhere(terrain.largest_region(world.free))
     goal = tuple(int(v) for v in region[len(region) // 2])
     return world, goal, region
 

@@ -45,7 +45,7 @@ def quality_table(summary: Summary, family: str = ALL) -> Table:
     where = f" - {family} maps" if family != ALL else ""
     table = _table(
         f"{summary.experiment.suite_id}{where}: quality over all queries (failures count; 95 % CI below each value)",
-        ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", f"Δ score vs {base}"],
+        ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "subopt (solved)", f"Δ score vs {base}"],
     )
     for label in summary.planners:
         for k in summary.ks:
@@ -57,6 +57,7 @@ def quality_table(summary: Summary, family: str = ALL) -> Table:
                 _two_lines(formats.percent(summary.get(label, k, "optimal_rate", family))),
                 _two_lines(formats.fixed(summary.get(label, k, "score", family))),
                 formats.fixed(summary.get(label, k, "ratio_median", family), ci=False),
+                formats.fixed(summary.get(label, k, "suboptimality_solved", family), 4, ci=False),
                 "baseline" if label == base else _two_lines(formats.signed(summary.diff(label, k, "score", family))),
             )  # fmt: skip
     return table
@@ -67,7 +68,8 @@ def timing_table(summary: Summary) -> Table:
     base = summary.baseline
     table = _table(
         f"{summary.experiment.suite_id}: time per (map, goal) task, medians (95 % CI below)",
-        ["planner", "K", "setup ms", "plan ms, K rovers", f"total vs {base}", "init s", "peak MB", "device", "failed tasks"],
+        ["planner", "K", "setup ms", "plan ms, K rovers", "ms per query", "first 20 moves ms", f"total vs {base}"]
+        + ["init s", "peak MB", "device", "failed tasks"],
     )
     for label in summary.planners:
         for k in summary.ks:
@@ -78,12 +80,20 @@ def timing_table(summary: Summary) -> Table:
             table.add_row(
                 label, str(k), _two_lines(formats.timing(summary.get(label, k, "setup_ms"))),
                 _two_lines(formats.timing(summary.get(label, k, "planning_ms"))),
+                _two_lines(formats.timing(summary.get(label, k, "query_ms"))),
+                first_moves_text(summary, label, k),
                 "baseline" if label == base else _two_lines(formats.ratio(summary.diff(label, k, "total_time_ratio"))),
                 formats.timing(summary.get(label, k, "init_s"), ci=False),
                 formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
                 summary.devices.get(label, "-"), f"[red]{failed}[/red]" if failed else "0",
             )  # fmt: skip
     return table
+
+
+def first_moves_text(summary: Summary, label: str, k: int) -> str:
+    """The time to the first moves, marked ``(whole)`` where the planner gives whole paths only (it is then its total time)."""
+    text = formats.timing(summary.get(label, k, "first20_ms"), ci=False)
+    return text if label in summary.prefix_planners or text == formats.MISSING else f"{text} (whole)"
 
 
 def print_summary(console: Console, summary: Summary) -> None:
@@ -96,6 +106,11 @@ def print_summary(console: Console, summary: Summary) -> None:
     for label, reasons in summary.failures.items():
         for status, message, count in reasons[:3]:
             console.print(f"[red]{label}[/red]: {count} task(s) {status}: {message}", highlight=False, soft_wrap=True)
+    if summary.data_errors:
+        console.print(
+            f"[red]data error[/red]: {summary.data_errors} scenario problem(s) state an optimal length that differs from the exact "
+            "optimum (paths are scored against the exact one); compare report lists them", highlight=False, soft_wrap=True,
+        )  # fmt: skip
 
 
 def suites_table() -> Table:

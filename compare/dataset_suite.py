@@ -18,6 +18,7 @@ import numpy as np
 
 from planners.dijkstra import cost_to_go
 from terrain import Terrain
+from terrain.generators import map_family
 
 from .queries import GoalQueries, QuerySamplingError, exact_optima
 from .suites import ORACLE
@@ -49,7 +50,10 @@ class DatasetSuite:
         return "" if len(self.map_indices) else f"the dataset's {self.split} split has no maps"
 
     def family_of(self, index: int) -> str:
-        return self.dataset.manifest["generator"]["id"]
+        """The generator's family label of the map (the source map of a MovingAI crop), else the generator id."""
+        generator = self.dataset.manifest["generator"]
+        seed = self.dataset.store.rows("map_seed", int(self.map_indices[self._check_index(index)]))[0]
+        return map_family(generator["id"], generator["params"], int(seed))
 
     def terrain(self, index: int, seed: int) -> Terrain:
         """Map ``index`` of the split as stored (``seed`` is ignored: a dataset has one instance)."""

@@ -18,7 +18,11 @@ into the database Planner Arena plots).  The mapping, one log per rover count K:
 * ``solved`` is our success (a legal path reaching the goal), ``correct
   solution`` our path validity, ``approximate solution`` always 0;
 * ``solution length`` is the path length in cell widths, ``best cost`` its
-  ground-truth cost, ``optimality ratio`` cost / exact optimum;
+  ground-truth cost, ``optimality ratio`` cost / exact optimum,
+  ``suboptimality`` that ratio - 1 (the grid competition's measure);
+* ``first moves time`` is the task's time until every rover had its first 20
+  moves (setup + the timed prefix of a ``path_prefix`` planner, else setup +
+  planning): for K = 1 the grid competition's 20-step time;
 * ``status`` is an enum of our statuses, ``memory`` the task's peak RSS in MB.
 """
 
@@ -38,22 +42,36 @@ from .tasks import DONE, TIME_LIMIT
 
 STATUSES = ("solved", "no_path", "timeout", "collision", "loop", "step_limit", "invalid", "error", "crashed", "time_limit")
 
+#: ``suboptimality`` is ratio - 1; the scenario columns are empty for sampled suites (and in files of schema 1).
 _QUERIES_SQL = """
 SELECT p.label AS planner, r.k, r.map_index, m.family, r.goal_index, x.rover_index, q.goal_row, q.goal_col,
-       q.start_row, q.start_col, q.band, q.optimum, x.status, x.success, x.valid, x.cost, x.ratio, x.optimal,
-       x.collisions, x.length_cells, x.length_m, x.smoothness, x.clearance, x.expansions, x.samples, x.message
+       q.start_row, q.start_col, q.band, q.optimum, x.status, x.success, x.valid, x.cost, x.ratio,
+       x.ratio - 1 AS suboptimality, x.optimal, x.collisions, x.length_cells, x.length_m, x.smoothness, x.clearance,
+       x.expansions, x.samples, x.message, {scenario}
 FROM results x JOIN runs r ON r.id = x.run_id JOIN planners p ON p.id = r.planner_id
 JOIN maps m ON m.map_index = r.map_index
 JOIN queries q ON q.map_index = r.map_index AND q.goal_index = r.goal_index AND q.rover_index = x.rover_index
+{scenario_join}
 ORDER BY p.position, r.k, r.map_index, r.goal_index, x.rover_index
 """
+_SCENARIO_COLUMNS = ("scenario_index", "scenario_optimum", "data_error")
+#: ``query_s`` = (setup + planning) / K; ``first20_s`` = setup + prefix, or setup + planning without a timed prefix.
 _RUNS_SQL = """
 SELECT p.label AS planner, r.k, r.map_index, m.family, r.goal_index, r.status, r.message, r.seed, r.setup_s,
-       r.planning_s, r.init_s, r.setup_expansions, r.expansions, r.samples, r.peak_rss_bytes, r.rss_method,
-       r.cuda_peak_bytes, r.device, r.worker_pid, r.worker_s, r.invocation_id, r.finished_at
+       r.planning_s, {prefix} AS prefix_s, (r.setup_s + r.planning_s) / r.k AS query_s,
+       r.setup_s + COALESCE({prefix}, r.planning_s) AS first20_s, r.init_s, r.setup_expansions, r.expansions, r.samples,
+       r.peak_rss_bytes, r.rss_method, r.cuda_peak_bytes, r.device, r.worker_pid, r.worker_s, r.invocation_id, r.finished_at
 FROM runs r JOIN planners p ON p.id = r.planner_id JOIN maps m ON m.map_index = r.map_index
 ORDER BY p.position, r.k, r.map_index, r.goal_index
 """
+
+
+def _queries_sql(store: Store) -> str:
+    if not store.has_table("scenario_queries"):
+        return _QUERIES_SQL.format(scenario=", ".join(f"NULL AS {c}" for c in _SCENARIO_COLUMNS), scenario_join="")
+    join = ("LEFT JOIN scenario_queries s ON s.map_index = r.map_index AND s.goal_index = r.goal_index"
+            " AND s.rover_index = x.rover_index")  # fmt: skip
+    return _QUERIES_SQL.format(scenario=", ".join(f"s.{c}" for c in _SCENARIO_COLUMNS), scenario_join=join)
 
 
 _AGGREGATE_COLUMNS = ("planner", "k", "family", "metric", "value", "ci_low", "ci_high", "n")
@@ -81,7 +99,7 @@ def export_csv(store: Store, summary: Summary, out: Path) -> list[Path]:
     """
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, sql in (("queries", _QUERIES_SQL), ("runs", _RUNS_SQL)):
+    for name, sql in (("queries", _queries_sql(store)), ("runs", _RUNS_SQL.format(prefix=store.prefix_column()))):
         cursor = store.db.execute(sql)
         _write_csv(out / f"{name}.csv", [d[0] for d in cursor.description], cursor)
         written.append(out / f"{name}.csv")
@@ -100,26 +118,32 @@ _PROPERTIES = (
     ("time", "REAL"), ("solved", "BOOLEAN"), ("correct solution", "BOOLEAN"), ("approximate solution", "BOOLEAN"),
     ("solution length", "REAL"), ("best cost", "REAL"), ("optimality ratio", "REAL"), ("solution smoothness", "REAL"),
     ("solution clearance", "REAL"), ("collisions", "INTEGER"), ("expansions", "INTEGER"), ("status", "ENUM"), ("memory", "REAL"),
+    ("suboptimality", "REAL"), ("first moves time", "REAL"),
 )  # fmt: skip
 
 
 def _ompl_runs(store: Store, planner_id: int, k: int) -> list[list[str]]:
     rows = store.db.execute(
         "SELECT r.status, r.setup_s, r.planning_s, r.worker_s, r.peak_rss_bytes, x.success, x.valid, x.length_cells, x.cost,"
-        " x.ratio, x.smoothness, x.clearance, x.collisions, x.expansions, x.status FROM results x JOIN runs r ON r.id = x.run_id"
-        " WHERE r.planner_id = ? AND r.k = ? ORDER BY r.map_index, r.goal_index, x.rover_index",
+        " x.ratio, x.smoothness, x.clearance, x.collisions, x.expansions, x.status, " + store.prefix_column() + " FROM results x"
+        " JOIN runs r ON r.id = x.run_id WHERE r.planner_id = ? AND r.k = ? ORDER BY r.map_index, r.goal_index, x.rover_index",
         (planner_id, k),
     )
     out = []
-    for task_status, setup, planning, worker, rss, success, valid, length, cost, ratio, turning, clearance, collisions, expansions, status in rows:
+    for (task_status, setup, planning, worker, rss, success, valid, length, cost, ratio, turning, clearance, collisions, expansions,
+         status, prefix) in rows:  # fmt: skip
+        first = None
         if task_status == DONE:
             time = (setup + planning) / k
+            first = setup + (planning if prefix is None else prefix)
         elif task_status == TIME_LIMIT:
             time = worker / k
         else:
             time = None
         memory = rss / 2**20 if rss is not None else None
-        values = (time, success, valid, 0, length, cost, ratio, turning, clearance, collisions, expansions, STATUSES.index(status), memory)
+        suboptimality = ratio - 1.0 if ratio is not None else None
+        values = (time, success, valid, 0, length, cost, ratio, turning, clearance, collisions, expansions, STATUSES.index(status), memory,
+                  suboptimality, first)  # fmt: skip
         out.append([_value(v) for v in values])
     return out
 

@@ -8,8 +8,10 @@ colours avoid green and blue; whiskers and bands are 95 % bootstrap CIs.
 from __future__ import annotations
 
 import io
+import math
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -17,15 +19,20 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import PIL.Image  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.ticker import FuncFormatter, NullLocator  # noqa: E402
+from matplotlib.ticker import FuncFormatter, MultipleLocator, NullLocator  # noqa: E402
 
 from planners.dijkstra import cost_to_go  # noqa: E402
 from terrain import Terrain  # noqa: E402
 
 from .summary import Summary  # noqa: E402
+
+if TYPE_CHECKING:
+    from .site_overview import SiteOverview
 
 #: Planner colours: no green or blue, which mark starts and goals.
 PALETTE = ("#d62728", "#ff7f0e", "#9467bd", "#e377c2", "#8c564b", "#bcbd22", "#7f7f7f", "#000000", "#f4a3a8", "#c49c94")
@@ -58,11 +65,17 @@ def planner_colours(labels: list[str]) -> dict[str, str]:
     return {label: PALETTE[i % len(PALETTE)] for i, label in enumerate(labels)}
 
 
-def png_bytes(figure: Figure) -> bytes:
-    """The figure as PNG bytes (and closed)."""
+def png_bytes(figure: Figure, palette: bool = False) -> bytes:
+    """The figure as PNG bytes (and closed); ``palette``: 256 colours, which keeps a photograph's figure a few
+    hundred KB instead of megabytes, with no visible loss at this resolution."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
     plt.close(figure)
+    if not palette:
+        return buffer.getvalue()
+    image = PIL.Image.open(buffer).convert("RGB").quantize(256, method=PIL.Image.Quantize.FASTOCTREE)
+    buffer = io.BytesIO()
+    image.save(buffer, format="png", optimize=True)
     return buffer.getvalue()
 
 
@@ -158,16 +171,39 @@ def _background(ax: plt.Axes, arrays: dict[str, np.ndarray]) -> None:
     ax.imshow(shade, cmap="gray", vmin=0, vmax=1, extent=(0, w, h, 0), interpolation="nearest")
 
 
+def path_xy(kind: str, points: np.ndarray) -> np.ndarray:
+    """(x, y) in cells of a stored path: waypoints as they are, (row, col) cells at their centres."""
+    return points.astype(np.float64) if kind == "waypoints" else points[:, ::-1] + 0.5
+
+
 def _draw_path(ax: plt.Axes, kind: str, points: np.ndarray, colour: str, solved: bool) -> None:
-    xy = points if kind == "waypoints" else points[:, ::-1] + 0.5
+    xy = path_xy(kind, points)
     ax.plot(xy[:, 0], xy[:, 1], "-" if solved else "--", color=colour, lw=1.6 if solved else 1.2, alpha=0.95, solid_capstyle="round")
 
 
+def _nice_step(extent: float) -> float:
+    """A 1, 2 or 5 times a power of ten that divides ``extent`` into three to seven ticks."""
+    magnitude = 10 ** math.floor(math.log10(extent / 4))
+    return next(m * magnitude for m in (1, 2, 5, 10) if extent / (m * magnitude) <= 7)
+
+
+def _map_axes(ax: plt.Axes, shape: tuple[int, int], meters_per_cell: float | None) -> None:
+    """Ticks in metres from the map's north-west corner when the cell size is known, else in cells."""
+    scale = meters_per_cell or 1.0
+    for axis, cells in ((ax.xaxis, shape[1]), (ax.yaxis, shape[0])):
+        axis.set_major_locator(MultipleLocator(_nice_step(cells * scale) / scale))
+        axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value * scale:g}"))
+    ax.tick_params(labelsize=7, length=2, pad=1)
+
+
 def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.ndarray, goal: tuple[int, int],
-                 paths: dict[str, dict[int, tuple[str, np.ndarray]]], solved: dict[str, set[int]], title: str) -> Figure:  # fmt: skip
+                 paths: dict[str, dict[int, tuple[str, np.ndarray]]], solved: dict[str, set[int]], title: str,
+                 meters_per_cell: float | None = None) -> Figure:  # fmt: skip
     """One panel per planner on the same map and rovers: solved paths solid, failed ones dashed.
 
     Starts are green (a cross where the rover failed), the goal a blue star.
+    Rows grow south, so north is up; axes are in metres when
+    ``meters_per_cell`` is known, else in cells.
     """
     labels = [label for label in summary.planners if label in solved]
     colours = planner_colours(summary.planners)
@@ -176,13 +212,18 @@ def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.nda
     columns = min(4, len(labels))
     rows = -(-len(labels) // columns)
     size = 3.2
-    figure, axes = plt.subplots(rows, columns, figsize=(size * columns, size * rows * h / w + 0.8), squeeze=False)
+    figure, axes = plt.subplots(rows, columns, figsize=(size * columns, (size * h / w + 0.25) * rows + 0.7), squeeze=False,
+                                layout="constrained")  # fmt: skip
     for ax in axes.ravel()[len(labels):]:
         ax.set_axis_off()
     any_failed = False
-    for ax, label in zip(axes.ravel(), labels):
-        ax.set_xticks([])
-        ax.set_yticks([])
+    unit = "m" if meters_per_cell else "cells"
+    for i, (ax, label) in enumerate(zip(axes.ravel(), labels)):
+        _map_axes(ax, (h, w), meters_per_cell)
+        if i + columns >= len(labels):  # the lowest panel of its column
+            ax.set_xlabel(f"east [{unit}]", fontsize=8)
+        if i % columns == 0:
+            ax.set_ylabel(f"south [{unit}] (north up)", fontsize=8)
         _background(ax, arrays)
         mine, ok = paths.get(label, {}), solved[label]
         for rover, (kind, points) in sorted(mine.items()):
@@ -199,17 +240,101 @@ def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.nda
     handles = [
         Line2D([], [], marker="o", ls="", color=START_COLOUR, label="start"),
         Line2D([], [], marker="*", ls="", color=GOAL_COLOUR, ms=11, label="goal"),
-        Line2D([], [], color="black" if "image" in arrays else str(OBSTACLE_SHADE), lw=0, marker="s", ms=8,
-               alpha=0.55 if "image" in arrays else 1.0, label="obstacle (ground truth)"),
     ]
+    if not np.isfinite(cost).all():
+        handles.append(Line2D([], [], color="black" if "image" in arrays else str(OBSTACLE_SHADE), lw=0, marker="s", ms=8,
+                              alpha=0.55 if "image" in arrays else 1.0, label="obstacle (ground truth)"))  # fmt: skip
     if any_failed:
         handles += [
             Line2D([], [], marker="X", ls="", color=START_COLOUR, markeredgecolor="black", label="start of a failed query"),
             Line2D([], [], color="0.3", ls="--", label="path of a failed query"),
         ]
-    figure.legend(handles=handles, loc="lower center", ncols=len(handles), fontsize=8, frameon=False)
+    figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
     figure.suptitle(title, fontsize=10)
-    figure.tight_layout(rect=(0, 0.07, 1, 0.95))
+    return figure
+
+
+#: The overview of a site: inches of the map's longer side, and how light the obstacle shading is.
+SITE_INCHES = 8.5
+SITE_OBSTACLE_ALPHA = 0.3
+#: Line widths (points) of the last and the first planner's paths in the site overview.
+SITE_LINE_WIDTHS = (0.9, 1.8)
+
+
+def _site_background(ax: plt.Axes, overview: SiteOverview) -> None:
+    """The colour or gray pixels, obstacle cells lightly shaded, tile boundaries faint."""
+    h, w = overview.cost.shape[0] * overview.cell_px, overview.cost.shape[1] * overview.cell_px
+    ax.set_facecolor("0.8")  # tiles that stored nothing
+    pixels = overview.pixels if overview.pixels.ndim == 3 else np.ma.masked_invalid(overview.pixels)
+    ax.imshow(pixels, cmap="gray", vmin=0, vmax=1, extent=(0, w, h, 0), interpolation="antialiased")
+    blocked = np.ma.masked_where(~np.isinf(overview.cost), np.ones_like(overview.cost))
+    ax.imshow(blocked, cmap=ListedColormap([OBSTACLE_OVERLAY]), alpha=SITE_OBSTACLE_ALPHA, extent=(0, w, h, 0),
+              interpolation="nearest")  # fmt: skip
+    step = overview.tile_cells * overview.cell_px
+    for x in range(step, w, step):
+        ax.axvline(x, color="white", lw=0.6, alpha=0.45)
+    for y in range(step, h, step):
+        ax.axhline(y, color="white", lw=0.6, alpha=0.45)
+
+
+def _site_widths(count: int) -> list[float]:
+    """Line widths from the first planner's (widest, drawn lowest) to the last's, so coinciding paths all show."""
+    return [float(width) for width in np.linspace(SITE_LINE_WIDTHS[1], SITE_LINE_WIDTHS[0], count)] if count > 1 else [1.2]
+
+
+def _site_lines(ax: plt.Axes, overview: SiteOverview, planners: list[str]) -> list[Line2D]:
+    """Every planner's paths, solid when solved, dashed when not, over one dark outline layer; their legend entries."""
+    colours = planner_colours(planners)
+    drawn = [label for label in planners if any(p.label == label for p in overview.paths)]
+    handles = []
+    for i, (label, width) in enumerate(zip(drawn, _site_widths(len(drawn)))):
+        mine = [p for p in overview.paths if p.label == label]
+        for solved, style in ((True, "solid"), (False, (0, (3, 2)))):
+            lines = [p.xy for p in mine if p.solved == solved]
+            ax.add_collection(LineCollection(lines, colors="black", linewidths=width + 1.2, alpha=0.5, zorder=2.0))
+            ax.add_collection(LineCollection(lines, colors=colours[label], linewidths=width if solved else 0.8 * width,
+                                             linestyles=style, capstyle="round", zorder=2.1 + 0.01 * i))  # fmt: skip
+        solved = sum(p.solved for p in mine)
+        handles.append(Line2D([], [], color=colours[label], lw=max(width, 1.2),
+                              label=f"{short_label(label, 26)}: {solved} of {len(mine)} reached the goal"))  # fmt: skip
+    return handles
+
+
+def site_paths(overview: SiteOverview, planners: list[str], title: str) -> Figure:
+    """The stored paths of every tile over the whole site, one colour per planner; north up, axes in metres.
+
+    Solved paths are solid, failed ones dashed, all over a dark outline so
+    that they read over bright and dark ground alike; the first planner's
+    lines are the widest and lowest, so a later planner's path along the same
+    cells leaves it showing at the edges.
+    """
+    h, w = overview.cost.shape[0] * overview.cell_px, overview.cost.shape[1] * overview.cell_px
+    scale = SITE_INCHES / max(h, w)
+    figure, ax = plt.subplots(figsize=(w * scale + 3.2, h * scale + 0.9), layout="constrained")
+    _site_background(ax, overview)
+    handles = _site_lines(ax, overview, planners)
+    if overview.starts.size:
+        ax.scatter(overview.starts[:, 0], overview.starts[:, 1], s=9, c=START_COLOUR, edgecolors="black", linewidths=0.4, zorder=3)
+        ax.scatter(overview.goals[:, 0], overview.goals[:, 1], s=80, c=GOAL_COLOUR, marker="*", edgecolors="white",
+                   linewidths=0.7, zorder=4)  # fmt: skip
+        handles += [
+            Line2D([], [], marker="o", ls="", color=START_COLOUR, markeredgecolor="black", ms=4, label="start"),
+            Line2D([], [], marker="*", ls="", color=GOAL_COLOUR, ms=10, label="goal"),
+        ]
+    if any(not p.solved for p in overview.paths):
+        handles.append(Line2D([], [], color="0.2", lw=1.0, ls=(0, (3, 2)), label="path of a failed query"))
+    if np.isinf(overview.cost).any():
+        handles.append(Line2D([], [], color=OBSTACLE_OVERLAY, lw=0, marker="s", ms=8, alpha=SITE_OBSTACLE_ALPHA,
+                              label="obstacle (slope rule of the DEM)"))  # fmt: skip
+    if max(overview.cost.shape) > overview.tile_cells:
+        handles.append(Line2D([], [], color="0.6", lw=0.8, label=f"tile boundary ({overview.tile_cells} cells)"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False, borderaxespad=0)
+    _map_axes(ax, (h, w), overview.meters_per_pixel)
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.set_xlabel("east [m]", fontsize=8)
+    ax.set_ylabel("south [m] (north up)", fontsize=8)
+    ax.set_title("\n".join(textwrap.wrap(title, 120, break_on_hyphens=False)), fontsize=9, loc="left")
     return figure
 
 

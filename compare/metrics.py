@@ -388,7 +388,7 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
     success = valid & (batch.codes == CODE[Status.SOLVED])
     costs = np.where(success, costs, np.nan)
     with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = costs / optima
+        ratio = np.where((costs == 0) & (optima == 0), 1.0, costs / optima)  # a start on its goal is solved at the optimum
     metres = lengths * context.meters_per_cell if context.meters_per_cell else np.full(k, np.nan)
     return ScoredRovers(
         status=_STATUS_TEXT[batch.codes].tolist(),

@@ -20,16 +20,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from planners.dijkstra import CostToGo, cost_to_go
-from terrain import Terrain
+from terrain import Terrain, largest_region
 
 UNIFORM = "uniform"
 BANDS = "bands"
 #: Under the move rule a diagonal step needs both orthogonal cells free, so
 #: mutual reachability is exactly 4-connectivity of free cells.
-_FOUR_CONNECTED = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
 
 
 class QuerySamplingError(ValueError):
@@ -60,26 +58,40 @@ class Sampling:
 
 
 @dataclass(frozen=True, eq=False)
+class StatedProblems:
+    """Where a goal's rovers come from in a problem file (a MovingAI scenario), and what the file states.
+
+    ``index`` is each problem's position among its file's problems (0-based),
+    ``optimum`` the optimal length the file gives, and ``agrees`` whether that
+    equals the exact optimum within the file's own rounding; a False is a data
+    error of the file, reported, never used to score.
+    """
+
+    index: np.ndarray
+    optimum: np.ndarray
+    agrees: np.ndarray
+
+    def take(self, k: int) -> StatedProblems:
+        return StatedProblems(self.index[:k], self.optimum[:k], self.agrees[:k])
+
+
+@dataclass(frozen=True, eq=False)
 class GoalQueries:
-    """One goal and its rovers: ``starts`` (n, 2) cells, their ``optimum`` costs and ``band`` indices."""
+    """One goal and its rovers: ``starts`` (n, 2) cells, their ``optimum`` costs and ``band`` indices.
+
+    ``stated`` is set when the queries were read from a problem file rather than sampled.
+    """
 
     goal: tuple[int, int]
     starts: np.ndarray
     optimum: np.ndarray
     band: np.ndarray
+    stated: StatedProblems | None = None
 
     def take(self, k: int) -> GoalQueries:
         """The first k rovers (the query set of a K = k task)."""
-        return GoalQueries(self.goal, self.starts[:k], self.optimum[:k], self.band[:k])
-
-
-def largest_region(free: np.ndarray) -> np.ndarray:
-    """Boolean mask of the largest set of mutually reachable free cells (lowest label on ties)."""
-    labels, count = ndimage.label(free, structure=_FOUR_CONNECTED)
-    if count == 0:
-        return np.zeros_like(free, dtype=bool)
-    sizes = np.bincount(labels.ravel())[1:]
-    return labels == (int(np.argmax(sizes)) + 1)
+        stated = None if self.stated is None else self.stated.take(k)
+        return GoalQueries(self.goal, self.starts[:k], self.optimum[:k], self.band[:k], stated)
 
 
 def _stream(rng: np.random.Generator, cells: np.ndarray, count: int) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 The report is rebuilt from the results store alone (aggregates are
 recomputed in memory; the store is opened read-only), so it can be made on
-another machine than the run, from an archived copy, and needs no planner code.  Both formats come from the same list of blocks.
+another machine than the run, from an archived copy, and needs no planner code;
+only a site suite's overview reads the site's files again, for its colour, and
+falls back to the stored gray without them.  Both formats come from the same list of blocks.
 """
 
 from __future__ import annotations
@@ -15,8 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from planners.base import PREFIX_MOVES
+
 from . import figures, formats
-from .runner import SAMPLE_MAPS, SAMPLE_ROVERS
+from .console import first_moves_text
+from .runner import SAMPLE_MAPS, SAMPLE_ROVERS, figure_goal
+from .site_overview import overview
 from .store import Store
 from .summary import ALL, OVERRUN_TOLERANCE, PAIRED_METRICS, QUERY_METRICS, SOLVED_METRICS, TASK_METRICS, Summary, summarize
 
@@ -73,17 +79,20 @@ def _quality_rows(summary: Summary, family: str) -> list[list[str]]:
                 formats.percent(summary.get(label, k, "optimal_rate", family)),
                 formats.fixed(summary.get(label, k, "score", family)),
                 formats.fixed(summary.get(label, k, "ratio_median", family)),
+                formats.fixed(summary.get(label, k, "suboptimality_solved", family), 4),
                 formats.percent(summary.get(label, k, "collision_rate", family)),
             ])  # fmt: skip
     return rows
 
 
 def _quality_blocks(summary: Summary) -> list[Block]:
-    header = ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "collision %"]
+    header = ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "suboptimality (solved)"]
+    header.append("collision %")
     blocks = [
         Block("h2", "Quality (all queries; failures count)"),
         Block("p", "Rates and scores are over every query, a failure counting as unsuccessful, not optimal, "
-                   "score 0 and ratio infinite. Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
+                   "score 0 and ratio infinite; suboptimality (cost / optimum - 1) is the mean over the solved ones. "
+                   "Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
         _table(header, _quality_rows(summary, ALL)),
     ]
     rows = []
@@ -121,6 +130,7 @@ def _timing_blocks(summary: Summary) -> list[Block]:
                 continue
             rows.append([
                 label, str(k), *(formats.timing(summary.get(label, k, m)) for m in ("setup_ms", "planning_ms", "total_ms", "per_rover_ms")),
+                formats.timing(summary.get(label, k, "query_ms")), first_moves_text(summary, label, k),
                 formats.timing(summary.get(label, k, "init_s"), ci=False),
                 formats.timing(summary.get(label, k, "expansions_per_task"), ci=False),
                 formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
@@ -132,17 +142,79 @@ def _timing_blocks(summary: Summary) -> list[Block]:
         for k in summary.ks:
             if summary.get(label, k, "success_rate") is None:
                 continue
-            shape.append([label, str(k), *(formats.fixed(summary.get(label, k, m), 2) for m in SOLVED_METRICS)])
+            shape.append([label, str(k), *(formats.fixed(summary.get(label, k, m), 2) for m in SHAPE_METRICS)])
+    header = ["planner", "K", "setup ms", "planning ms (K rovers)", "total ms", "per rover ms", "per query ms"]
+    header += ["first 20 moves ms", "init s", "expansions", "peak RSS MB", "CUDA MB", "device", "tasks"]
     return [
         Block("h2", "Time and memory (per (map, goal) task)"),
         Block("p", "Medians over the tasks that returned a plan; init is paid once per fresh worker "
                    "(import, construction, weights, JIT, one warm-up call) and kept out of setup and planning."),  # fmt: skip
-        _table(["planner", "K", "setup ms", "planning ms (K rovers)", "total ms", "per rover ms", "init s", "expansions",
-                "peak RSS MB", "CUDA MB", "device", "tasks"], rows),  # fmt: skip
+        Block("p", _TIMES_PER_QUERY),
+        _table(header, rows),
         Block("h2", "Path shape (solved queries only)"),
         Block("p", "These exist only for paths that reached the goal, so they are averaged over each planner's solved queries."),
         _table(["planner", "K", "length (cells)", "length (m)", "turning (rad)", "clearance (cells)"], shape),
     ]
+
+
+_TIMES_PER_QUERY = (
+    "Per query: (setup + planning) / K, the shared setup split over the rovers. First 20 moves: the time until every rover "
+    f"of the task had its first {PREFIX_MOVES} moves (for K = 1 the grid competition's 20-step time): setup + the timed "
+    "path prefix for planners tagged `path_prefix`; marked (whole) for the planners that return only whole paths, for "
+    "which it is their total time, measured, not estimated."
+)
+_SCENARIO_SCORING = (
+    "problems sharing a goal are one task. Each path is scored against the exact optimum computed here; the optimal "
+    "length each file states is stored beside it (queries.csv: `scenario_optimum`, `data_error`)."
+)
+_DATA_ERRORS = (
+    "state an optimal length that differs from the exact optimum by more than the files' rounding explains (an edited "
+    "file, or a map other than the one the file was made for). Their paths are scored against the exact optimum; the "
+    "stated lengths are not used."
+)
+#: Rows of the data-error table in the report (all of them are in ``compare export --csv``'s queries.csv).
+DATA_ERROR_ROWS = 50
+
+
+def _scenario_blocks(store: Store, summary: Summary) -> list[Block]:
+    """The scenario files a suite read, and every problem whose stated optimal length disagrees with the exact optimum."""
+    maps = summary.experiment.suite.get("maps") if summary.experiment.suite.get("source") == "movingai-scenarios" else None
+    if not maps:
+        return []
+    selection = summary.experiment.suite.get("selection", {})
+    chosen = ", ".join(f"{name} {value}" for name, value in selection.items() if value is not None) or "every problem"
+    families = {m["map_index"]: m["family"] for m in store.maps()}
+    files = [[str(i), m["scenario"], m["map"], families.get(i, "-"), f"{m['problems']} of {m['of']}", m["scenario_sha256"][:12]]
+             for i, m in enumerate(maps)]  # fmt: skip
+    blocks = [
+        Block("h2", "Scenario files"),
+        Block("p", f"Problems run as stored ({chosen}); {_SCENARIO_SCORING}"),
+        _table(["map", "scenario file", "map file", "family", "problems run", "sha256"], files),
+    ]
+    rows = summary.scenarios
+    bad = np.flatnonzero(rows["data_error"] == 1) if rows else np.array([], dtype=int)
+    if len(bad) == 0:
+        blocks.append(Block("p", "Every stated optimal length agrees with the exact optimum (within the files' 8-decimal rounding "
+                                 "and their value of sqrt(2)): no data error."))  # fmt: skip
+        return blocks
+    table = []
+    for i in bad[:DATA_ERROR_ROWS].tolist():
+        m = int(rows["map_index"][i])
+        table.append([
+            maps[m]["scenario"] if m < len(maps) else str(m), str(int(rows["scenario_index"][i])), str(int(rows["band"][i])),
+            f"({int(rows['start_col'][i])}, {int(rows['start_row'][i])})", f"({int(rows['goal_col'][i])}, {int(rows['goal_row'][i])})",
+            f"{rows['scenario_optimum'][i]:.8f}", f"{rows['optimum'][i]:.8f}",
+        ])  # fmt: skip
+    more = f" (the first {DATA_ERROR_ROWS} are listed)" if len(bad) > DATA_ERROR_ROWS else ""
+    blocks += [
+        Block("p", f"**Data errors: {len(bad)} problem(s)**{more} {_DATA_ERRORS}"),
+        _table(["scenario file", "problem (0-based)", "bucket", "start (x, y)", "goal (x, y)", "stated", "exact"], table),
+    ]
+    return blocks
+
+
+#: The columns of the path-shape table (the other solved-only metric, suboptimality, is a quality column).
+SHAPE_METRICS = ("length_cells_solved", "length_m_solved", "smoothness_solved", "clearance_solved")
 
 
 def _budget_text(seconds: float | None, count: int | None) -> str:
@@ -185,30 +257,54 @@ def _budget_blocks(store: Store, summary: Summary) -> list[Block]:
 
 def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
     queries = store.query_rows()
-    k = max(summary.ks) if summary.ks else 1
     blocks = []
     for map_index in range(SAMPLE_MAPS):
         arrays = store.map_arrays(map_index)
         if "cost" not in arrays:
             continue
-        goal_queries = store.queries(map_index)[0].take(min(k, SAMPLE_ROVERS))
-        stored = store.sample_paths(map_index, 0)
+        goals = store.queries(map_index)
+        goal = figure_goal(goals)
+        from_file = goals[goal].stated is not None  # a scenario file's goal is drawn at its own K, others at the largest
+        k = len(goals[goal].starts) if from_file else max(summary.ks, default=1)
+        goal_queries = goals[goal].take(min(k, SAMPLE_ROVERS))
+        stored = store.sample_paths(map_index, goal)
         paths = {label: rovers for (label, kk), rovers in stored.items() if kk == k}
         solved = {}
         for label in summary.planners:
-            mask = (queries["label"] == label) & (queries["k"] == k) & (queries["map_index"] == map_index) & (queries["goal_index"] == 0)
+            mask = (queries["label"] == label) & (queries["k"] == k) & (queries["map_index"] == map_index)
+            mask &= queries["goal_index"] == goal
             if mask.any():
                 rovers = queries["rover_index"][mask].astype(int)
                 solved[label] = {int(r) for r, ok in zip(rovers, queries["success"][mask]) if ok == 1 and r < len(goal_queries.starts)}
         if not solved:
             continue
         family = next((m["family"] for m in store.maps() if m["map_index"] == map_index), "")
-        title = f"map {map_index} ({family}), goal 0, first {len(goal_queries.starts)} of K = {k} rovers"
+        title = f"map {map_index} ({family}), goal {goal}, first {len(goal_queries.starts)} of K = {k} rovers"
+        if from_file:
+            title += " (its longest scenario problem)"
         if summary.experiment.map_mode == "perceived":
             title += "\nnon-learned planners planned on the perceived map; every path is judged on the true one drawn here"
-        figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title)
+        meters_per_cell = next((m["meters_per_cell"] for m in store.maps() if m["map_index"] == map_index), None)
+        figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title, meters_per_cell)
         blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"paths_map{map_index}"))
     return blocks
+
+
+def _site_blocks(store: Store, summary: Summary, site: Path | None) -> list[Block]:
+    """A site suite's overview: every stored path of every tile over the whole site (none for other suites)."""
+    found = overview(store, summary, site)
+    if found is None:
+        return []
+    drawn = [label for label in summary.planners if any(p.label == label for p in found.paths)]
+    rovers = f"all K = {found.k}" if found.rovers_drawn == found.k else f"the first {found.rovers_drawn} of K = {found.k}"
+    title = (
+        f"{found.site_id}: {len(found.paths)} paths of {', '.join(drawn) or 'no planner'} on {found.tiles_drawn} of "
+        f"{found.tiles} tiles ({rovers} rovers of each goal: the paths the run stores) over {found.background}"
+    )
+    if summary.experiment.map_mode == "perceived":
+        title += "; non-learned planners planned on the perceived map, the obstacles drawn are the true ones"
+    return [Block("figure", title, png=figures.png_bytes(figures.site_paths(found, summary.planners, title), palette=True),
+                  name="site_paths")]
 
 
 def _value_map_blocks(store: Store) -> list[Block]:
@@ -226,7 +322,7 @@ def _value_map_blocks(store: Store) -> list[Block]:
     return blocks
 
 
-def _figure_blocks(store: Store, summary: Summary) -> list[Block]:
+def _figure_blocks(store: Store, summary: Summary, site: Path | None) -> list[Block]:
     blocks = [Block("h2", "Figures")]
     if summary.planners and summary.ks:
         k = max(summary.ks)
@@ -235,6 +331,7 @@ def _figure_blocks(store: Store, summary: Summary) -> list[Block]:
         blocks.append(Block("figure", "planning time against the number of rovers", png=figures.png_bytes(figures.scaling(summary)), name="scaling"))
     else:
         blocks.append(Block("p", "Run with a list of rover counts (e.g. `--rovers 1,10,100,1000`) for the multi-rover scaling figure."))
+    blocks += _site_blocks(store, summary, site)
     blocks += _sample_blocks(store, summary)
     values = _value_map_blocks(store)
     blocks += values or [Block("p", "No planner in this experiment exposes `value_map(terrain, goal)`, so there are no value-map figures.")]
@@ -254,15 +351,16 @@ def _definitions() -> list[Block]:
     return [Block("h2", "Metric definitions"), Block("p", "Exact definitions: docs/metrics.md."), _table(["metric", "statistic", "meaning"], rows)]
 
 
-def build(store: Store, baseline: str | None = None) -> list[Block]:
-    """Every block of the report of one stored experiment."""
+def build(store: Store, baseline: str | None = None, site: Path | None = None) -> list[Block]:
+    """Every block of the report of one stored experiment (``site``: where a site suite's files are, for colour)."""
     summary = summarize(store, baseline, save=False)
     return [
         Block("h1", f"roverbench comparison: {summary.experiment.suite_id}"),
+        *_scenario_blocks(store, summary),
         *_quality_blocks(summary),
         *_timing_blocks(summary),
         *_budget_blocks(store, summary),
-        *_figure_blocks(store, summary),
+        *_figure_blocks(store, summary, site),
         *_failure_blocks(summary),
         *_experiment_blocks(store, summary),
         *_definitions(),
@@ -325,14 +423,15 @@ def to_html(blocks: list[Block]) -> str:
     return "\n".join(out)
 
 
-def write_report(directory: Path, baseline: str | None = None, out: Path | None = None) -> tuple[Path, Path]:
+def write_report(directory: Path, baseline: str | None = None, out: Path | None = None, site: Path | None = None) -> tuple[Path, Path]:
     """Write report.md (+ figures/*.png) and report.html into ``out`` (default: the experiment's ``directory``).
 
-    The store is only read, so an experiment on a read-only medium reports into another ``out``.
+    The store is only read, so an experiment on a read-only medium reports into another ``out``; ``site``
+    says where a site suite's files are (default: where the run's ``--suite`` named).
     """
     store = Store.open_existing(directory)
     try:
-        blocks = build(store, baseline)
+        blocks = build(store, baseline, site)
     finally:
         store.close()
     out = directory if out is None else out

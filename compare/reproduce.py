@@ -317,10 +317,6 @@ def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     # sample_paths reads only the planner order from its summary argument
     figure = sample_paths(SimpleNamespace(planners=labels), {"cost": cost, "image": sample.images[0, 0]}, starts, goal,
                           paths, solved, "Sample paths on a test Mars image (analogue of the paper's Fig. 5.1)")  # fmt: skip
-    # room for the panel titles of the second row, which the default height lets overlap the first
-    width, height = figure.get_size_inches()
-    figure.set_size_inches(width, height + 0.4 * -(-len(labels) // 4))
-    figure.tight_layout(rect=(0, 0.07, 1, 0.95))
     return _save(figure, out)
 
 

@@ -25,6 +25,8 @@ from .executor_options import executor_options
 
 if TYPE_CHECKING:
     from .runner import RunConfig, RunOutcome
+    from .scenario_suite import Buckets
+    from .suites import Suite
 
 #: Kept here (not imported from .suites) so that loading the CLI stays fast; checked by the tests.
 DEFAULT_SUITE = "grid64-v1"
@@ -91,6 +93,17 @@ def _rovers(_ctx: click.Context, _param: click.Parameter, text: str | None) -> t
     return tuple(sorted(values))
 
 
+def _buckets(_ctx: click.Context, _param: click.Parameter, text: str | None) -> Buckets | None:
+    if text is None:
+        return None
+    from .scenario_suite import SelectionError, parse_buckets
+
+    try:
+        return parse_buckets(text)
+    except SelectionError as error:
+        raise click.BadParameter(str(error)) from None
+
+
 def _default_out(suite: str, seed: int, maps: int, rovers: tuple[int, ...], budget: float | None, mode: str,
                  budget_count: int | None = None) -> Path:  # fmt: skip
     budgets = ("" if budget is None else f"_b{budget:g}") + ("" if budget_count is None else f"_n{budget_count}")
@@ -125,7 +138,14 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.command("run", cls=OneLineCommand)
 @click.option("--planners", "planner_list", default=DEFAULT_PLANNERS, show_default=True,
               help="Comma-separated planners, each with optional parameters: astar,rrtstar:range=2,goal_bias=0.1.")  # fmt: skip
-@click.option("--suite", "suite_name", default=DEFAULT_SUITE, show_default=True, help="Suite id (see `compare list --suites`) or an expert dataset directory (its test split).")
+@click.option("--suite", "suite_name", default=DEFAULT_SUITE, show_default=True,
+              help="Suite id (see `compare list --suites`), a MovingAI .scen file or a directory of them, "
+                   "a site directory (an orbital image and its DEM, cut into tiles), "
+                   "or an expert dataset directory (its test split).")  # fmt: skip
+@click.option("--buckets", callback=_buckets, default=None,
+              help="Scenario suites: the buckets to run, as slices: 7, 10:20 (10 to 19), 50:, :5, or a list 0:3,10 [default: all].")  # fmt: skip
+@click.option("--max-problems", type=click.IntRange(min=1), default=None,
+              help="Scenario suites: at most N problems per scenario file, spread evenly over its buckets [default: all].")  # fmt: skip
 @click.option("--maps", type=click.IntRange(min=1), default=None, help="Number of maps [default: the suite's].")
 @click.option("--rovers", callback=_rovers, default=None,
               help="Rovers per goal; a list (1,10,100,1000) runs the multi-rover sweep [default: the suite's].")  # fmt: skip
@@ -148,10 +168,10 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--retry-failed", is_flag=True, help="Run again the tasks of these planners that failed (crashed, timed out, raised).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
-def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
-                budget: float, budget_count: int | None, workers: int | None, executor: str, ray_address: str | None,
-                device: str | None, map_mode: str | None, baseline: str | None, task_timeout: float | None,
-                retry_failed: bool, out: Path | None) -> None:  # fmt: skip
+def run_command(planner_list: str, suite_name: str, buckets: Buckets | None, max_problems: int | None, maps: int | None,
+                rovers: tuple[int, ...] | None, seed: int | None, budget: float, budget_count: int | None, workers: int | None,
+                executor: str, ray_address: str | None, device: str | None, map_mode: str | None, baseline: str | None,
+                task_timeout: float | None, retry_failed: bool, out: Path | None) -> None:  # fmt: skip
     """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
     from .console import print_summary
     from .summary import summarize
@@ -159,7 +179,7 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
     if budget_count is not None and click.get_current_context().get_parameter_source("budget") is ParameterSource.DEFAULT:
         budget = None  # a count budget alone: no wall clock decides a result, so the run is reproducible
     config = _config(planner_list, suite_name, maps, rovers, seed, budget, workers, device, map_mode, baseline, task_timeout, out,
-                     budget_count)  # fmt: skip
+                     budget_count, buckets, max_problems)  # fmt: skip
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log or a pipe: keep table rows on one line
@@ -173,30 +193,40 @@ def run_command(planner_list: str, suite_name: str, maps: int | None, rovers: tu
 
 def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[int, ...] | None, seed: int | None,
             budget: float | None, workers: int | None, device: str | None, map_mode: str | None, baseline: str | None,
-            task_timeout: float | None, out: Path | None, budget_count: int | None = None) -> RunConfig:  # fmt: skip
+            task_timeout: float | None, out: Path | None, budget_count: int | None = None, buckets: Buckets | None = None,
+            max_problems: int | None = None) -> RunConfig:  # fmt: skip
     """The run's configuration, with the suite's defaults filled in; bad names and parameters stop here."""
     import planners
     from learned.storage import DatasetError
+    from terrain import TerrainError
 
     from .runner import HarnessError, RunConfig, check_limits, command_line, default_workers
     from .specs import resolve_all
-    from .suites import UnknownSuiteError, get_suite
+    from .suites import FixedProblems, UnknownSuiteError, get_suite, rover_counts
 
     try:
         suite = get_suite(suite_name)
         specs = resolve_all(planner_list)
-    except (UnknownSuiteError, planners.UnknownPlannerError, planners.PlannerConfigError) as error:
+    except (UnknownSuiteError, TerrainError, planners.UnknownPlannerError, planners.PlannerConfigError) as error:
         fail(str(error))
+    suite, selection = _selected(suite, suite_name, buckets, max_problems)
+    fixed = isinstance(suite, FixedProblems)
+    if fixed and rovers is not None:
+        fail(f"--rovers does not apply to {suite_name}: its scenario problems are planned as stored, "
+             "one task per goal with every problem that shares it (K = 1 where each problem has its own goal)")  # fmt: skip
     _check_device(device)
     labels = [spec.label for spec in specs]
     if baseline is not None and baseline not in labels:
         fail(f"--baseline {baseline!r} is not among the planners of this run ({', '.join(labels)})")
     maps = maps or suite.default_maps
+    if fixed:
+        rovers = rover_counts(suite, min(maps, suite.max_maps))  # more maps than there are is refused below
     rovers = rovers or (suite.rovers_per_goal,)
     seed = suite.default_seed if seed is None else seed
     map_mode = map_mode or suite.default_map_mode
     out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode, budget_count)
-    command = command_line(planner_list, suite_name, maps, rovers, seed, budget, map_mode, out, budget_count)
+    command = command_line(planner_list, suite_name, maps, None if fixed else rovers, seed, budget, map_mode, out, budget_count,
+                           selection)  # fmt: skip
     config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command,
                        task_timeout, device=device, budget_count=budget_count)  # fmt: skip
     try:
@@ -204,6 +234,25 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     except (HarnessError, DatasetError) as error:  # DatasetError: a damaged map of a --suite dataset
         fail(str(error))
     return config
+
+
+def _selected(suite: Suite, suite_name: str, buckets: Buckets | None, max_problems: int | None) -> tuple[Suite, tuple[str, ...]]:
+    """The suite with the problems ``--buckets`` / ``--max-problems`` keep, and those options' words for the stored command."""
+    if buckets is None and max_problems is None:
+        return suite, ()
+    from .scenario_suite import ScenarioSuite, SelectionError
+
+    if not isinstance(suite, ScenarioSuite):
+        fail(f"--buckets and --max-problems select MovingAI scenario problems; --suite {suite_name} is not a .scen file "
+             "or a directory of them")  # fmt: skip
+    try:
+        suite = ScenarioSuite(suite.source, buckets, max_problems)
+    except SelectionError as error:
+        fail(str(error))
+    words = (("--buckets", buckets.text()) if buckets is not None else ()) + (
+        ("--max-problems", str(max_problems)) if max_problems is not None else ()
+    )
+    return suite, words
 
 
 def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: str | None, workers: int | None) -> RunOutcome:
@@ -268,15 +317,18 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
 @click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
 @click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first of the run].")
 @click.option("--to", "target", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Output folder, e.g. for a read-only experiment [default: DIR].")  # fmt: skip
-def report_command(directory: Path, baseline: str | None, target: Path | None) -> None:
+              help="Output folder, e.g. for a read-only experiment [default: DIR].")
+@click.option("--site", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Directory of a site suite's image and DEM, for the site overview in colour [default: the run's --suite "
+                   "directory, from here; without it the overview uses the stored gray].")  # fmt: skip
+def report_command(directory: Path, baseline: str | None, target: Path | None, site: Path | None) -> None:
     """Write DIR/report.md (with DIR/figures/*.png) and a self-contained DIR/report.html (or into --to)."""
     from .report import write_report
     from .store import StoreError
 
     try:
         _check_baseline(directory, baseline)
-        markdown, page = write_report(directory, baseline, target)
+        markdown, page = write_report(directory, baseline, target, site)
     except StoreError as error:
         fail(str(error))
     except OSError as error:

@@ -32,10 +32,10 @@ from .executor import Executor, LocalProcessExecutor
 from .metrics import MapContext, ScoredRovers, failed_rovers, score_plan
 from .queries import GoalQueries
 from .store import Store
-from .suites import PERCEIVED, Suite
+from .suites import PERCEIVED, FixedProblems, Suite
 from .tasks import DONE, ERROR, Task, TaskKey, TaskResult
 
-#: Maps whose first rovers' paths are stored for the report's figures.
+#: Maps whose first rovers' paths are stored for the report's figures (a suite may ask for more: :func:`figure_maps`).
 SAMPLE_MAPS = 3
 SAMPLE_ROVERS = 8
 #: Maps (goal 0, smallest K) on which planners with a ``value_map`` hook are asked for it.
@@ -95,13 +95,17 @@ class RunConfig:
         return 600.0 if self.budget_s is None else 60.0 + 3.0 * self.budget_s * (k + 2)
 
 
-def command_line(planner_list: str, suite: str, maps: int, rovers: tuple[int, ...], seed: int, budget: float | None,
-                 map_mode: str, out: Path, budget_count: int | None = None) -> str:  # fmt: skip
-    """The ``compare run`` command that reproduces a configuration, every option written out (stored with the experiment)."""
+def command_line(planner_list: str, suite: str, maps: int, rovers: tuple[int, ...] | None, seed: int, budget: float | None,
+                 map_mode: str, out: Path, budget_count: int | None = None, selection: tuple[str, ...] = ()) -> str:  # fmt: skip
+    """The ``compare run`` command that reproduces a configuration, every option written out (stored with the experiment).
+
+    ``rovers`` None: the suite fixes them (scenario files); ``selection``: the words of its problem selection.
+    """
     seconds = [] if budget is None else ["--budget", f"{budget:g}"]
     count = [] if budget_count is None else ["--budget-count", str(budget_count)]
+    sweep = [] if rovers is None else ["--rovers", ",".join(map(str, rovers))]
     return shlex.join([
-        "compare", "run", "--planners", planner_list, "--suite", suite, "--maps", str(maps), "--rovers", ",".join(map(str, rovers)),
+        "compare", "run", "--planners", planner_list, "--suite", suite, *selection, "--maps", str(maps), *sweep,
         "--seed", str(seed), *seconds, *count, "--map", map_mode, "--out", str(out),
     ])  # fmt: skip
 
@@ -129,6 +133,7 @@ class _MapWork:
     context: MapContext
     queries: list[GoalQueries]
     pending: int
+    sample_goals: set[int]  # goals whose first rovers' paths are stored (none beyond the suite's figure maps)
 
 
 def versions() -> dict:
@@ -180,9 +185,13 @@ def task_seed(seed: int, map_index: int, goal_index: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=(map_index, 3, goal_index)).generate_state(1, dtype=np.uint32)[0])
 
 
-def _figure_arrays(truth: Terrain, seen: Terrain, map_index: int) -> dict[str, np.ndarray]:
-    if map_index >= SAMPLE_MAPS:
-        return {}
+def figure_maps(suite: Suite) -> int:
+    """How many maps, from the first, keep their figure arrays and first rovers' paths: :data:`SAMPLE_MAPS`, or
+    what the suite's ``figure_maps`` asks for (a site suite: every tile, for the report's overview of the site)."""
+    return getattr(suite, "figure_maps", SAMPLE_MAPS)
+
+
+def _figure_arrays(truth: Terrain, seen: Terrain) -> dict[str, np.ndarray]:
     arrays = {"cost": truth.cost}
     if truth.cell_px > 1:
         arrays["image"] = truth.image[0]
@@ -191,8 +200,23 @@ def _figure_arrays(truth: Terrain, seen: Terrain, map_index: int) -> dict[str, n
     return arrays
 
 
-def _sample_paths(result: TaskResult, key: TaskKey) -> dict[int, tuple[str, list]]:
-    if result.plan is None or key.map_index >= SAMPLE_MAPS:
+def figure_goal(queries: list[GoalQueries]) -> int:
+    """The goal whose paths a map's figure draws: goal 0, or, for problems read from a file (a scenario file lists
+    them from the shortest up, one goal each), the goal of the longest problem."""
+    if not queries or queries[0].stated is None:
+        return 0
+    longest = [float(np.max(np.where(np.isfinite(q.optimum), q.optimum, -1.0))) for q in queries]
+    return int(np.argmax(longest))
+
+
+def _sample_goals(queries: list[GoalQueries]) -> set[int]:
+    """Goals whose first rovers' paths are stored: every goal of a sampled suite (a few), only the drawn one of a
+    problem file (thousands of one-rover goals, whose paths would fill the store)."""
+    return set(range(len(queries))) if not queries or queries[0].stated is None else {figure_goal(queries)}
+
+
+def _sample_paths(result: TaskResult, key: TaskKey, goals: set[int]) -> dict[int, tuple[str, list]]:
+    if result.plan is None or key.goal_index not in goals:
         return {}
     batch = result.plan.batch
     points = batch.points
@@ -227,6 +251,25 @@ def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> tuple[TaskRe
 MAX_TASKS = 2_000_000
 
 
+def goal_tasks(config: RunConfig, map_index: int) -> list[tuple[int, int]]:
+    """(goal, K) of every task of one map: each goal with every K of the sweep, or, where the suite fixes
+    each goal's rovers (:class:`FixedProblems`), each goal once with all of its rovers."""
+    suite = config.suite
+    if isinstance(suite, FixedProblems):
+        return list(enumerate(suite.rovers_per_goal_of(map_index)))
+    return [(g, k) for g in range(suite.goals_per_map) for k in config.rovers]
+
+
+def _task_count(config: RunConfig) -> tuple[int, str]:
+    """The number of tasks, and how it is made up (for the refusal of too many)."""
+    suite = config.suite
+    if isinstance(suite, FixedProblems):
+        goals = sum(len(suite.rovers_per_goal_of(m)) for m in range(config.maps))
+        return goals * len(config.specs), f"{goals:,} goals of {config.maps:,} maps x {len(config.specs)} planners"
+    tasks = config.maps * suite.goals_per_map * len(config.rovers) * len(config.specs)
+    return tasks, f"{config.maps:,} maps x {suite.goals_per_map} goals x {len(config.rovers)} rover counts x {len(config.specs)} planners"  # fmt: skip
+
+
 def check_limits(config: RunConfig) -> None:
     """Refuse, before any work, a request the suite cannot serve or this machine cannot hold.
 
@@ -248,11 +291,10 @@ def check_limits(config: RunConfig) -> None:
         raise HarnessError(
             f"suite {suite.id} stores {suite.max_rovers} rover starts per goal; --rovers {max(config.rovers)} asks for more"
         )
-    tasks = config.maps * suite.goals_per_map * len(config.rovers) * len(config.specs)
+    tasks, made_of = _task_count(config)
     if tasks > MAX_TASKS:
         raise HarnessError(
-            f"this run would hold {tasks:,} tasks ({config.maps:,} maps x {suite.goals_per_map} goals x {len(config.rovers)} "
-            f"rover counts x {len(config.specs)} planners); one experiment holds at most {MAX_TASKS:,}: split it over several --out"
+            f"this run would hold {tasks:,} tasks ({made_of}); one experiment holds at most {MAX_TASKS:,}: split it over several --out"
         )
     rows, cols = suite.terrain(0, config.seed).shape
     needed = max(config.rovers) * _bytes_per_rover(rows, cols)
@@ -298,13 +340,7 @@ class Runner:
         """Tasks still to run, in map order, and the total number of tasks."""
         done = self.store.done_tasks()
         config = self.config
-        every = [
-            TaskKey(spec.label, m, g, k)
-            for m in range(config.maps)
-            for g in range(config.suite.goals_per_map)
-            for k in config.rovers
-            for spec in config.specs
-        ]
+        every = [TaskKey(s.label, m, g, k) for m in range(config.maps) for g, k in goal_tasks(config, m) for s in config.specs]
         return [key for key in every if key not in done], len(every)
 
     def _prepare(self, map_index: int, tasks: int, outcome: RunOutcome) -> _MapWork:
@@ -314,11 +350,12 @@ class Runner:
         checksum = map_checksum(truth)
         stored = self.store.map_checksum(map_index)
         seen = perceived_terrain(truth) if config.map_mode == PERCEIVED else truth
+        figured = map_index < figure_maps(config.suite)
         if stored is None:
             queries = config.suite.queries(map_index, truth, config.seed, max(config.rovers))
             self.store.record_map(
                 map_index, config.suite.family_of(map_index), truth.spec, truth.shape, truth.cell_px, truth.meters_per_cell,
-                float(np.mean(~truth.free)), checksum, _figure_arrays(truth, seen, map_index), queries,
+                float(np.mean(~truth.free)), checksum, _figure_arrays(truth, seen) if figured else {}, queries,
             )  # fmt: skip
         elif stored != checksum:
             raise HarnessError(
@@ -327,7 +364,7 @@ class Runner:
             )
         else:
             queries = self.store.queries(map_index)
-        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks)
+        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks, _sample_goals(queries) if figured else set())
         outcome.prepare_s += time.perf_counter() - started
         return work
 
@@ -360,7 +397,8 @@ class Runner:
         result, scored = score_task(work, key, result)
         outcome.score_s += time.perf_counter() - started
         started = time.perf_counter()
-        self.store.record_task(key, self.ids[key.planner], task.seed, result, scored, _sample_paths(result, key), invocation)
+        paths = _sample_paths(result, key, work.sample_goals)
+        self.store.record_task(key, self.ids[key.planner], task.seed, result, scored, paths, invocation)
         outcome.store_s += time.perf_counter() - started
         outcome.tasks_run += 1
         outcome.queries_run += key.k

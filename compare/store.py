@@ -8,6 +8,11 @@ directory (``results.lock``) so that a second run on it stops at once; report
 and export only read, through a read-only connection.  The tables are
 documented in docs/results-schema.md; arrays are stored as raw little-endian
 bytes next to their dtype and shape, so nothing needs pickle to read back.
+
+Schema versions only ever add: version 2 added ``runs.prefix_s`` and the
+table ``scenario_queries``.  A file of an older version is read as it is (what
+it lacks reads as NULL or no rows, so its results read back unchanged) and is
+brought up to date, in one transaction, only when a run opens it to write.
 """
 
 from __future__ import annotations
@@ -28,11 +33,13 @@ import numpy as np
 from planners import PlannerSpec
 
 from .metrics import ScoredRovers
-from .queries import GoalQueries
+from .queries import GoalQueries, StatedProblems
 from .tasks import TaskKey, TaskResult
 
 FORMAT = "roverbench-results"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Versions this code reads; older ones are migrated when a run writes to them (see the module docstring).
+READABLE_VERSIONS = (1, 2)
 DB_NAME = "results.sqlite"
 #: Held (flock) by the run that has the directory open; the kernel drops it when that process dies.
 LOCK_NAME = "results.lock"
@@ -68,7 +75,7 @@ CREATE TABLE IF NOT EXISTS runs (
     seed INTEGER NOT NULL, setup_s REAL, planning_s REAL, init_s REAL NOT NULL, setup_expansions INTEGER,
     expansions INTEGER, samples INTEGER, peak_rss_bytes INTEGER, rss_method TEXT NOT NULL, cuda_peak_bytes INTEGER,
     device TEXT, worker_pid INTEGER NOT NULL, worker_s REAL NOT NULL, invocation_id INTEGER NOT NULL,
-    finished_at TEXT NOT NULL, UNIQUE (planner_id, map_index, goal_index, k)) STRICT;
+    finished_at TEXT NOT NULL, prefix_s REAL, UNIQUE (planner_id, map_index, goal_index, k)) STRICT;
 CREATE TABLE IF NOT EXISTS results (
     run_id INTEGER NOT NULL REFERENCES runs(id), rover_index INTEGER NOT NULL, status TEXT NOT NULL,
     success INTEGER NOT NULL, valid INTEGER NOT NULL, cost REAL, ratio REAL, optimal INTEGER NOT NULL,
@@ -86,8 +93,16 @@ CREATE TABLE IF NOT EXISTS paired (
     planner TEXT NOT NULL, baseline TEXT NOT NULL, k INTEGER NOT NULL, family TEXT NOT NULL, metric TEXT NOT NULL,
     value REAL, ci_low REAL, ci_high REAL, n INTEGER NOT NULL, PRIMARY KEY (planner, baseline, k, family, metric)) STRICT;
 """
+#: Added in schema 2 (with ``runs.prefix_s``): the problem-file identity of queries read from one (a MovingAI scenario).
+_SCENARIO_TABLE = """
+CREATE TABLE IF NOT EXISTS scenario_queries (
+    map_index INTEGER NOT NULL, goal_index INTEGER NOT NULL, rover_index INTEGER NOT NULL, scenario_index INTEGER NOT NULL,
+    scenario_optimum REAL NOT NULL, data_error INTEGER NOT NULL, PRIMARY KEY (map_index, goal_index, rover_index)) STRICT;
+"""
+_SCHEMA += _SCENARIO_TABLE
 if sqlite3.sqlite_version_info < (3, 37):  # STRICT tables are newer; older SQLite gets the same tables, checked on reading
     _SCHEMA = _SCHEMA.replace(" STRICT;", ";")
+    _SCENARIO_TABLE = _SCENARIO_TABLE.replace(" STRICT;", ";")
 
 
 _ROWS_PER_INSERT = 250
@@ -242,6 +257,7 @@ class Store:
                 if has_tasks or store._stored_key() == json.loads(json.dumps(key)):
                     store._check_key(key)
                     store._check_writable()
+                    store._migrate()
                     return store
             store._create(key, command, versions, host, replacing=tables)
         except sqlite3.OperationalError as error:
@@ -288,8 +304,30 @@ class Store:
             raise StoreError(f"{self.path} is not a roverbench results file ({error})") from None
         if meta.get("format") != FORMAT:
             raise StoreError(f"{self.path} is not a roverbench results file")
-        if int(meta.get("schema_version", -1)) != SCHEMA_VERSION:
-            raise StoreError(f"{self.path} has results schema {meta.get('schema_version')}; this roverbench reads {SCHEMA_VERSION}")
+        if int(meta.get("schema_version", -1)) not in READABLE_VERSIONS:
+            readable = " to ".join(map(str, (READABLE_VERSIONS[0], READABLE_VERSIONS[-1])))
+            raise StoreError(f"{self.path} has results schema {meta.get('schema_version')}; this roverbench reads {readable}")
+
+    def _migrate(self) -> None:
+        """Bring a file of schema 1 up to date (a run is about to write to it); one transaction, nothing rewritten."""
+        if self._schema_version() == SCHEMA_VERSION:
+            return
+        with self.transaction():
+            self.db.execute("ALTER TABLE runs ADD COLUMN prefix_s REAL")
+            self.db.execute(_SCENARIO_TABLE)
+            self.db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
+
+    def _schema_version(self) -> int:
+        return int(self.db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()[0])
+
+    def has_table(self, name: str) -> bool:
+        found = self.db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (name,)).fetchone()
+        return found is not None
+
+    def prefix_column(self, alias: str = "r") -> str:
+        """The SQL of ``runs.prefix_s``: the column, or NULL in a file of schema 1, which did not measure it."""
+        columns = {row[1] for row in self.db.execute("PRAGMA table_info(runs)")}
+        return f"{alias}.prefix_s" if "prefix_s" in columns else "NULL"
 
     def _check_writable(self) -> None:
         """Fail now, not at the run's first write, where the file is read-only."""
@@ -406,6 +444,13 @@ class Store:
                     zip(repeat(map_index, k), repeat(g, k), range(k), repeat(gq.goal[0], k), repeat(gq.goal[1], k),
                         gq.starts[:, 0].tolist(), gq.starts[:, 1].tolist(), gq.band.tolist(), gq.optimum.astype(float).tolist()),
                 )  # fmt: skip
+                if gq.stated is not None:
+                    stated = gq.stated
+                    _insert_rows(
+                        self.db, "scenario_queries", 6,
+                        zip(repeat(map_index, k), repeat(g, k), range(k), stated.index.tolist(), stated.optimum.astype(float).tolist(),
+                            (~stated.agrees).astype(int).tolist()),
+                    )  # fmt: skip
 
     def queries(self, map_index: int) -> list[GoalQueries]:
         rows = np.array(
@@ -416,12 +461,43 @@ class Store:
             ).fetchall(),
             dtype=np.float64,
         ).reshape(-1, 7)
+        stated = self._stated(map_index)
         out = []
         for g in np.unique(rows[:, 0]).astype(int):
             part = rows[rows[:, 0] == g]
             goal = (int(part[0, 1]), int(part[0, 2]))
-            out.append(GoalQueries(goal, part[:, 3:5].astype(np.int64), part[:, 6].copy(), part[:, 5].astype(np.int64)))
+            problems = None
+            if stated is not None:
+                mine = stated[stated[:, 0] == g]
+                problems = StatedProblems(mine[:, 1].astype(np.int64), mine[:, 2].copy(), mine[:, 3] == 0)
+            out.append(GoalQueries(goal, part[:, 3:5].astype(np.int64), part[:, 6].copy(), part[:, 5].astype(np.int64), problems))
         return out
+
+    def _stated(self, map_index: int) -> np.ndarray | None:
+        """(goal, scenario index, scenario optimum, data error) rows of a map read from a problem file, or None."""
+        if not self.has_table("scenario_queries"):
+            return None
+        rows = self.db.execute(
+            "SELECT goal_index, scenario_index, scenario_optimum, data_error FROM scenario_queries WHERE map_index = ?"
+            " ORDER BY goal_index, rover_index",
+            (map_index,),
+        ).fetchall()
+        return np.array(rows, dtype=np.float64).reshape(-1, 4) if rows else None
+
+    def scenario_rows(self) -> dict[str, np.ndarray]:
+        """Every query read from a problem file, with the file's account of it (empty columns for sampled suites)."""
+        columns = (
+            "q.map_index", "q.goal_index", "q.rover_index", "s.scenario_index", "q.band", "q.start_row", "q.start_col",
+            "q.goal_row", "q.goal_col", "q.optimum", "s.scenario_optimum", "s.data_error",
+        )  # fmt: skip
+        names = [c.split(".")[1] for c in columns]
+        if not self.has_table("scenario_queries"):
+            return _columns([], names, text=set())
+        sql = (
+            f"SELECT {', '.join(columns)} FROM scenario_queries s JOIN queries q ON q.map_index = s.map_index"
+            " AND q.goal_index = s.goal_index AND q.rover_index = s.rover_index ORDER BY q.map_index, s.scenario_index"
+        )
+        return _columns(self.db.execute(sql).fetchall(), names, text=set())
 
     def map_arrays(self, map_index: int) -> dict[str, np.ndarray]:
         rows = self.db.execute("SELECT name, dtype, shape_json, data FROM map_arrays WHERE map_index = ?", (map_index,))
@@ -460,8 +536,8 @@ class Store:
             run_id = self.db.execute(
                 "INSERT INTO runs (planner_id, map_index, goal_index, k, status, message, detail, seed, setup_s, planning_s,"
                 " init_s, setup_expansions, expansions, samples, peak_rss_bytes, rss_method, cuda_peak_bytes, device,"
-                " worker_pid, worker_s, invocation_id, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?,"
-                " ?, ?, ?, ?, ?) RETURNING id",
+                " worker_pid, worker_s, invocation_id, finished_at, prefix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?,"
+                " ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
                 (
                     planner_id, key.map_index, key.goal_index, key.k, result.status, result.message, result.detail, seed,
                     plan.setup_seconds if plan else None, plan.planning_seconds if plan else None, result.init_seconds,
@@ -469,7 +545,7 @@ class Store:
                     (plan.setup_expansions + int(scored.expansions.sum())) if plan else None,
                     int(scored.samples.sum()) if plan else None,
                     result.peak_rss_bytes, result.rss_method, result.cuda_peak_bytes, plan.device if plan else None,
-                    result.worker_pid, result.worker_seconds, invocation, now(),
+                    result.worker_pid, result.worker_seconds, invocation, now(), plan.prefix_seconds if plan else None,
                 ),
             ).fetchone()[0]  # fmt: skip
             _insert_rows(self.db, "results", 16, scored.rows(run_id))
@@ -500,13 +576,14 @@ class Store:
         """Every task, one entry per column."""
         columns = (
             "p.label", "r.k", "r.map_index", "r.goal_index", "m.family", "r.status", "r.setup_s", "r.planning_s", "r.init_s",
-            "r.expansions", "r.samples", "r.peak_rss_bytes", "r.cuda_peak_bytes", "r.device", "r.message",
+            "r.expansions", "r.samples", "r.peak_rss_bytes", "r.cuda_peak_bytes", "r.device", "r.message", self.prefix_column(),
         )  # fmt: skip
         sql = (
             f"SELECT {', '.join(columns)} FROM runs r JOIN planners p ON p.id = r.planner_id JOIN maps m ON"
             " m.map_index = r.map_index ORDER BY p.position, r.k, r.map_index, r.goal_index"
         )
-        return _columns(self.db.execute(sql).fetchall(), [c.split(".")[1] for c in columns], text={"label", "family", "status", "device", "message"})
+        names = [c.split(".")[1] for c in columns[:-1]] + ["prefix_s"]
+        return _columns(self.db.execute(sql).fetchall(), names, text={"label", "family", "status", "device", "message"})
 
     def sample_paths(self, map_index: int, goal_index: int) -> dict[tuple[str, int], dict[int, tuple[str, np.ndarray]]]:
         """Stored paths of one (map, goal): (planner, k) -> rover -> (kind, points)."""

@@ -8,7 +8,10 @@ stored under an id stay comparable.
 
 :class:`Suite` is the protocol the runner needs; :class:`GeneratedSuite`
 implements it with ``terrain.make``; :class:`compare.dataset_suite.DatasetSuite`
-serves an expert dataset's split (``--suite DATASET_DIR``).  Another source of
+serves an expert dataset's split (``--suite DATASET_DIR``);
+:class:`compare.scenario_suite.ScenarioSuite` the problems of MovingAI
+scenario files (``--suite FILE.scen`` or a directory of them), which fix the
+rovers of every goal themselves (:class:`FixedProblems`).  Another source of
 maps (a folder of orbital images) joins by implementing the same protocol and
 calling :func:`register_suite`.
 """
@@ -73,6 +76,23 @@ class Suite(Protocol):
 
     def record(self) -> dict:
         """A JSON-able description of everything that decides the suite's content."""
+
+
+@runtime_checkable
+class FixedProblems(Protocol):
+    """A suite whose files fix each map's goals and each goal's rovers (a scenario file), so a run has no ``--rovers``.
+
+    Its tasks are one per goal, with K = that goal's number of rovers;
+    ``goals_per_map`` and ``rovers_per_goal`` are the largest of those.
+    """
+
+    def rovers_per_goal_of(self, index: int) -> tuple[int, ...]:
+        """The number of rovers of each goal of map ``index``, in goal order."""
+
+
+def rover_counts(suite: Suite, maps: int) -> tuple[int, ...]:
+    """The K values of a :class:`FixedProblems` suite's first ``maps`` maps, sorted."""
+    return tuple(sorted({k for index in range(maps) for k in suite.rovers_per_goal_of(index)}))
 
 
 @dataclass(frozen=True)
@@ -160,17 +180,27 @@ def available_suites() -> dict[str, Suite]:
 
 
 def get_suite(name: str) -> Suite:
-    """The suite registered as ``name``, or the test split of the expert dataset in directory ``name``.
+    """The suite registered as ``name``, the problems of a MovingAI ``.scen`` file or of a directory holding some,
+    the tiles of the real site (image + DEM) in directory ``name``, or the test split of the expert dataset there.
 
-    Unknown names fail with close matches.
+    Unknown names fail with close matches; a bad scenario or map file raises ``terrain.TerrainFileError``.
     """
     if name in _SUITES:
         return _SUITES[name]
-    if Path(name).is_dir():
+    path = Path(name)
+    if path.suffix == ".scen" or (path.is_dir() and any(path.glob("*.scen"))):
+        from .scenario_suite import ScenarioSuite
+
+        return ScenarioSuite(path)
+    if path.is_dir():
         from learned.storage import DatasetError
 
         from .dataset_suite import DatasetSuite
+        from .site_suite import open_site
 
+        site = open_site(path)  # an orbital image and a DEM (site.json, or a built-in site's files)
+        if site is not None:
+            return site
         try:
             return DatasetSuite(name)
         except DatasetError as error:

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planners.base import PREFIX_MOVES
+
 from .stats import Estimate, cluster_geometric_mean, cluster_mean, cluster_median, resample_weights
 from .store import Experiment, Store
 from .tasks import DONE
@@ -39,12 +41,19 @@ SOLVED_METRICS = {
     "length_m_solved": ("mean", "path length in metres, solved queries (maps with a known scale)", "m"),
     "smoothness_solved": ("mean", "total absolute heading change, solved queries", "rad"),
     "clearance_solved": ("mean", "smallest centre distance to an obstacle cell, solved queries", "cells"),
+    "suboptimality_solved": ("mean", "cost / optimum - 1, solved queries (the grid competition's suboptimality)", ""),
 }
 TASK_METRICS = {
     "setup_ms": ("median", "once-per-(map, goal) setup time", "ms"),
     "planning_ms": ("median", "planning time for all K rovers together", "ms"),
     "total_ms": ("median", "setup + planning for all K rovers", "ms"),
     "per_rover_ms": ("median", "planning time per rover (planning / K)", "ms"),
+    "query_ms": ("median", "time per query: (setup + planning) / K, the shared setup split over the K rovers", "ms"),
+    "first20_ms": (
+        "median",
+        f"until every rover had its first {PREFIX_MOVES} moves: setup + prefix (path_prefix planners) or setup + planning",
+        "ms",
+    ),
     "init_s": ("median", "initialisation of a fresh worker (import, construction, warm-up call)", "s"),
     "expansions_per_task": ("mean", "expansions of setup and all rovers of a task", ""),
     "peak_rss_mb": ("max", "peak resident memory of a worker during a task", "MB"),
@@ -74,6 +83,15 @@ class Summary:
     tasks: dict[tuple[str, int], Counter] = field(default_factory=dict)
     devices: dict[str, str] = field(default_factory=dict)
     failures: dict[str, list[tuple[str, str, int]]] = field(default_factory=dict)
+    #: planners whose tasks timed a path prefix (the others' first moves come with the whole path)
+    prefix_planners: set[str] = field(default_factory=set)
+    #: the queries read from problem files, with the files' optima and data-error flags (Store.scenario_rows)
+    scenarios: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def data_errors(self) -> int:
+        """Scenario problems whose stated optimum disagrees with the exact one."""
+        return int(np.sum(self.scenarios["data_error"] == 1)) if self.scenarios else 0
 
     def get(self, planner: str, k: int, metric: str, family: str = ALL) -> Estimate | None:
         return self.aggregates.get((planner, k, family, metric))
@@ -101,6 +119,7 @@ def _query_values(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         "length_m_solved": q["length_m"],
         "smoothness_solved": q["smoothness"],
         "clearance_solved": q["clearance"],
+        "suboptimality_solved": np.where(success, q["ratio"] - 1.0, np.nan),
     }
 
 
@@ -111,6 +130,8 @@ def _task_values(r: dict[str, np.ndarray], budget_s: float | None) -> dict[str, 
         "planning_ms": r["planning_s"] * 1e3,
         "total_ms": (r["setup_s"] + r["planning_s"]) * 1e3,
         "per_rover_ms": r["planning_s"] / r["k"] * 1e3,
+        "query_ms": (r["setup_s"] + r["planning_s"]) / r["k"] * 1e3,
+        "first20_ms": (r["setup_s"] + np.where(np.isnan(r["prefix_s"]), r["planning_s"], r["prefix_s"])) * 1e3,
         "init_s": np.where(r["init_s"] > 0, r["init_s"], np.nan),
         "expansions_per_task": r["expansions"],
         "peak_rss_mb": r["peak_rss_bytes"] / 2**20,
@@ -161,7 +182,7 @@ def summarize(store: Store, baseline: str | None = None, save: bool = True) -> S
     queries, runs = store.query_rows(), store.run_rows()
     ks = sorted({int(k) for k in runs["k"]}) if len(runs["k"]) else list(experiment.rovers)
     chosen = baseline if baseline is not None else (labels[0] if labels else "")
-    summary = Summary(experiment, labels, ks, families, chosen)
+    summary = Summary(experiment, labels, ks, families, chosen, scenarios=store.scenario_rows())
     groups = [(ALL, [m["map_index"] for m in maps])]
     if len(families) > 1:
         groups += [(f, [m["map_index"] for m in maps if m["family"] == f]) for f in families]
@@ -195,6 +216,8 @@ def summarize(store: Store, baseline: str | None = None, save: bool = True) -> S
         mine = runs["label"] == label
         devices = Counter(d for d in runs["device"][mine].tolist() if d)
         summary.devices[label] = ", ".join(sorted(devices)) or "-"
+        if np.any(mine & (runs["status"] == DONE) & ~np.isnan(runs["prefix_s"])):
+            summary.prefix_planners.add(label)
         failed = mine & (runs["status"] != DONE)
         reasons = Counter(zip(runs["status"][failed].tolist(), runs["message"][failed].tolist()))
         summary.failures[label] = [(status, message, count) for (status, message), count in reasons.most_common()]

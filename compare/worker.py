@@ -28,6 +28,7 @@ from multiprocessing.connection import Connection
 import numpy as np
 
 from planners import STATUSES, Plan, Planner, RoverBatch, Status
+from planners.base import PREFIX_MOVES
 from planners.plan import CODE
 from terrain import Terrain
 
@@ -103,6 +104,9 @@ def plan_problem(plan: object, rovers: int) -> str:
         value = getattr(plan, name)
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value < float("inf")):
             return f"Plan.{name} is {value!r}, not a finite number of seconds >= 0"
+    prefix = plan.prefix_seconds
+    if prefix is not None and (isinstance(prefix, bool) or not isinstance(prefix, (int, float)) or not 0 <= prefix < np.inf):
+        return f"Plan.prefix_seconds is {prefix!r}, not None or a finite number of seconds >= 0"
     if isinstance(plan.setup_expansions, bool) or not isinstance(plan.setup_expansions, (int, np.integer)) or plan.setup_expansions < 0:
         return f"Plan.setup_expansions is {plan.setup_expansions!r}, not a count"
     if not isinstance(plan.device, str):
@@ -166,7 +170,9 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
         cuda = _cuda()
         if cuda is not None:
             cuda.reset_peak_memory_stats()
-        plan = planner.plan(world, task.goal, task.starts, task.budget, task.seed)
+        # Only a path_prefix planner is asked to time its first moves (a plugin's own plan() may not take the keyword).
+        timing = {"prefix_moves": PREFIX_MOVES} if "path_prefix" in planner.tags else {}
+        plan = planner.plan(world, task.goal, task.starts, task.budget, task.seed, **timing)
         peak = _peak_rss(method)
         problem = plan_problem(plan, len(task.starts))
         if problem:

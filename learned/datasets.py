@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 import terrain
 from planners.dijkstra import cost_to_go
@@ -50,7 +49,6 @@ TRAIN, TEST = 0, 1
 #: 1/7 of the maps, chosen by a seeded permutation, are the test split (as in the paper).
 TEST_FRACTION = 1 / 7
 _SPLIT_KEY = (2**32 - 1,)
-_FOUR_CONNECTED = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -93,7 +91,15 @@ class DatasetConfig:
             terrain.make(self.generator, seed=0)  # raises with suggestions
 
 
-#: The paper's two datasets, the 25-degree rover variant, and small ones for tests and CI.
+#: Four MovingAI maps, one per benchmark family (random, rooms, streets, Dragon Age), pinned by the sha256 of their files.
+MOVINGAI_FOUR = {
+    "32room_000.map": "57fe06dadf5caa09c45e823521fc548398a1ebcc1c7dd89ffcee049146b88db9",
+    "Berlin_0_512.map": "668bc902c07623fa2d0863247b7c2c1b44669868e05f10bcf84ba86ac8537b47",
+    "den312d.map": "1b3d72a358329a9a37d0aed62ad2668ee7882c4c745c73dc8b4f5d75493c79c4",
+    "random512-25-0.map": "a6643b4c0792784611a4bcf69bb268e4b6e2c5e467a58bfdf0f8c184189b2769",
+}
+
+#: The paper's two datasets, the 25-degree rover variant, crops of real maps, and small ones for tests and CI.
 PRESETS: dict[str, DatasetConfig] = {
     "paper-grid64": DatasetConfig("grid-rects-v1", {"size": 64}, maps=10_000, goals_per_map=1, starts_per_goal=8),
     "paper-mars128": DatasetConfig(
@@ -103,6 +109,9 @@ PRESETS: dict[str, DatasetConfig] = {
         "mars-synth-v1", {"size": 128, "max_slope_deg": 25.0}, maps=10_000, goals_per_map=1, starts_per_goal=8
     ),
     "vin-grid16": DatasetConfig("grid-vin-v1", {"size": 16}, maps=5_000, goals_per_map=4, starts_per_goal=8),
+    "movingai64": DatasetConfig(
+        "movingai-crops-v1", {"size": 64, "files": MOVINGAI_FOUR}, maps=1_400, goals_per_map=1, starts_per_goal=8
+    ),
     "tiny-grid16": DatasetConfig("grid-rects-v1", {"size": 16}, maps=42, goals_per_map=2, starts_per_goal=4),
     "tiny-mars64": DatasetConfig(
         "mars-synth-v1", {"size": 64, "max_slope_deg": 10.0}, maps=14, goals_per_map=2, starts_per_goal=4
@@ -140,15 +149,6 @@ def _seeds(seed: int, index: int, attempt: int) -> tuple[int, np.random.Generato
     return int(terrain_seq.generate_state(1, np.uint64)[0] >> np.uint64(1)), np.random.default_rng(sample_seq)
 
 
-def largest_region(free: np.ndarray) -> np.ndarray:
-    """Flat indices of the largest set of mutually reachable free cells (lowest label on ties)."""
-    labels, count = ndimage.label(free, structure=_FOUR_CONNECTED)
-    if count == 0:
-        return np.zeros(0, dtype=np.int64)
-    sizes = np.bincount(labels.ravel())[1:]
-    return np.flatnonzero(labels.ravel() == int(np.argmax(sizes)) + 1)
-
-
 def _pick(rng: np.random.Generator, candidates: np.ndarray, k: int) -> np.ndarray:
     return rng.choice(candidates, size=k, replace=len(candidates) < k)
 
@@ -174,7 +174,7 @@ def label_map(config: DatasetConfig, index: int) -> MapLabels:
     for attempt in range(MAX_ATTEMPTS):
         map_seed, rng = _seeds(config.seed, index, attempt)
         world = terrain.make(config.generator, seed=map_seed, **config.params)
-        region = largest_region(world.free)
+        region = np.flatnonzero(terrain.largest_region(world.free))
         if len(region) < 2:
             continue
         goals, per_goal = [], []
@@ -388,6 +388,7 @@ def build_dataset(
 def _build(config: DatasetConfig, directory: Path, scratch: Path, workers: int, progress: bool, preset_name: str | None,
            fill: Callable[[Path, DatasetConfig, tuple, int, _Progress], None], started: float) -> Dataset:  # fmt: skip
     probe = label_map(config, 0).terrain
+    config = replace(config, params=probe.spec["params"])  # every map is made from the parameters the manifest records
     layout = _array_layout(config, probe)
     split = split_assignment(config.maps, config.seed)
     arrays = storage.allocate(scratch, layout)
@@ -672,7 +673,6 @@ __all__ = [
     "describe",
     "goal_image",
     "label_map",
-    "largest_region",
     "open_dataset",
     "preset",
     "split_assignment",

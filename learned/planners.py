@@ -57,8 +57,8 @@ class LearnedPlanner(Planner):
     """Base of the learned planners; subclasses name their ``model``."""
 
     model: ClassVar[str] = ""
-    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says.
-    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget"})
+    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says; a rollout makes its path move by move.
+    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget", "path_prefix"})
 
     def __init__(self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None) -> None:
         # Checked here, so that a bad value stops a run before any work rather than failing every task.
@@ -82,10 +82,17 @@ class LearnedPlanner(Planner):
         return self._device
 
     def plan(
-        self, terrain: Terrain, goal: Cell, starts: Any, budget: Budget | float | None = None, seed: int | None = None
+        self,
+        terrain: Terrain,
+        goal: Cell,
+        starts: Any,
+        budget: Budget | float | None = None,
+        seed: int | None = None,
+        *,
+        prefix_moves: int = 0,
     ) -> Plan:
         """As :meth:`Planner.plan`; the Plan records the torch device the forward pass ran on."""
-        result = super().plan(terrain, goal, starts, budget=budget, seed=seed)
+        result = super().plan(terrain, goal, starts, budget=budget, seed=seed, prefix_moves=prefix_moves)
         used = self._networks.get((int(terrain.image.shape[0]), int(terrain.cell_px)))
         return replace(result, device=str(used[2])) if used else result
 
@@ -128,6 +135,14 @@ class LearnedPlanner(Planner):
         offsets[1:] = result.offsets + result.lengths
         messages = failure_messages(cost, result)
         return RoverBatch.build(starts, result.codes, result.costs, offsets, result.cells, messages=messages)
+
+    def solve_prefix(self, state: _Forward, starts: np.ndarray, moves: int, seeds: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """Each rover's first ``moves`` moves: the same greedy rollout, stopped after them."""
+        limit = moves if self.max_steps is None else min(moves, self.max_steps)
+        result = rollout(state.terrain.cost, state.actions, state.goal, starts, limit)
+        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
+        offsets[1:] = result.offsets + result.lengths
+        return offsets, result.cells
 
 
 class DBCNNPlanner(LearnedPlanner):

@@ -8,7 +8,12 @@ point of multi-rover planning.
 
 Subclasses implement ``setup`` and ``solve`` (one rover), or ``solve_all``
 (all rovers at once), or ``solve_batch`` (all rovers at once, as arrays: the
-planners whose per-rover work is a compiled call).
+planners whose per-rover work is a compiled call).  A planner whose paths
+grow from the start (a rollout, a walk down a cost-to-go field) can also
+give each rover's first moves before its whole path: it is tagged
+``path_prefix`` and implements ``solve_prefix``, and ``plan(...,
+prefix_moves=n)`` times that call apart (the harness asks for 20), so that the
+time to a rover's first moves is measured, not guessed.
 """
 
 from __future__ import annotations
@@ -29,8 +34,11 @@ from .seeds import rover_seeds
 #: The promises a planner may make; `check_planner` tests each one.  Every planner honours the
 #: Budget (seconds and count) unless it declares ``ignores_budget`` (docs/contract.md, "Budgets").
 KNOWN_TAGS = frozenset(
-    {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget", "uniform_costs"}
-)
+    {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget", "uniform_costs",
+     "path_prefix"}
+)  # fmt: skip
+#: Moves of the path prefix a ``path_prefix`` planner is timed on (the 20-step time of the GPPC grid competition).
+PREFIX_MOVES = 20
 
 
 class BudgetExhausted(Exception):
@@ -49,6 +57,8 @@ class Planner:
         unknown = set(cls.tags) - KNOWN_TAGS
         if unknown:
             raise TypeError(f"{cls.__name__} declares unknown tags {sorted(unknown)}; known: {sorted(KNOWN_TAGS)}")
+        if "path_prefix" in cls.tags and not callable(getattr(cls, "solve_prefix", None)):
+            raise TypeError(f"{cls.__name__} is tagged path_prefix but has no solve_prefix(state, starts, moves, seeds)")
 
     # -- hyperparameters -------------------------------------------------
     @classmethod
@@ -72,12 +82,17 @@ class Planner:
         starts: Cell | Sequence[Cell] | np.ndarray,
         budget: Budget | float | None = None,
         seed: int | None = None,
+        *,
+        prefix_moves: int = 0,
     ) -> Plan:
         """Plan from each start to the shared goal.
 
         Raises TypeError/ValueError for a malformed call or a goal outside the
         map or on an obstacle; a start outside the map or on an obstacle gives
-        that rover INVALID; an unreachable goal gives NO_PATH.
+        that rover INVALID; an unreachable goal gives NO_PATH.  With
+        ``prefix_moves`` > 0 a ``path_prefix`` planner also times, after setup,
+        the rovers' first that many moves (``Plan.prefix_seconds``); it is
+        extra work, so it is asked for, not done by default.
         """
         if not isinstance(terrain, Terrain):
             raise TypeError(f"terrain must be a terrain.Terrain; got {type(terrain).__name__}")
@@ -101,12 +116,19 @@ class Planner:
             state, timed_out = None, True
         setup_seconds = time.perf_counter() - started
 
-        started = time.perf_counter()
         chosen = cells if valid.all() else cells[valid]
+        chosen_seeds = None if seeds is None else seeds[valid]
+        prefix_seconds = None
+        if prefix_moves > 0 and "path_prefix" in self.tags and not timed_out:
+            started = time.perf_counter()
+            self.solve_prefix(state, chosen, prefix_moves, chosen_seeds)  # timed, not kept: the full paths follow
+            prefix_seconds = time.perf_counter() - started
+
+        started = time.perf_counter()
         if timed_out:
             solved = _all_with_status(chosen, Status.TIMEOUT, "setup ran out of budget", "any_angle" in self.tags)
         else:
-            solved = self.solve_batch(state, chosen, budget, None if seeds is None else seeds[valid])
+            solved = self.solve_batch(state, chosen, budget, chosen_seeds)
         planning_seconds = time.perf_counter() - started
 
         return Plan(
@@ -118,6 +140,7 @@ class Planner:
             any_angle="any_angle" in self.tags,
             device=self.device,
             setup_expansions=int(getattr(state, "expansions", 0)),
+            prefix_seconds=prefix_seconds,
         )
 
     @property

@@ -31,8 +31,9 @@ from terrain import Terrain, TerrainError
 from terrain.geometry import cell_centre, polyline_blocked, polyline_cost
 from terrain.moves import move_graph, path_violation
 
-from .base import Planner
+from .base import PREFIX_MOVES, Planner
 from .plan import Budget, Plan, Status
+from .seeds import rover_seeds
 
 #: Budget given to stochastic planners, so every check ends and is reproducible.
 CHECK_BUDGET = Budget(seconds=5.0, expansions=5000)
@@ -393,6 +394,33 @@ def check_budget(planner: Planner) -> None:
     )
 
 
+def check_path_prefix(planner: Planner) -> None:
+    """A ``path_prefix`` planner's prefix of n moves is the first n moves of the path it returns, and ``plan`` times it.
+
+    Checked for 0, 1, 3 and PREFIX_MOVES moves on every fixture map, rovers
+    that cannot reach the goal included (their prefix is what their path
+    holds: nothing for a search, the cells walked for a rollout).
+    """
+    for i, map_ in enumerate(_plannable(planner, check_maps())):
+        goal, starts = _queries(map_, seed=60 + i, unreachable=2)
+        budget = CHECK_BUDGET if "stochastic" in planner.tags else None
+        plan = planner.plan(map_, goal, starts, budget=budget, seed=4, prefix_moves=PREFIX_MOVES)
+        assert plan.prefix_seconds is not None and 0.0 <= plan.prefix_seconds < math.inf, (
+            f"{planner!r}: Plan.prefix_seconds is {plan.prefix_seconds!r}, not a time"
+        )
+        budget = CHECK_BUDGET if "stochastic" in planner.tags else Budget()
+        state = planner.setup(map_, goal, budget, 4)
+        seeds = rover_seeds(4, len(starts))
+        for moves in (0, 1, 3, PREFIX_MOVES):
+            offsets, cells = planner.solve_prefix(state, np.array(starts, dtype=np.int64), moves, seeds)
+            for k, rover in enumerate(plan.rovers):
+                got, expected = np.asarray(cells[offsets[k] : offsets[k + 1]]), np.asarray(rover.path)[: moves + 1]
+                assert np.array_equal(got, expected), (
+                    f"{planner!r} on {map_!r}, start {rover.start}: the prefix of {moves} moves is {got.tolist()}, "
+                    f"the path begins {expected.tolist()}"
+                )
+
+
 def check_refuses_weighted_maps(planner: Planner) -> None:
     """A ``uniform_costs`` planner refuses a weighted map with a ValueError that says so, rather than plan it wrongly."""
     map_ = check_maps()[2]
@@ -429,6 +457,8 @@ def planner_checks(planner: Planner) -> list[Check]:
         functions.append(check_budget)
     if "uniform_costs" in planner.tags:
         functions.append(check_refuses_weighted_maps)
+    if "path_prefix" in planner.tags:
+        functions.append(check_path_prefix)
     return [Check(f.__name__, f) for f in functions]
 
 

@@ -121,6 +121,16 @@ class OptimalPaths:
         costs[lengths == 0] = np.inf
         return offsets, cells, costs
 
+    def prefixes(self, starts: np.ndarray, moves: int) -> tuple[np.ndarray, np.ndarray]:
+        """(offsets, cells) of the first ``moves`` moves of every start's path: :meth:`from_starts` walked no further."""
+        starts = np.ascontiguousarray(starts, dtype=np.int64).reshape(-1, 2)
+        lengths = np.minimum(self.depth[starts[:, 0] * self.width + starts[:, 1]], moves + 1)
+        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=offsets[1:])
+        cells = np.empty((offsets[-1], 2), dtype=np.int64)
+        walk_canonical_paths(self.successor, self.rows, self.cols, self.step, self.width, starts, offsets, cells)
+        return offsets, cells
+
 
 def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None, *, queue: str = "auto") -> CostToGo:
     """Run the backward search from ``goal`` over the whole map.
@@ -187,7 +197,7 @@ class DijkstraPlanner(Planner):
     """Exact: a backward search from the goal, then each rover follows optimal actions."""
 
     name = "dijkstra"
-    tags = frozenset({"optimal"})
+    tags = frozenset({"optimal", "path_prefix"})
     description = "exact backward Dijkstra from the goal; all rovers share one search"
 
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Paths:
@@ -200,6 +210,10 @@ class DijkstraPlanner(Planner):
         codes = np.where(unreachable, CODE[Status.NO_PATH], CODE[Status.SOLVED])
         messages = dict.fromkeys(np.flatnonzero(unreachable).tolist(), "the goal is not reachable from this start")
         return RoverBatch.build(starts, codes, costs, offsets, cells, messages=messages)
+
+    def solve_prefix(self, state: _Paths, starts: np.ndarray, moves: int, seeds: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """Each rover's first ``moves`` moves: after the backward search a path is read from its start onwards."""
+        return state.paths.prefixes(starts, moves)
 
 
 @dataclass(frozen=True, eq=False)

@@ -201,6 +201,8 @@ class Plan:
     any_angle: bool = False
     device: str = "cpu"
     setup_expansions: int = 0
+    #: seconds of ``solve_prefix`` for all K rovers (``path_prefix`` planners), after setup; None for the others
+    prefix_seconds: float | None = None
 
     def __len__(self) -> int:
         return len(self.batch)

@@ -3,11 +3,20 @@
 This layer imports nothing else of roverbench.
 """
 
-from . import gridmaps, mars  # noqa: F401  (importing them registers their generators)
+from . import gridmaps, mars, movingai_crops  # noqa: F401  (importing them registers their generators)
 from .generators import available_generators, make, register_generator
 from .grid import Cell, Terrain, TerrainError, as_cell, as_cells
 from .loaders import TerrainFileError, load_occupancy, load_orbital
-from .moves import ACTION_DELTAS, ACTION_LENGTHS, ACTION_NAMES, N_ACTIONS, move_graph, path_cost, path_violation
+from .moves import (
+    ACTION_DELTAS,
+    ACTION_LENGTHS,
+    ACTION_NAMES,
+    N_ACTIONS,
+    largest_region,
+    move_graph,
+    path_cost,
+    path_violation,
+)
 from .movingai import Scenarios, load_movingai, read_scenarios
 from .perception import obstacle_recovery, perceive
 
@@ -24,6 +33,7 @@ __all__ = [
     "as_cell",
     "as_cells",
     "available_generators",
+    "largest_region",
     "load_movingai",
     "load_occupancy",
     "load_orbital",

@@ -24,21 +24,36 @@ class GeneratorSpec:
     id: str
     function: Callable[..., Terrain]
     description: str
+    family: Callable[[dict, int], str] | None = None
 
 
 _GENERATORS: dict[str, GeneratorSpec] = {}
 
 
-def register_generator(id: str, description: str) -> Callable[[Callable[..., Terrain]], Callable[..., Terrain]]:
-    """Decorator: make a generator function available under a versioned id."""
+def register_generator(
+    id: str, description: str, family: Callable[[dict, int], str] | None = None
+) -> Callable[[Callable[..., Terrain]], Callable[..., Terrain]]:
+    """Decorator: make a generator function available under a versioned id.
+
+    ``family(params, seed)``, when given, names the family of the map those
+    recorded parameters and seed make, without making it: a dataset of one
+    generator that mixes families (crops of several real maps) reports them
+    apart.
+    """
     if not id.rsplit("-v", 1)[-1].isdigit():
         raise ValueError(f"generator id {id!r} must end in a version, like 'name-v1'")
 
     def decorate(function: Callable[..., Terrain]) -> Callable[..., Terrain]:
-        _GENERATORS[id] = GeneratorSpec(id, function, description)
+        _GENERATORS[id] = GeneratorSpec(id, function, description, family)
         return function
 
     return decorate
+
+
+def map_family(id: str, params: dict, seed: int) -> str:
+    """The family label of the map generator ``id`` makes from ``params`` and ``seed``: its own, or else the id."""
+    spec = _GENERATORS.get(id)
+    return spec.family(params, seed) if spec is not None and spec.family is not None else id
 
 
 def available_generators() -> dict[str, str]:
@@ -47,7 +62,13 @@ def available_generators() -> dict[str, str]:
 
 
 def make(id: str, *, seed: int, **params: Any) -> Terrain:
-    """Generate a map by id; unknown ids and parameters fail with suggestions."""
+    """Generate a map by id; unknown ids and parameters fail with suggestions.
+
+    ``spec["params"]`` records every parameter with its default; a generator
+    that resolves one (movingai-crops-v1 pins its files by sha256) returns
+    the resolved values under its own spec's ``"params"``, and those are
+    recorded instead, so the spec rebuilds the same map.
+    """
     if id not in _GENERATORS:
         close = difflib.get_close_matches(id, list(_GENERATORS), n=3)
         hint = f"; did you mean {', '.join(close)}?" if close else f"; known: {', '.join(sorted(_GENERATORS))}"
@@ -63,8 +84,9 @@ def make(id: str, *, seed: int, **params: Any) -> Terrain:
     bound.apply_defaults()
     arguments = {k: v for k, v in bound.arguments.items() if k != "rng"}
     terrain = function(rng=np.random.default_rng(int(seed)), **arguments)
-    spec = {"generator": id, "params": _jsonable(arguments), "seed": int(seed)}
-    return Terrain(terrain.cost, terrain.image, terrain.cell_px, terrain.meters_per_cell, {**spec, **terrain.spec})
+    extras = dict(terrain.spec)
+    spec = {"generator": id, "params": _jsonable({**arguments, **extras.pop("params", {})}), "seed": int(seed)}
+    return Terrain(terrain.cost, terrain.image, terrain.cell_px, terrain.meters_per_cell, {**spec, **extras})
 
 
 def grid_shape(size: int | tuple[int, int] | list[int]) -> tuple[int, int]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,19 @@ Cell = tuple[int, int]
 
 class TerrainError(ValueError):
     """A map, image or cell that breaks the grid model."""
+
+
+class TerrainFileError(TerrainError):
+    """A file that cannot become a Terrain; the message names the file and the problem."""
+
+    def __init__(self, path: str | Path, problem: str) -> None:
+        super().__init__(f"{path}: {problem}")
+        self.path = str(path)
+        self.problem = problem
+
+    def __reduce__(self) -> tuple:
+        # Rebuilt from its two arguments, so that it crosses from a worker process to the parent intact.
+        return type(self), (self.path, self.problem)
 
 
 def _validated_cost(cost: Any) -> np.ndarray:

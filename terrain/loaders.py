@@ -2,13 +2,16 @@
 
 * :func:`load_occupancy` -- a PNG (or any image OpenCV reads) where black means
   obstacle becomes a uniform-cost grid.
-* :func:`load_orbital` -- a gray orbital image (PNG/TIFF, 8 or 16 bit) and a
-  DEM on the same pixel grid become a Terrain with the (gray, edges) channels
-  of ``mars-synth-v1`` and costs from the same slope rule
-  (:mod:`terrain.slope`).  The DEM is a float (or integer) TIFF/GeoTIFF in
-  metres, read with tifffile, or a HiRISE DTM in PDS ``.IMG`` form, read with
-  rasterio from the optional ``geo`` extra.  Without an image, the DEM is
-  hillshaded instead.
+* :func:`load_orbital` -- an orbital image (PNG/TIFF, 8 or 16 bit, gray or
+  colour, which becomes BT.601 luma) and a DEM become a Terrain with the
+  (gray, edges) channels of ``mars-synth-v1`` and costs from the same slope
+  rule (:mod:`terrain.slope`).  Two georeferenced files are co-registered
+  through their georeferencing (:mod:`terrain.georef`); plain files must
+  share one pixel grid.  The DEM is a float (or integer) TIFF/GeoTIFF in
+  metres, read with tifffile, or a HiRISE DTM in PDS ``.IMG`` form.  rasterio,
+  from the optional ``geo`` extra, reads PDS, the TIFF codecs tifffile lacks
+  (LZW, the floating-point predictor) and georeferencing.  Without an image,
+  the DEM is hillshaded instead.
 
 Every problem a user can cause -- a missing, unreadable or mismatched file,
 or values that cannot be elevations -- raises :class:`TerrainFileError`
@@ -26,7 +29,8 @@ import cv2
 import numpy as np
 
 from . import slope as slope_rule
-from .grid import Terrain, TerrainError
+from .georef import coregister, read_with_rasterio, require_rasterio
+from .grid import Terrain, TerrainError, TerrainFileError
 from .mars import canny_edges, hillshade
 
 #: Elevations at or below this are "no data" markers (HiRISE DTMs use -3.4028e38).
@@ -48,15 +52,10 @@ _JPEG_FRAME_MARKERS = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 #: GeoTIFF tags: ModelPixelScale (pixel size in CRS units) and GDAL's no-data value.
 _MODEL_PIXEL_SCALE = 33550
 _GDAL_NODATA = 42113
-
-
-class TerrainFileError(TerrainError):
-    """A file that cannot become a Terrain; the message names the file and the problem."""
-
-    def __init__(self, path: str | Path, problem: str) -> None:
-        super().__init__(f"{path}: {problem}")
-        self.path = str(path)
-        self.problem = problem
+#: GeoTIFF tags that place pixels on the ground: ModelTiepoint and ModelTransformation.
+_PLACEMENT_TAGS = (33922, 34264)
+#: ITU-R BT.601 luma weights of R, G and B: how a colour orbital image becomes the gray channel.
+LUMA_WEIGHTS = (0.299, 0.587, 0.114)
 
 
 # ---------------------------------------------------------------------- reading
@@ -118,7 +117,30 @@ def _header_size(path: Path) -> tuple[int, int] | None:
     return None
 
 
+def _codec_missing(page: object) -> str:
+    """The compression (and predictor) of a TIFF page that tifffile cannot decode here, or ''.
+
+    Without the imagecodecs package tifffile decodes DEFLATE, LZMA and
+    PackBits but not LZW, JPEG or the floating-point predictor, which real
+    GeoTIFF products (USGS DEMs) use; those go through rasterio instead.
+    """
+    from tifffile import TIFF
+
+    missing = []
+    try:
+        TIFF.DECOMPRESSORS[page.compression]
+    except KeyError:
+        missing.append(f"is {page.compression.name}-compressed")
+    if page.predictor > 1:
+        try:
+            TIFF.UNPREDICTORS[page.predictor]
+        except KeyError:
+            missing.append(f"uses the {page.predictor.name} predictor")
+    return " and ".join(missing)
+
+
 def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
+    """Pixels ((H, W) or (H, W, samples)) and the ModelPixelScale and GDAL_NODATA tags of a TIFF's first image."""
     import tifffile
 
     try:
@@ -126,11 +148,35 @@ def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
             page = tif.pages[0]
             _check_pixels(path, int(page.imagelength), int(page.imagewidth))
             tags = {tag.code: tag.value for tag in page.tags.values() if tag.code in (_MODEL_PIXEL_SCALE, _GDAL_NODATA)}
-            return page.asarray(), tags
+            missing = _codec_missing(page)
+            if not missing:
+                try:
+                    pixels = page.asarray()
+                except ImportError:  # a codec tifffile lists but whose Python module is absent (zstd)
+                    missing = f"is {page.compression.name}-compressed"
+                else:
+                    return (np.moveaxis(pixels, 0, -1) if page.axes.startswith("S") else pixels), tags
     except TerrainFileError:
         raise
     except (tifffile.TiffFileError, ValueError, OSError, IndexError) as error:
         raise TerrainFileError(path, f"not a readable TIFF ({error})") from None
+    return read_with_rasterio(path, f"{missing}; decoding it"), tags
+
+
+def _is_georeferenced(path: Path) -> bool:
+    """Whether a file says where its pixels lie: a GeoTIFF with a tiepoint or transformation, or a PDS product."""
+    if path.suffix.lower() in PDS_SUFFIXES:
+        return True
+    with path.open("rb") as handle:
+        if handle.read(4) not in _TIFF_MAGIC:
+            return False
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tif:
+            return any(code in tif.pages[0].tags for code in _PLACEMENT_TAGS)
+    except (tifffile.TiffFileError, ValueError, OSError, IndexError):
+        return False
 
 
 def _read_raster(path: Path) -> np.ndarray:
@@ -154,19 +200,31 @@ def _read_raster(path: Path) -> np.ndarray:
     return pixels
 
 
-def _as_unit_gray(path: Path, pixels: np.ndarray, allow_colour: bool) -> tuple[np.ndarray, str]:
-    """Pixels scaled to [0, 1] (float64), and how: 8-bit by /255, others by a 0.1-99.9 % stretch."""
-    if pixels.ndim == 3 and pixels.shape[2] == 1:
-        pixels = pixels[..., 0]
-    if pixels.ndim == 3:
-        if not allow_colour:
-            raise TerrainFileError(path, f"has {pixels.shape[2]} channels; an orbital image must be single-band gray")
-        pixels = pixels[..., :3].astype(np.float64).mean(axis=2).astype(pixels.dtype)
+def _single_band(path: Path, pixels: np.ndarray, weights: tuple[float, float, float]) -> np.ndarray:
+    """Gray pixels of the file's own type: colour (RGB) weighted by ``weights``; an alpha channel is ignored."""
+    if pixels.ndim != 3:
+        return pixels
+    if pixels.shape[2] in (1, 2):  # gray, gray + alpha
+        return pixels[..., 0]
+    if pixels.shape[2] not in (3, 4):
+        raise TerrainFileError(path, f"has {pixels.shape[2]} channels; expected gray, RGB or RGBA")
+    gray = pixels[..., :3].astype(np.float64) @ np.asarray(weights)
+    return (np.rint(gray) if np.issubdtype(pixels.dtype, np.integer) else gray).astype(pixels.dtype)
+
+
+def _as_unit_gray(path: Path, pixels: np.ndarray, occupancy: bool) -> tuple[np.ndarray, str]:
+    """Pixels scaled to [0, 1] (float64), and how: 8-bit by /255, others by a 0.1-99.9 % stretch.
+
+    Colour becomes gray by the channel mean for occupancy pictures and by
+    BT.601 luma (:data:`LUMA_WEIGHTS`) for orbital images; 16-bit occupancy
+    pictures are scaled by /65535 rather than stretched.
+    """
+    pixels = _single_band(path, pixels, (1 / 3, 1 / 3, 1 / 3) if occupancy else LUMA_WEIGHTS)
     if pixels.ndim != 2 or min(pixels.shape) < 1:
         raise TerrainFileError(path, f"is not a 2-D image (array shape {pixels.shape})")
     if pixels.dtype == np.uint8:
         return pixels / 255.0, "uint8/255"
-    if pixels.dtype == np.uint16 and allow_colour:
+    if pixels.dtype == np.uint16 and occupancy:
         return pixels / 65535.0, "uint16/65535"
     if not (np.issubdtype(pixels.dtype, np.integer) or np.issubdtype(pixels.dtype, np.floating)):
         raise TerrainFileError(path, f"holds {pixels.dtype} pixels; expected 8- or 16-bit gray")
@@ -180,21 +238,27 @@ def _as_unit_gray(path: Path, pixels: np.ndarray, allow_colour: bool) -> tuple[n
 
 
 def read_gray(path: str | Path) -> tuple[np.ndarray, str]:
-    """A single-band orbital image as float64 in [0, 1], quantised to 8 bits, and the scaling used."""
+    """An orbital image as float64 gray in [0, 1], quantised to 8 bits, and the scaling used.
+
+    Colour images become gray by ITU-R BT.601 luma (0.299 R + 0.587 G +
+    0.114 B, rounded to the file's integer type; alpha is ignored), the
+    brightness a panchromatic camera would record, so the planners see the
+    same kind of channel as on gray products.
+    """
     path = _existing(path)
     pixels = _read_raster(path)
-    gray, scaling = _as_unit_gray(path, pixels, allow_colour=False)
+    gray, scaling = _as_unit_gray(path, pixels, occupancy=False)
     if gray.max() == gray.min():
         raise TerrainFileError(path, f"is a constant image (every pixel {pixels.flat[0]}); there is nothing to see")
+    if pixels.ndim == 3 and pixels.shape[2] > 1:
+        scaling = f"BT.601 luma of {'RGBA' if pixels.shape[2] == 4 else 'RGB'}, {scaling}"
     return np.rint(gray * 255.0) / 255.0, scaling
 
 
 def _read_pds(path: Path) -> tuple[np.ndarray, float | None, float | None]:
-    try:
-        import rasterio
-        from rasterio.errors import RasterioIOError
-    except ImportError:
-        raise TerrainFileError(path, "reading PDS .IMG DTMs needs rasterio: pip install 'roverbench[geo]'") from None
+    rasterio = require_rasterio(path, "reading PDS .IMG DTMs")
+    from rasterio.errors import RasterioIOError
+
     try:
         with rasterio.open(path) as source:
             _check_pixels(path, source.height, source.width)
@@ -216,6 +280,12 @@ def read_dem(path: str | Path, meters_per_pixel: float | None = None) -> tuple[n
     file's georeferencing (GeoTIFF ModelPixelScale, or the PDS label).
     """
     path = _existing(path)
+    dem, sx, sy = _read_elevations(path)
+    return dem, _pixel_size(path, meters_per_pixel, sx, sy)
+
+
+def _read_elevations(path: Path) -> tuple[np.ndarray, float | None, float | None]:
+    """Elevations (NaN = no data), checked to be plausible, and the file's pixel sides when it gives them."""
     suffix = path.suffix.lower()
     if suffix in PDS_SUFFIXES:
         dem, sx, sy = _read_pds(path)
@@ -243,14 +313,18 @@ def read_dem(path: str | Path, meters_per_pixel: float | None = None) -> tuple[n
         raise TerrainFileError(
             path, f"spans {relief:.3g} m of relief; not elevations in metres (wrong units or an unmarked no-data value?)"
         )
-    return dem, _pixel_size(path, meters_per_pixel, sx, sy)
+    return dem, sx, sy
+
+
+def _given_pixel_size(path: Path, given: float | None) -> float | None:
+    if given is not None and not (isinstance(given, (int, float)) and math.isfinite(given) and given > 0):
+        raise TerrainFileError(path, f"meters_per_pixel must be a positive number; got {given!r}")
+    return None if given is None else float(given)
 
 
 def _pixel_size(path: Path, given: float | None, sx: float | None, sy: float | None) -> float:
     if given is not None:
-        if not (isinstance(given, (int, float)) and math.isfinite(given) and given > 0):
-            raise TerrainFileError(path, f"meters_per_pixel must be a positive number; got {given!r}")
-        return float(given)
+        return _given_pixel_size(path, given)
     if sx is None or sy is None:
         raise TerrainFileError(path, "carries no pixel size; pass meters_per_pixel")
     if not math.isclose(sx, sy, rel_tol=1e-3):
@@ -287,7 +361,7 @@ def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5
     if not 0.0 < threshold < 1.0:
         raise TerrainError(f"threshold must be in (0, 1); got {threshold!r}")
     path = _existing(path)
-    gray, _ = _as_unit_gray(path, _read_raster(path), allow_colour=True)
+    gray, _ = _as_unit_gray(path, _read_raster(path), occupancy=True)
     mid = float(np.mean((gray > 0.25) & (gray < 0.75)))
     if mid > MAX_MID_GRAY:
         raise TerrainFileError(
@@ -304,6 +378,21 @@ def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5
     return Terrain(np.where(blocked, np.inf, 1.0), blocked_px.astype(np.float32)[None], cell_px=cell_px, spec=spec)
 
 
+def _hillshaded(dem: np.ndarray, mpp: float, azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """A stand-in orbital image of a DEM: Lambert shading (no cast shadows, so large DTMs stay quick), 8-bit."""
+    filled = np.where(np.isfinite(dem), dem, np.nanmedian(dem))
+    shade = hillshade(filled, mpp, azimuth_deg, elevation_deg, ambient=0.2, shadows=False)
+    return np.rint(np.clip(0.45 * shade / (0.2 + 0.8 * math.sin(math.radians(elevation_deg))), 0, 1) * 255) / 255
+
+
+def _same_grid_dem(dem_path: Path, meters_per_pixel: float | None, cell_px: int) -> tuple[np.ndarray, float]:
+    """A DEM used on its own pixel grid, with its pixel size; it must hold 2 x 2 cells."""
+    dem, mpp = read_dem(dem_path, meters_per_pixel)
+    if min(dem.shape) < 2 * cell_px:
+        raise TerrainFileError(dem_path, f"is {dem.shape[0]}x{dem.shape[1]} px, too small for 2x2 cells of {cell_px} px")
+    return dem, mpp
+
+
 def load_orbital(
     image_path: str | Path | None,
     dem_path: str | Path,
@@ -317,31 +406,42 @@ def load_orbital(
     sun_azimuth_deg: float = 315.0,
     sun_elevation_deg: float = 45.0,
 ) -> Terrain:
-    """An orbital image and its co-registered DEM as a Terrain (channels gray, edges).
+    """An orbital image and a DEM of the same ground as a Terrain (channels gray, edges).
 
-    Costs follow the slope rule of ``mars-synth-v1``; DEM pixels without data
-    make their cell an obstacle.  With ``image_path=None`` the DEM is
-    hillshaded under the given sun instead (Lambert shading, no cast
-    shadows, so that large DTMs stay quick).
+    Costs follow the slope rule of ``mars-synth-v1``; pixels without an
+    elevation make their cell an obstacle.  When both files are
+    georeferenced (GeoTIFF, PDS), they are co-registered through their
+    georeferencing (:mod:`terrain.georef`: one CRS, resampled onto the whole
+    cells of their overlap, recorded in ``spec["georef"]``), and
+    ``meters_per_pixel`` chooses the pixel size of that grid (default: the
+    image's).  Otherwise they must share one pixel grid (the same size), and
+    ``meters_per_pixel`` supplies or overrides the DEM's pixel size.  With
+    ``image_path=None`` the DEM is hillshaded under the given sun instead.
     """
     cell_px = _check_cell_px(cell_px)
-    dem, mpp = read_dem(dem_path, meters_per_pixel)
-    if min(dem.shape) < 2 * cell_px:
-        raise TerrainFileError(dem_path, f"is {dem.shape[0]}x{dem.shape[1]} px, too small for 2x2 cells of {cell_px} px")
+    dem_path = _existing(dem_path)
     if image_path is None:
-        filled = np.where(np.isfinite(dem), dem, np.nanmedian(dem))
-        shade = hillshade(filled, mpp, sun_azimuth_deg, sun_elevation_deg, ambient=0.2, shadows=False)
-        gray = np.rint(np.clip(0.45 * shade / (0.2 + 0.8 * math.sin(math.radians(sun_elevation_deg))), 0, 1) * 255) / 255
-        image_record: dict = {"hillshade": {"azimuth_deg": sun_azimuth_deg, "elevation_deg": sun_elevation_deg}}
+        dem, mpp = _same_grid_dem(dem_path, meters_per_pixel, cell_px)
+        gray = _hillshaded(dem, mpp, sun_azimuth_deg, sun_elevation_deg)
+        records: dict = {"hillshade": {"azimuth_deg": sun_azimuth_deg, "elevation_deg": sun_elevation_deg}}
     else:
+        image_path = _existing(image_path)
         gray, scaling = read_gray(image_path)
-        if gray.shape != dem.shape:
-            raise TerrainFileError(
-                image_path,
-                f"is {gray.shape[0]}x{gray.shape[1]} px but the DEM {Path(dem_path).name} is {dem.shape[0]}x{dem.shape[1]}; "
-                "they must be co-registered on the same pixel grid (resample one of them)",
-            )
-        image_record = {"image": {**_file_record(Path(image_path)), "scaling": scaling}}
+        records = {"image": {**_file_record(image_path), "scaling": scaling}}
+        if _is_georeferenced(image_path) and _is_georeferenced(dem_path):
+            dem = _read_elevations(dem_path)[0]
+            given = _given_pixel_size(dem_path, meters_per_pixel)
+            gray, dem, mpp, records["georef"] = coregister(image_path, gray, dem_path, dem, given, cell_px, MAX_PIXELS)
+        else:
+            dem, mpp = _same_grid_dem(dem_path, meters_per_pixel, cell_px)
+            if gray.shape != dem.shape:
+                unplaced = image_path if not _is_georeferenced(image_path) else dem_path
+                raise TerrainFileError(
+                    image_path,
+                    f"is {gray.shape[0]}x{gray.shape[1]} px but the DEM {dem_path.name} is {dem.shape[0]}x{dem.shape[1]}; "
+                    f"they must be co-registered: on the same pixel grid, or both georeferenced ({unplaced.name} "
+                    "carries no georeferencing; a GeoTIFF with a transform does)",
+                )
     dem, gray = _crop(dem, cell_px), _crop(gray, cell_px)
     cost, _ = slope_rule.slope_cost(dem, mpp, cell_px, max_slope_deg, slope_cost)
     if not np.isfinite(cost).any():
@@ -351,8 +451,8 @@ def load_orbital(
     edges = canny_edges(gray, canny_thresholds[0], canny_thresholds[1], canny_blur_px)
     spec = {
         "loader": "orbital",
-        "dem": {**_file_record(Path(dem_path)), "nodata_fraction": float(np.mean(np.isnan(dem)))},
-        **image_record,
+        "dem": {**_file_record(dem_path), "nodata_fraction": float(np.mean(np.isnan(dem)))},
+        **records,
         "meters_per_pixel": mpp,
         "cropped_px": [int(s) for s in dem.shape],
         "channels": ["gray", "edges"],

@@ -336,3 +336,18 @@ def move_graph(cost: np.ndarray):
         cols.append((rr + dr) * w + (cc + dc))
         weights.append(ACTION_LENGTHS[action] * 0.5 * (cost[rr, cc] + cost[rr + dr, cc + dc]))
     return sparse.csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w))
+
+
+#: Four-neighbour adjacency: with no corner cutting, two free cells are mutually reachable exactly
+#: when a chain of side-by-side free cells joins them (a diagonal move needs both cells beside it free).
+_FOUR_CONNECTED = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], dtype=bool)
+
+
+def largest_region(free: np.ndarray) -> np.ndarray:
+    """Boolean mask of the largest set of mutually reachable free cells (lowest label on ties; all False if none)."""
+    from scipy import ndimage  # scipy's import is paid only by callers that need regions
+
+    labels, count = ndimage.label(free, structure=_FOUR_CONNECTED)
+    if count == 0:
+        return np.zeros_like(free, dtype=bool)
+    return labels == int(np.argmax(np.bincount(labels.ravel())[1:])) + 1

@@ -177,11 +177,12 @@ def agrees_with_file(optimum: np.ndarray, file_length: np.ndarray) -> np.ndarray
 
     A path of length L has at most L / sqrt(2) diagonal moves, each printed
     (sqrt(2) - FILE_SQRT2) short, on top of the rounding to 8 decimals; a
-    larger gap is a data error (the wrong map, an edited file), not noise.
+    larger gap is a data error (the wrong map, an edited file), not noise;
+    so is an unreachable goal (an infinite optimum), whatever the file says.
     """
     optimum, file_length = np.asarray(optimum, dtype=np.float64), np.asarray(file_length, dtype=np.float64)
     allowed = FILE_ROUNDING + (np.sqrt(2.0) - FILE_SQRT2) * optimum / np.sqrt(2.0) + 1e-12 * optimum
-    return np.abs(optimum - file_length) <= allowed
+    return np.isfinite(optimum) & (np.abs(optimum - file_length) <= allowed)
 
 
 def check_scenarios(world: Terrain, scenarios: Scenarios) -> None:

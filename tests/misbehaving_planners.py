@@ -21,8 +21,8 @@ from planners.dijkstra import DijkstraPlanner
 class _Corrupting(DijkstraPlanner):
     """Plans correctly, then returns whatever the subclass's ``corrupt(plan)`` makes of the Plan."""
 
-    def plan(self, terrain, goal, starts, budget=None, seed=None):
-        return self.corrupt(super().plan(terrain, goal, starts, budget, seed))
+    def plan(self, terrain, goal, starts, budget=None, seed=None, **timing):
+        return self.corrupt(super().plan(terrain, goal, starts, budget, seed, **timing))
 
 
 class ReturnsNone(_Corrupting):

@@ -402,3 +402,14 @@ def test_a_terrain_refuses_costs_whose_integer_search_would_overflow() -> None:
         assert all(status.value == "solved" for status in plan.statuses), name
     with pytest.raises(ValueError, match="too large for exact integer search"):
         fixed_point_scale(np.full((8, 8), 1e308))  # a bare array: a clear error, not a math domain error
+
+
+def test_a_file_error_crosses_process_boundaries_intact():
+    """Workers send exceptions to the parent by pickling: the error must come back as itself, message and all."""
+    import pickle
+
+    from terrain import TerrainFileError
+
+    error = pickle.loads(pickle.dumps(TerrainFileError("maps/x.map", "line 3: expected 'height N'")))
+    assert isinstance(error, TerrainFileError) and str(error) == "maps/x.map: line 3: expected 'height N'"
+    assert (error.path, error.problem) == ("maps/x.map", "line 3: expected 'height N'")

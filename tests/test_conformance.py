@@ -35,8 +35,8 @@ def detour(cost: np.ndarray, rover: RoverPlan) -> RoverPlan:
 class Corrupted:
     """Plans as the real planner it is mixed into, then passes rover k of the call through ``corrupt(terrain, k, rover)``."""
 
-    def plan(self, terrain: Terrain, goal, starts, budget=None, seed=None) -> Plan:
-        plan = super().plan(terrain, goal, starts, budget, seed)
+    def plan(self, terrain: Terrain, goal, starts, budget=None, seed=None, **timing) -> Plan:
+        plan = super().plan(terrain, goal, starts, budget, seed, **timing)
         rovers = [self.corrupt(terrain, k, rover) for k, rover in enumerate(plan.rovers)]
         return dataclasses.replace(plan, batch=RoverBatch.from_rovers(rovers, plan.any_angle))
 

@@ -148,3 +148,32 @@ def test_budget_and_seed_validation():
     assert Budget.coerce(2) == Budget(seconds=2.0)
     with pytest.raises(ValueError, match="seed"):
         planners.make("astar").plan(Terrain(np.ones((3, 3))), (0, 0), (2, 2), seed=-3)
+
+
+class LateStart(planners.planner_class("dijkstra")):
+    """Broken on purpose: claims path prefixes but gives each one from the second cell of the path on."""
+
+    name = "late-start"
+
+    def solve_prefix(self, state, starts, moves, seeds):
+        offsets, cells = state.paths.prefixes(starts, moves + 1)
+        keep = np.ones(len(cells), dtype=bool)
+        keep[offsets[:-1][np.diff(offsets) > 0]] = False  # drop each path's first cell
+        return np.concatenate([[0], np.cumsum(np.maximum(np.diff(offsets) - 1, 0))]), cells[keep]
+
+
+def test_the_prefix_check_catches_a_prefix_that_is_not_the_path_start():
+    with pytest.raises(AssertionError, match="the prefix of 0 moves is"):
+        planners.checks.check_path_prefix(LateStart())
+    assert "check_path_prefix" in [check.name for check in planners.planner_checks(planners.make("dijkstra"))]
+    assert "check_path_prefix" not in [check.name for check in planners.planner_checks(planners.make("astar"))]
+
+
+def test_a_path_prefix_tag_needs_solve_prefix_and_is_timed_apart():
+    with pytest.raises(TypeError, match="tagged path_prefix but has no solve_prefix"):
+        type("NoPrefix", (Planner,), {"tags": frozenset({"path_prefix"})})
+    world = Terrain.from_obstacles(np.zeros((6, 9), dtype=bool))
+    timed = planners.make("dijkstra").plan(world, (0, 0), [(5, 8), (3, 3)], prefix_moves=20)
+    assert timed.prefix_seconds is not None and timed.prefix_seconds >= 0.0
+    assert planners.make("dijkstra").plan(world, (0, 0), [(5, 8)]).prefix_seconds is None  # only when asked
+    assert planners.make("astar").plan(world, (0, 0), [(5, 8)], prefix_moves=20).prefix_seconds is None  # whole paths only

@@ -17,11 +17,11 @@ from compare.metrics import (
     polyline_clearance,
     score_rover,
 )
-from compare.queries import Sampling, largest_region, sample_queries
+from compare.queries import Sampling, sample_queries
 from compare.stats import cluster_geometric_mean, cluster_mean, cluster_median, resample_weights
 from planners import RoverPlan, Status
 from planners.dijkstra import cost_to_go
-from terrain import path_cost, path_violation
+from terrain import largest_region, path_cost, path_violation
 from terrain.geometry import polyline_cost, segment_cost
 
 

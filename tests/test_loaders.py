@@ -103,6 +103,14 @@ def test_orbital_pair_reproduces_the_synthetic_scene_through_files(pair, scene):
     assert world.spec["dem"]["file"] == "dtm.tif" and world.spec["image"]["scaling"] == "uint8/255"
 
 
+def test_a_gray_picture_saved_as_colour_loads_as_the_same_gray(pair, scene, tmp_path):
+    colour = tmp_path / "colour.png"
+    cv2.imwrite(str(colour), np.dstack([np.rint(scene.gray * 255).astype(np.uint8)] * 3))
+    world = load_orbital(colour, pair[1], cell_px=4, max_slope_deg=15.0)
+    assert np.array_equal(world.image[0], scene.gray)
+    assert world.spec["image"]["scaling"] == "BT.601 luma of RGB, uint8/255"
+
+
 def test_orbital_16_bit_tiff_image_float32_dem_and_cropping(tmp_path, scene):
     dem = write_dem(tmp_path / "dem32.tif", scene.dem[:62, :63].astype(np.float32))
     image = tmp_path / "img16.tif"
@@ -167,9 +175,9 @@ def test_bad_orbital_pairs_are_rejected_naming_the_file(tmp_path, pair, scene):
         TerrainFileError, match=r"small.png: is 32x64 px but the DEM dtm.tif is 64x64; they must be co-registered"
     ):
         load_orbital(small, dem)
-    colour = tmp_path / "colour.png"
-    cv2.imwrite(str(colour), np.dstack([np.rint(scene.gray * 255).astype(np.uint8)] * 3))
-    with pytest.raises(TerrainFileError, match="colour.png: has 3 channels"):
+    colour = tmp_path / "colour.tif"
+    tifffile.imwrite(colour, np.zeros((64, 64, 5), np.uint8), photometric="minisblack", planarconfig="contig")
+    with pytest.raises(TerrainFileError, match="colour.tif: has 5 channels; expected gray, RGB or RGBA"):
         load_orbital(colour, dem)
     flat = tmp_path / "flat.png"
     cv2.imwrite(str(flat), np.full((64, 64), 90, np.uint8))

@@ -118,3 +118,4 @@ def test_the_files_sqrt2_explains_long_paths_but_not_a_wrong_length() -> None:
     exact = straights + diagonals * np.sqrt(2.0)
     assert round(exact, 8) != 745.79098053 and agrees_with_file(exact, 745.79098053)
     assert not agrees_with_file(exact, 745.79098053 - 1e-6)
+    assert not agrees_with_file(np.inf, 745.79098053)  # an unreachable goal is a data error, not a match

@@ -36,10 +36,11 @@ TESTS = Path(__file__).parent
 #: Deterministic planners of every kind: exact, incremental, any-angle, learned (on the CPU), sampling with a count budget.
 DETERMINISTIC = "dijkstra,astar,dstar_lite,theta_star,dbcnn-coord-ctx,prmstar:iterations=300"
 #: Columns that measure how a run went rather than what it found: timings, memory, processes, clocks, row ids.
-NOT_RESULTS = {"id", "created_at", "started_at", "finished_at", "setup_s", "planning_s", "init_s", "worker_s", "peak_rss_bytes",
-               "rss_method", "cuda_peak_bytes", "worker_pid", "invocation_id"}  # fmt: skip
+NOT_RESULTS = {"id", "created_at", "started_at", "finished_at", "setup_s", "planning_s", "prefix_s", "init_s", "worker_s",
+               "peak_rss_bytes", "rss_method", "cuda_peak_bytes", "worker_pid", "invocation_id"}  # fmt: skip
 SECONDS = re.compile(r"\b\d+(\.\d+)? s\b")
-TIMING_METRICS = {"init_s", "peak_rss_mb", "per_rover_ms", "planning_ms", "setup_ms", "total_ms", "total_time_ratio"}
+TIMING_METRICS = {"init_s", "peak_rss_mb", "per_rover_ms", "planning_ms", "setup_ms", "total_ms", "query_ms", "first20_ms",
+                  "total_time_ratio"}  # fmt: skip
 
 
 #: The broken planners registered here must not outlive the test that needs them.
