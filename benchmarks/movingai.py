@@ -4,8 +4,11 @@
 
 Every problem of the chosen buckets is one query (K = 1) on its map, run as
 a user runs it: ``planner.plan(map, goal, start)``, its setup included;
-``jps`` reuses the map-sized arrays its previous query on the same map left
-(as it does for any caller who plans on one map repeatedly).  A query's
+``jps`` reuses the map-sized arrays and the jump table its previous query on
+the same map left (as it does for any caller who plans on one map
+repeatedly).  The tools take turns query by query, so that a drift in the
+machine's speed during the run (on a shared VM, 20 % between runs of a few
+minutes) falls on all of them alike.  A query's
 time is the best of ``--repeats`` runs; the table gives medians over a map's
 problems.  Our planners must return the scenario's optimal length (within
 the file's rounding, ``terrain.movingai.agrees_with_file``): a mismatch is
@@ -59,7 +62,7 @@ def run(directory: Path, names: list[str], min_bucket: int, max_problems: int | 
     warm = terrain.Terrain.from_obstacles(np.zeros((8, 8), dtype=bool))
     for planner in (jps, astar):
         planner.plan(warm, (7, 7), (0, 0))  # load the compiled kernels
-    rows = []
+    rows, pooled = [], {"times": {}, "expansions": {}, "wrong": {}, "problems": 0}
     for name in names:
         world, chosen = problems(directory, name, min_bucket, max_problems)
         weights = np.where(world.free, 1.0, np.inf).astype(np.float32)
@@ -75,26 +78,42 @@ def run(directory: Path, names: list[str], min_bucket: int, max_problems: int | 
                 expansions[tool].append(plan[0].expansions)
             seconds, _ = best_time(partial(pyastar2d.astar_path, weights, start, goal, allow_diagonal=True), repeats)
             times["pyastar2d"].append(seconds)
-        medians = {tool: statistics.median(values) for tool, values in times.items()}
         wrong = {tool: int((~agrees_with_file(np.array(values), chosen.optimal)).sum()) for tool, values in lengths.items()}
-        row = {
-            "map": name,
-            "problems": len(chosen),
-            "buckets": f">= {min_bucket}",
-            "median_ms": {tool: value * 1e3 for tool, value in medians.items()},
-            "median_expansions": {tool: statistics.median(values) for tool, values in expansions.items()},
-            "not_optimal": wrong,
-            "jps_over_pyastar2d": medians["jps"] / medians["pyastar2d"],
-            "astar_over_jps": medians["astar"] / medians["jps"],
-        }
-        rows.append(row)
-        print(
-            f"{name:<16} n={len(chosen):<5} jps {medians['jps'] * 1e3:7.3f} ms  astar {medians['astar'] * 1e3:7.3f} ms  "
-            f"pyastar2d {medians['pyastar2d'] * 1e3:7.3f} ms  jps/pyastar2d {row['jps_over_pyastar2d']:.3f}  "
-            f"astar/jps {row['astar_over_jps']:.2f}  not optimal: jps {wrong['jps']}, astar {wrong['astar']}",
-            flush=True,
-        )
+        rows.append(summary_row(name, len(chosen), min_bucket, times, expansions, wrong))
+        print_row(rows[-1])
+        for key, values in (("times", times), ("expansions", expansions), ("wrong", wrong)):
+            for tool, value in values.items():
+                pooled[key][tool] = pooled[key].get(tool, 0 if key == "wrong" else []) + value
+        pooled["problems"] += len(chosen)
+    if len(names) > 1:  # the medians over every problem of every map, as one benchmark set
+        rows.append(summary_row("all maps", pooled["problems"], min_bucket, pooled["times"], pooled["expansions"], pooled["wrong"]))
+        print_row(rows[-1])
     return rows
+
+
+def summary_row(name: str, problems: int, min_bucket: int, times: dict, expansions: dict, wrong: dict) -> dict:
+    """Medians of per-query times and expansions, and the ratios the targets are stated in."""
+    medians = {tool: statistics.median(values) for tool, values in times.items()}
+    return {
+        "map": name,
+        "problems": problems,
+        "buckets": f">= {min_bucket}",
+        "median_ms": {tool: value * 1e3 for tool, value in medians.items()},
+        "median_expansions": {tool: statistics.median(values) for tool, values in expansions.items()},
+        "not_optimal": wrong,
+        "jps_over_pyastar2d": medians["jps"] / medians["pyastar2d"],
+        "astar_over_jps": medians["astar"] / medians["jps"],
+    }
+
+
+def print_row(row: dict) -> None:
+    ms, wrong = row["median_ms"], row["not_optimal"]
+    print(
+        f"{row['map']:<16} n={row['problems']:<5} jps {ms['jps']:7.3f} ms  astar {ms['astar']:7.3f} ms  "
+        f"pyastar2d {ms['pyastar2d']:7.3f} ms  jps/pyastar2d {row['jps_over_pyastar2d']:.3f}  "
+        f"astar/jps {row['astar_over_jps']:.2f}  not optimal: jps {wrong['jps']}, astar {wrong['astar']}",
+        flush=True,
+    )
 
 
 def markdown_table(rows: list[dict]) -> str:

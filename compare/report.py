@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from planners import STATUSES
 from planners.base import PREFIX_MOVES
 
 from . import figures, formats
@@ -85,15 +86,36 @@ def _quality_rows(summary: Summary, family: str) -> list[list[str]]:
     return rows
 
 
+def _outcome_blocks(summary: Summary) -> list[Block]:
+    """How the queries ended, as each planner reported it: the share of each rover status (those that occur)."""
+    seen = {status for counts in summary.outcomes.values() for status in counts}
+    statuses = [status.value for status in STATUSES if status.value in seen]
+    rows = []
+    for (label, k), counts in summary.outcomes.items():
+        total = sum(counts.values())
+        if total:
+            rows.append([label, str(k), str(total), *(f"{100 * counts[s] / total:.1f}" for s in statuses)])
+    if not rows:
+        return []
+    return [
+        Block("p", "Outcomes: the status each planner gave its queries, in % of them (`solved` counts before the "
+                   "harness checks the path; docs/contract.md lists the statuses)."),  # fmt: skip
+        _table(["planner", "K", "queries", *(f"{s} %" for s in statuses)], rows),
+    ]
+
+
 def _quality_blocks(summary: Summary) -> list[Block]:
     header = ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "suboptimality (solved)"]
-    header.append("collision %")
+    header.append("illegal path %")
     blocks = [
         Block("h2", "Quality (all queries; failures count)"),
         Block("p", "Rates and scores are over every query, a failure counting as unsuccessful, not optimal, "
-                   "score 0 and ratio infinite; suboptimality (cost / optimum - 1) is the mean over the solved ones. "
-                   "Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
+                   "score 0 and ratio infinite; suboptimality (cost / optimum - 1) is the mean over the solved ones; "
+                   "an illegal path is a returned path that breaks the move rule or enters an obstacle (the harness's "
+                   "verdict; a rollout that stops before an obstacle returns a legal path and ends in `collision`, "
+                   "see Outcomes). Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
         _table(header, _quality_rows(summary, ALL)),
+        *_outcome_blocks(summary),
     ]
     rows = []
     for label in summary.planners:

@@ -81,6 +81,8 @@ class Summary:
     aggregates: dict[tuple[str, int, str, str], Estimate] = field(default_factory=dict)
     paired: dict[tuple[str, int, str, str], Estimate] = field(default_factory=dict)
     tasks: dict[tuple[str, int], Counter] = field(default_factory=dict)
+    #: how the queries ended, by rover status (``planners.Status`` values), per (planner, k)
+    outcomes: dict[tuple[str, int], Counter] = field(default_factory=dict)
     devices: dict[str, str] = field(default_factory=dict)
     failures: dict[str, list[tuple[str, str, int]]] = field(default_factory=dict)
     #: planners whose tasks timed a path prefix (the others' first moves come with the whole path)
@@ -210,6 +212,7 @@ def summarize(store: Store, baseline: str | None = None, save: bool = True) -> S
                         summary.aggregates[(label, k, family, metric)] = estimate
                 if family == ALL:
                     summary.tasks[(label, k)] = Counter(runs["status"][t_mask].tolist())
+                    summary.outcomes[(label, k)] = Counter(queries["status"][q_mask].tolist())
                 if label != chosen:
                     _paired(summary, label, k, family, queries, runs, q_mask, in_q, in_t, qvalues, position, weights)
     for label in labels:

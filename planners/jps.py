@@ -80,12 +80,14 @@ class _Workspace(SearchCells):
             -1,  # the goal: set per call by setup
             int(edge_weight(common, common, 0, scale)),
             int(edge_weight(common, common, 4, scale)),
+            # Every array is written here (np.full), so that its memory pages are mapped now, once per map,
+            # and not one page fault at a time inside the first queries' searches.
             np.full(size, UNREACHED, dtype=np.int64),
-            np.empty(size, dtype=np.int32),  # parent: int32 keeps the working set small (cells < 2**31)
-            np.empty(size, dtype=np.int8),
-            np.zeros(size, dtype=np.bool_),
-            np.zeros(size + 1, dtype=np.int64),
-            np.empty(size, dtype=np.int64),
+            np.full(size, -1, dtype=np.int32),  # parent: int32 keeps the working set small (cells < 2**31)
+            np.full(size, START, dtype=np.int8),
+            np.full(size, False),
+            np.full(size + 1, 0, dtype=np.int32),
+            np.full(size, -1, dtype=np.int32),
         )
 
     def reset(self, start: int) -> None:

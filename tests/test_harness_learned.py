@@ -59,3 +59,14 @@ def test_learned_planner_runs_in_workers_and_its_value_maps_are_stored(tmp_path:
     report = CliRunner().invoke(cli, ["report", str(out)])
     assert report.exit_code == 0, report.output
     assert (out / "figures" / "values_map0.png").exists()
+    report_md = (out / "report.md").read_text()
+    assert "illegal path %" in report_md and "collision %" not in report_md.split("Outcomes")[0]
+    # The outcomes table: each planner's row holds the shares of the statuses its stored queries ended in.
+    lines = [line for line in report_md.splitlines() if line.startswith("| planner | K | queries | solved %")]
+    assert len(lines) == 1
+    columns = [c.strip().removesuffix(" %") for c in lines[0].strip("|").split("|")][3:]
+    row = next(line for line in report_md.splitlines()[report_md.splitlines().index(lines[0]) :] if line.startswith(f"| {label} |"))
+    shares = [float(c) for c in row.strip("|").split("|")[3:]]
+    counts = dict(zip(*np.unique([s for s, _, _ in statuses], return_counts=True)))
+    expected = [100 * counts.get(status, 0) / len(statuses) for status in columns]
+    np.testing.assert_allclose(shares, expected, atol=0.051)
