@@ -342,11 +342,14 @@ def site_paths(overview: SiteOverview, planners: list[str], title: str) -> Figur
 VALUE_MAP_COLUMNS = 4
 
 
-def value_maps(entries: list[tuple[str, np.ndarray]], arrays: dict[str, np.ndarray], goal: tuple[int, int], title: str) -> Figure:
+def value_maps(entries: list[tuple[str, np.ndarray]], arrays: dict[str, np.ndarray], goal: tuple[int, int], title: str,
+               meters_per_cell: float | None = None) -> Figure:  # fmt: skip
     """Each planner's ``value_map`` next to the exact value (minus the cost-to-go) of the same goal.
 
     Both are drawn bright where the goal is near, so higher must mean better
     in the planner's map too (true of the learned planners' max-Q values).
+    Axes as in :func:`sample_paths`: north up, metres when ``meters_per_cell``
+    is known, else cells.
     """
     cost = arrays["cost"]
     h, w = cost.shape
@@ -358,14 +361,18 @@ def value_maps(entries: list[tuple[str, np.ndarray]], arrays: dict[str, np.ndarr
     figure, axes = plt.subplots(rows, columns, figsize=(4.0 * columns, (3.4 * h / w + 0.5) * rows), squeeze=False)
     for ax in axes.flat[len(panels) :]:
         ax.set_visible(False)
-    for ax, (name, values, unit) in zip(axes.flat, panels):
+    length = "m" if meters_per_cell else "cells"
+    for i, (ax, (name, values, unit)) in enumerate(zip(axes.flat, panels)):
         shown = np.ma.masked_where(~np.isfinite(cost) | ~np.isfinite(values), values)
         ax.set_facecolor("0.55")
         image = ax.imshow(shown, cmap="viridis", extent=(0, w, h, 0), interpolation="nearest")
         ax.scatter([goal[1] + 0.5], [goal[0] + 0.5], s=90, c=GOAL_COLOUR, marker="*", edgecolors="white", linewidths=0.8)
         ax.set_title(name, fontsize=9)
-        ax.set_xticks([])
-        ax.set_yticks([])
+        _map_axes(ax, (h, w), meters_per_cell)
+        if i + columns >= len(panels):  # the lowest panel of its column
+            ax.set_xlabel(f"east [{length}]", fontsize=8)
+        if i % columns == 0:
+            ax.set_ylabel(f"south [{length}] (north up)", fontsize=8)
         figure.colorbar(image, ax=ax, fraction=0.046, pad=0.03).set_label(unit, fontsize=8)
     figure.suptitle(title + " (bright: closer to the goal; grey: obstacle or no value)", fontsize=10)
     figure.tight_layout(rect=(0, 0, 1, 0.96))

@@ -340,7 +340,9 @@ def _value_map_blocks(store: Store) -> list[Block]:
             continue
         goal = store.queries(map_index)[goal_index].goal
         title = f"value maps, map {map_index}, goal {goal_index}"
-        blocks.append(Block("figure", title, png=figures.png_bytes(figures.value_maps(found, arrays, goal, title)), name=f"values_map{map_index}"))
+        meters_per_cell = next((m["meters_per_cell"] for m in store.maps() if m["map_index"] == map_index), None)
+        figure = figures.value_maps(found, arrays, goal, title, meters_per_cell)
+        blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"values_map{map_index}"))
     return blocks
 
 
