@@ -62,7 +62,7 @@ def run(directory: Path, names: list[str], min_bucket: int, max_problems: int | 
     warm = terrain.Terrain.from_obstacles(np.zeros((8, 8), dtype=bool))
     for planner in (jps, astar):
         planner.plan(warm, (7, 7), (0, 0))  # load the compiled kernels
-    rows, pooled = [], {"times": {}, "expansions": {}, "wrong": {}, "problems": 0}
+    rows, measured = [], []
     for name in names:
         world, chosen = problems(directory, name, min_bucket, max_problems)
         weights = np.where(world.free, 1.0, np.inf).astype(np.float32)
@@ -79,19 +79,26 @@ def run(directory: Path, names: list[str], min_bucket: int, max_problems: int | 
             seconds, _ = best_time(partial(pyastar2d.astar_path, weights, start, goal, allow_diagonal=True), repeats)
             times["pyastar2d"].append(seconds)
         wrong = {tool: int((~agrees_with_file(np.array(values), chosen.optimal)).sum()) for tool, values in lengths.items()}
-        rows.append(summary_row(name, len(chosen), min_bucket, times, expansions, wrong))
+        measured.append((len(chosen), times, expansions, wrong))
+        rows.append(summary_row(name, min_bucket, *measured[-1]))
         print_row(rows[-1])
-        for key, values in (("times", times), ("expansions", expansions), ("wrong", wrong)):
-            for tool, value in values.items():
-                pooled[key][tool] = pooled[key].get(tool, 0 if key == "wrong" else []) + value
-        pooled["problems"] += len(chosen)
     if len(names) > 1:  # the medians over every problem of every map, as one benchmark set
-        rows.append(summary_row("all maps", pooled["problems"], min_bucket, pooled["times"], pooled["expansions"], pooled["wrong"]))
+        rows.append(summary_row("all maps", min_bucket, *pooled(measured)))
         print_row(rows[-1])
     return rows
 
 
-def summary_row(name: str, problems: int, min_bucket: int, times: dict, expansions: dict, wrong: dict) -> dict:
+def pooled(measured: list[tuple[int, dict, dict, dict]]) -> tuple[int, dict, dict, dict]:
+    """Every map's (problems, times, expansions, not optimal) as one set: counts summed, per-query lists joined."""
+
+    def joined(part: int) -> dict:
+        return {tool: sum((m[part][tool] for m in measured), []) for tool in measured[0][part]}
+
+    wrong = {tool: sum(m[3][tool] for m in measured) for tool in measured[0][3]}
+    return sum(m[0] for m in measured), joined(1), joined(2), wrong
+
+
+def summary_row(name: str, min_bucket: int, problems: int, times: dict, expansions: dict, wrong: dict) -> dict:
     """Medians of per-query times and expansions, and the ratios the targets are stated in."""
     medians = {tool: statistics.median(values) for tool, values in times.items()}
     return {

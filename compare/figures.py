@@ -187,13 +187,20 @@ def _nice_step(extent: float) -> float:
     return next(m * magnitude for m in (1, 2, 5, 10) if extent / (m * magnitude) <= 7)
 
 
-def _map_axes(ax: plt.Axes, shape: tuple[int, int], meters_per_cell: float | None) -> None:
-    """Ticks in metres from the map's north-west corner when the cell size is known, else in cells."""
+def _map_axes(ax: plt.Axes, shape: tuple[int, int], meters_per_cell: float | None, panel: int, columns: int,
+              panels: int) -> None:  # fmt: skip
+    """Ticks in metres from the map's north-west corner when the cell size is known, else in cells; panel ``panel``
+    of a grid of ``panels`` in ``columns`` is labelled east below its column's lowest panel, south on the left."""
     scale = meters_per_cell or 1.0
     for axis, cells in ((ax.xaxis, shape[1]), (ax.yaxis, shape[0])):
         axis.set_major_locator(MultipleLocator(_nice_step(cells * scale) / scale))
         axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value * scale:g}"))
     ax.tick_params(labelsize=7, length=2, pad=1)
+    unit = "m" if meters_per_cell else "cells"
+    if panel + columns >= panels:
+        ax.set_xlabel(f"east [{unit}]", fontsize=8)
+    if panel % columns == 0:
+        ax.set_ylabel(f"south [{unit}] (north up)", fontsize=8)
 
 
 def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.ndarray, goal: tuple[int, int],
@@ -217,13 +224,8 @@ def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.nda
     for ax in axes.ravel()[len(labels):]:
         ax.set_axis_off()
     any_failed = False
-    unit = "m" if meters_per_cell else "cells"
     for i, (ax, label) in enumerate(zip(axes.ravel(), labels)):
-        _map_axes(ax, (h, w), meters_per_cell)
-        if i + columns >= len(labels):  # the lowest panel of its column
-            ax.set_xlabel(f"east [{unit}]", fontsize=8)
-        if i % columns == 0:
-            ax.set_ylabel(f"south [{unit}] (north up)", fontsize=8)
+        _map_axes(ax, (h, w), meters_per_cell, i, columns, len(labels))
         _background(ax, arrays)
         mine, ok = paths.get(label, {}), solved[label]
         for rover, (kind, points) in sorted(mine.items()):
@@ -329,11 +331,9 @@ def site_paths(overview: SiteOverview, planners: list[str], title: str) -> Figur
     if max(overview.cost.shape) > overview.tile_cells:
         handles.append(Line2D([], [], color="0.6", lw=0.8, label=f"tile boundary ({overview.tile_cells} cells)"))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False, borderaxespad=0)
-    _map_axes(ax, (h, w), overview.meters_per_pixel)
+    _map_axes(ax, (h, w), overview.meters_per_pixel, 0, 1, 1)
     ax.set_xlim(0, w)
     ax.set_ylim(h, 0)
-    ax.set_xlabel("east [m]", fontsize=8)
-    ax.set_ylabel("south [m] (north up)", fontsize=8)
     ax.set_title("\n".join(textwrap.wrap(title, 120, break_on_hyphens=False)), fontsize=9, loc="left")
     return figure
 
@@ -361,18 +361,13 @@ def value_maps(entries: list[tuple[str, np.ndarray]], arrays: dict[str, np.ndarr
     figure, axes = plt.subplots(rows, columns, figsize=(4.0 * columns, (3.4 * h / w + 0.5) * rows), squeeze=False)
     for ax in axes.flat[len(panels) :]:
         ax.set_visible(False)
-    length = "m" if meters_per_cell else "cells"
     for i, (ax, (name, values, unit)) in enumerate(zip(axes.flat, panels)):
         shown = np.ma.masked_where(~np.isfinite(cost) | ~np.isfinite(values), values)
         ax.set_facecolor("0.55")
         image = ax.imshow(shown, cmap="viridis", extent=(0, w, h, 0), interpolation="nearest")
         ax.scatter([goal[1] + 0.5], [goal[0] + 0.5], s=90, c=GOAL_COLOUR, marker="*", edgecolors="white", linewidths=0.8)
         ax.set_title(name, fontsize=9)
-        _map_axes(ax, (h, w), meters_per_cell)
-        if i + columns >= len(panels):  # the lowest panel of its column
-            ax.set_xlabel(f"east [{length}]", fontsize=8)
-        if i % columns == 0:
-            ax.set_ylabel(f"south [{length}] (north up)", fontsize=8)
+        _map_axes(ax, (h, w), meters_per_cell, i, columns, len(panels))
         figure.colorbar(image, ax=ax, fraction=0.046, pad=0.03).set_label(unit, fontsize=8)
     figure.suptitle(title + " (bright: closer to the goal; grey: obstacle or no value)", fontsize=10)
     figure.tight_layout(rect=(0, 0, 1, 0.96))

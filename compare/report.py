@@ -300,14 +300,14 @@ def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
                 solved[label] = {int(r) for r, ok in zip(rovers, queries["success"][mask]) if ok == 1 and r < len(goal_queries.starts)}
         if not solved:
             continue
-        family = next((m["family"] for m in store.maps() if m["map_index"] == map_index), "")
+        family = _map_record(store, map_index).get("family", "")
         title = f"map {map_index} ({family}), goal {goal}, first {len(goal_queries.starts)} of K = {k} rovers"
         if from_file:
             title += " (its longest scenario problem)"
         if summary.experiment.map_mode == "perceived":
             title += "\nnon-learned planners planned on the perceived map; every path is judged on the true one drawn here"
-        meters_per_cell = next((m["meters_per_cell"] for m in store.maps() if m["map_index"] == map_index), None)
-        figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title, meters_per_cell)
+        figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title,
+                                      _map_record(store, map_index).get("meters_per_cell"))  # fmt: skip
         blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"paths_map{map_index}"))
     return blocks
 
@@ -329,6 +329,11 @@ def _site_blocks(store: Store, summary: Summary, site: Path | None) -> list[Bloc
                   name="site_paths")]
 
 
+def _map_record(store: Store, map_index: int) -> dict:
+    """The stored record of map ``map_index`` (family, scale, ...), or {} for a map the store does not hold."""
+    return next((m for m in store.maps() if m["map_index"] == map_index), {})
+
+
 def _value_map_blocks(store: Store) -> list[Block]:
     entries: dict[tuple[int, int], list[tuple[str, np.ndarray]]] = {}
     for label, map_index, goal_index, values in store.value_maps():
@@ -340,8 +345,7 @@ def _value_map_blocks(store: Store) -> list[Block]:
             continue
         goal = store.queries(map_index)[goal_index].goal
         title = f"value maps, map {map_index}, goal {goal_index}"
-        meters_per_cell = next((m["meters_per_cell"] for m in store.maps() if m["map_index"] == map_index), None)
-        figure = figures.value_maps(found, arrays, goal, title, meters_per_cell)
+        figure = figures.value_maps(found, arrays, goal, title, _map_record(store, map_index).get("meters_per_cell"))
         blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"values_map{map_index}"))
     return blocks
 

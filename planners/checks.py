@@ -23,6 +23,7 @@ import pickle
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -123,9 +124,9 @@ def _queries(map_: Terrain, count: int = 6, seed: int = 0, unreachable: int = 0)
     return goal, [(int(r), int(c)) for r, c in starts]
 
 
-def _plan(planner: Planner, map_: Terrain, goal, starts, seed: int = 0) -> Plan:
+def _plan(planner: Planner, map_: Terrain, goal, starts, seed: int = 0, **options: Any) -> Plan:
     budget = CHECK_BUDGET if "stochastic" in planner.tags else None
-    return planner.plan(map_, goal, starts, budget=budget, seed=seed)
+    return planner.plan(map_, goal, starts, budget=budget, seed=seed, **options)
 
 
 def _assert_valid_solution(planner: Planner, map_: Terrain, goal, rover, where: str = "") -> None:
@@ -403,8 +404,7 @@ def check_path_prefix(planner: Planner) -> None:
     """
     for i, map_ in enumerate(_plannable(planner, check_maps())):
         goal, starts = _queries(map_, seed=60 + i, unreachable=2)
-        budget = CHECK_BUDGET if "stochastic" in planner.tags else None
-        plan = planner.plan(map_, goal, starts, budget=budget, seed=4, prefix_moves=PREFIX_MOVES)
+        plan = _plan(planner, map_, goal, starts, seed=4, prefix_moves=PREFIX_MOVES)
         assert plan.prefix_seconds is not None and 0.0 <= plan.prefix_seconds < math.inf, (
             f"{planner!r}: Plan.prefix_seconds is {plan.prefix_seconds!r}, not a time"
         )
