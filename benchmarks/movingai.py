@@ -98,6 +98,19 @@ def pooled(measured: list[tuple[int, dict, dict, dict]]) -> tuple[int, dict, dic
     return sum(m[0] for m in measured), joined(1), joined(2), wrong
 
 
+def workspace_times(directory: Path, names: list[str], repeats: int) -> dict[str, float]:
+    """Median ms of making ``jps``'s per-map workspace (arrays and jump table): what a first query on a map adds."""
+    from planners.jps import _Workspace
+
+    medians = {}
+    for name in names:
+        world = terrain.load_movingai(directory / f"{name}.map")
+        _Workspace.allocate(world)  # compile and load the table kernel first
+        medians[name] = statistics.median(best_time(partial(_Workspace.allocate, world), 1)[0] for _ in range(repeats)) * 1e3
+        print(f"{name:<16} jps workspace and jump table {medians[name]:.1f} ms (median of {repeats})", flush=True)
+    return medians
+
+
 def summary_row(name: str, min_bucket: int, problems: int, times: dict, expansions: dict, wrong: dict) -> dict:
     """Medians of per-query times and expansions, and the ratios the targets are stated in."""
     medians = {tool: statistics.median(values) for tool, values in times.items()}
@@ -152,7 +165,11 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="runs per query; its time is the best")
     parser.add_argument("--out", type=Path, help="write the rows as JSON here")
     parser.add_argument("--markdown", action="store_true", help="print the result as a Markdown table at the end")
+    parser.add_argument("--setup-only", action="store_true", help="only time jps's once-per-map workspace (median of --repeats)")
     args = parser.parse_args()
+    if args.setup_only:
+        workspace_times(args.dir, args.maps.split(","), args.repeats)
+        return
     rows = run(args.dir, args.maps.split(","), args.min_bucket, args.max_problems, args.repeats)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
