@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 
 import planners
-from compare.runner import RunConfig, Runner
-from compare.suites import get_suite
+from compare.execution.runner import RunConfig, Runner
+from compare.suites.registry import get_suite
 
 
 def one_run(suite_id: str, planner: str, maps: int, k: int, seed: int, out: Path) -> dict:

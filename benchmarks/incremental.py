@@ -13,7 +13,7 @@ search, timed; building the Terrain is not).  Both costs are checked equal.
 
 Part 2 (navigation): the same kind of map at ``--nav-size``; the rover senses
 within ``--sense`` cells, assumes unknown cells free and replans whenever it
-sees a change (:func:`planners.navigation.navigate`), once with D* Lite and
+sees a change (:func:`compare.suites.navigation.navigate`), once with D* Lite and
 once with A* from scratch.
 
 Times are wall clock; the tables give medians over all repairs and ratios of
@@ -34,8 +34,8 @@ from scipy.sparse import csgraph
 
 import planners
 import terrain
+from compare.suites.navigation import navigate
 from planners.dstar_lite import DStarLite
-from planners.navigation import navigate
 from terrain import Terrain, move_graph
 
 

@@ -18,7 +18,7 @@ wall time (setup + planning, worker start included) is reported too.
 Validity checks per second are measured separately on the first uniform map of each
 size, called from OMPL's C++ as planners call them (state checks in OMPL's
 sampling loop; motion checks inside a 20 000-iteration RRT* solve, with the
-time spent in the callback added up; see ``planners.ompl_worker.measure_rates``),
+time spent in the callback added up; see ``planners.ompl.worker.measure_rates``),
 and per table row (state + motion checks per second of the rover's wall time).
 """
 
@@ -38,7 +38,7 @@ import planners
 import terrain
 from planners import Budget
 from planners.dijkstra import cost_to_go
-from planners.ompl_process import Job, run_jobs
+from planners.ompl.process import Job, run_jobs
 from terrain import Terrain, move_graph
 from terrain.geometry import cell_centre
 
@@ -77,7 +77,7 @@ def build(spec: str, simplify: bool) -> planners.Planner:
 
 
 def check_rates(map_: Terrain, start: tuple[int, int], goal: tuple[int, int], iterations: int) -> dict[str, float]:
-    """Validity and cost callback speeds through OMPL on this map (see ``planners.ompl_worker.measure_rates``)."""
+    """Validity and cost callback speeds through OMPL on this map (see ``planners.ompl.worker.measure_rates``)."""
     rrtstar = planners.make("rrtstar")
     job = Job(
         "rates",

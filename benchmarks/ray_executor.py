@@ -36,11 +36,11 @@ from pathlib import Path
 
 import ray
 
-from compare.executor import LocalProcessExecutor
-from compare.ray_executor import RayExecutor
-from compare.runner import RunConfig, Runner
-from compare.specs import resolve_all
-from compare.suites import get_suite
+from compare.cli.specs import resolve_all
+from compare.execution.executor import LocalProcessExecutor
+from compare.execution.ray_executor import RayExecutor
+from compare.execution.runner import RunConfig, Runner
+from compare.suites.registry import get_suite
 
 EXECUTORS = {"local": LocalProcessExecutor, "ray": RayExecutor}
 

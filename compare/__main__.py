@@ -4,6 +4,6 @@ ImageMagick installs a program called ``compare`` too; when it comes first on
 PATH, this form always reaches roverbench.
 """
 
-from .cli import main
+from compare.cli.main import main
 
 main(prog_name="compare")

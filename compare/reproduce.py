@@ -8,7 +8,7 @@ the table).  Each step writes its artefact atomically and then a line in
 artefact still exists, and training steps resume from their last epoch
 checkpoint.  Nothing here trains, scores or draws by itself: it calls
 :mod:`learned.datasets`, :mod:`learned.training`, :mod:`learned.evaluation`,
-:mod:`learned.plots` and :mod:`compare.figures`.
+:mod:`learned.plots` and :mod:`compare.presentation.figures`.
 """
 
 from __future__ import annotations
@@ -25,10 +25,9 @@ from types import SimpleNamespace
 import numpy as np
 
 import planners
+from compare.cli.executor_options import check_executor
+from compare.execution.ray_cluster import session
 from planners.plan import Status
-
-from .executor_options import check_executor
-from .ray_cluster import session
 
 #: Networks trained on each dataset, in the table's column order; the two variants sit beside ``dbcnn``.
 MODELS = ("dbcnn", "dbcnn-coord", "dbcnn-coord-ctx", "vin", "resnet", "dcnn")
@@ -157,9 +156,8 @@ def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int |
     ``build_dataset`` writes into a scratch directory and renames it when
     complete, so a killed build leaves nothing here that could be mistaken for a dataset.
     """
+    from compare.execution.ray_dataset import build_on_ray
     from learned.datasets import build_dataset, preset
-
-    from .ray_dataset import build_on_ray
 
     if not (directory / "manifest.json").exists():
         name, maps = scale.dataset_preset(suite)
@@ -234,10 +232,10 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     """
     from dataclasses import replace
 
-    from .dataset_suite import DatasetSuite
-    from .executor_options import open_executor
-    from .runner import RunConfig, Runner, command_line
-    from .summary import summarize
+    from compare.cli.executor_options import open_executor
+    from compare.execution.runner import RunConfig, Runner, command_line
+    from compare.results.summary import summarize
+    from compare.suites.dataset import DatasetSuite
 
     suite = DatasetSuite(dataset)
     specs = [planners.spec(name) for name in CLASSICAL] + [
@@ -296,7 +294,7 @@ def _save(figure, out: Path) -> Path:
 def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     """Fig. 5.1 analogue: each network's and A*'s paths from the stored starts of the first test Mars image."""
     import terrain
-    from compare.figures import sample_paths
+    from compare.presentation.figures import sample_paths
     from learned.evaluation import greedy_action_maps
     from learned.rollout import SOLVED, rollout
 
@@ -324,7 +322,7 @@ def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     """Fig. 5.2 analogue: max-over-actions Q of DB-CNN, ResNet and VIN next to the exact value."""
     import torch
 
-    from compare.figures import value_maps
+    from compare.presentation.figures import value_maps
     from learned.evaluation import to_device
     from learned.inputs import batch_inputs
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from . import metrics
+from . import policy_scores
 from .inputs import batch_inputs
 from .models import NetworkConfig
 from .networks import memory_format
@@ -33,13 +33,13 @@ def greedy_action_maps(
 
 def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
     """Accuracy, strict accuracy, success rate and %Opt of given action maps on ``data``."""
-    hit, labelled = metrics.accuracy_counts(actions, data.action_mask)
-    strict_hit, strict_labelled = metrics.strict_counts(actions, data.label)
+    hit, labelled = policy_scores.accuracy_counts(actions, data.action_mask)
+    strict_hit, strict_labelled = policy_scores.strict_counts(actions, data.label)
     solved = optimal = rollouts = 0
     for i in range(len(data)):
         result = rollout(data.cost[i], actions[i], tuple(data.goals[i]), data.starts[i], paths=False)
         solved += int(np.sum(result.codes == SOLVED))
-        optimal += metrics.optimal_counts(result.costs, data.optimal[i])[0]
+        optimal += policy_scores.optimal_counts(result.costs, data.optimal[i])[0]
         rollouts += len(result.codes)
     return {
         "accuracy": hit / max(labelled, 1),

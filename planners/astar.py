@@ -18,7 +18,7 @@ from terrain import Cell, Terrain
 from terrain.moves import edge_weight, fixed_point_scale, padded_cost, padded_offsets, path_costs
 
 from .base import Planner
-from .kernels import HeapSearch
+from .kernels.drive import HeapSearch
 from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED, astar_expand, octile, reset_touched, trace_parents
 from .plan import CODE, Budget, RoverBatch, Status
 

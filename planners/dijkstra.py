@@ -16,7 +16,7 @@ from terrain import Cell, Terrain
 from terrain.moves import edge_weight, fixed_point_scale, padded_cost, padded_offsets, uniform_cost
 
 from .base import BudgetExhausted, Planner
-from .kernels import HeapSearch, run_budgeted
+from .kernels.drive import HeapSearch, run_budgeted
 from .kernels.search import (
     EXHAUSTED,
     OUT_OF_BUDGET,

@@ -26,7 +26,7 @@ from terrain import Cell, Terrain, TerrainError, as_cell
 from terrain.moves import INTEGER_COST_LIMIT, edge_weight, fixed_point_scale, padded_cost, padded_offsets, path_cost
 
 from .base import Planner
-from .kernels import run_budgeted
+from .kernels.drive import run_budgeted
 from .kernels.dstar import DONE, apply_cell_changes, compute_shortest_path, greedy_path, heuristic, rekey
 from .kernels.search import UNREACHED
 from .plan import Budget, RoverPlan, Status

@@ -22,7 +22,7 @@ from terrain.moves import edge_weight, fixed_point_scale, padded_offsets, unifor
 
 from .astar import SearchCells, search_each
 from .base import Planner
-from .kernels import HeapSearch
+from .kernels.drive import HeapSearch
 from .kernels.jps import START, jps_expand, jump_path, max_pushes, straight_jumps
 from .kernels.search import EXHAUSTED, OUT_OF_BUDGET, UNREACHED
 from .plan import Budget, RoverBatch

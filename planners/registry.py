@@ -31,12 +31,12 @@ _BUILTIN = {
     "jps": "planners.jps:JumpPointPlanner",
     "dstar_lite": "planners.dstar_lite:DStarLitePlanner",
     "theta_star": "planners.theta_star:ThetaStarPlanner",
-    "rrtstar": "planners.ompl_planners:RRTStarPlanner",
-    "informed_rrtstar": "planners.ompl_planners:InformedRRTStarPlanner",
-    "bitstar": "planners.ompl_planners:BITStarPlanner",
-    "prmstar": "planners.ompl_planners:PRMStarPlanner",
-    "fmt": "planners.ompl_planners:FMTStarPlanner",
-    "rrtconnect": "planners.ompl_planners:RRTConnectPlanner",
+    "rrtstar": "planners.ompl.planners:RRTStarPlanner",
+    "informed_rrtstar": "planners.ompl.planners:InformedRRTStarPlanner",
+    "bitstar": "planners.ompl.planners:BITStarPlanner",
+    "prmstar": "planners.ompl.planners:PRMStarPlanner",
+    "fmt": "planners.ompl.planners:FMTStarPlanner",
+    "rrtconnect": "planners.ompl.planners:RRTConnectPlanner",
 }
 
 

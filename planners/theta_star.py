@@ -24,7 +24,7 @@ from terrain.geometry import polyline_cost
 from terrain.moves import fixed_point_scale
 
 from .base import Planner
-from .kernels import run_budgeted
+from .kernels.drive import run_budgeted
 from .kernels.search import FOUND, OUT_OF_BUDGET, UNREACHED, trace_parents
 from .kernels.theta import euclidean_bound, theta_expand
 from .plan import Budget, RoverPlan, Status

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from click.testing import CliRunner
 
-from compare.cli import cli
+from compare.cli.main import cli
 
 
 def fails_with_one_line(args: list[str], *expected: str) -> str:

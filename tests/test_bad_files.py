@@ -29,8 +29,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from compare.cli import cli
-from compare.store import LOCK_NAME, Store
+from compare.cli.main import cli
+from compare.results.store import LOCK_NAME, Store
 from learned import storage
 from learned.datasets import build_dataset, preset
 from planners import make
@@ -118,7 +118,7 @@ def copy(experiment: Path, tmp_path: Path) -> Path:
 @pytest.mark.timeout(180)
 def test_a_second_run_is_refused_with_the_first_runs_pid_and_a_killed_run_leaves_no_stale_lock(tmp_path: Path) -> None:
     out = tmp_path / "shared"
-    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli import main; main()"
+    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli.main import main; main()"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
     first = subprocess.Popen(
         [sys.executable, "-c", code, *RUN[:2], "slow:delay=2", *RUN[3:], "--out", str(out)],

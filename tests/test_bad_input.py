@@ -18,7 +18,7 @@ from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 
 import planners
-from compare.cli import cli
+from compare.cli.main import cli
 from learned.weights import shipped
 
 pytestmark = pytest.mark.usefixtures("private_registry")

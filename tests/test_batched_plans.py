@@ -11,8 +11,8 @@ from reference import networkx_costs_to, random_map
 
 import planners
 import terrain
-from compare.metrics import MapContext, length_and_turning, score_plan, score_rover
-from compare.worker import plan_problem
+from compare.execution.worker import plan_problem
+from compare.results.metrics import MapContext, length_and_turning, score_plan, score_rover
 from planners import STATUSES, Plan, RoverBatch, RoverPlan, Status
 from planners.seeds import rover_seeds
 from terrain.moves import pairwise_sum, path_cost, path_costs

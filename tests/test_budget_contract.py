@@ -17,7 +17,7 @@ from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 
 import planners
-from compare.cli import cli
+from compare.cli.main import cli
 from planners import Budget
 from planners.astar import AStarPlanner
 from planners.checks import BUDGET_CHECK_COUNT, check_budget, planner_checks

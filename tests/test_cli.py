@@ -7,7 +7,7 @@ import sys
 
 from click.testing import CliRunner
 
-from compare.cli import cli
+from compare.cli.main import cli
 
 
 def test_list_shows_planners_with_tags():

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from compare.cli import cli
-from compare.dataset_suite import DatasetSuite
-from compare.queries import QuerySamplingError
-from compare.suites import get_suite
+from compare.cli.main import cli
+from compare.suites.dataset import DatasetSuite
+from compare.suites.queries import QuerySamplingError
+from compare.suites.registry import get_suite
 from learned.datasets import build_dataset, open_dataset, preset
 
 

@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from reference import legal_moves, networkx_costs_to
 
 from learned import storage
+from learned.dataset_figure import dataset_figure_from
 from learned.datasets import (
     PRESETS,
     DatasetConfig,
@@ -23,7 +24,6 @@ from learned.datasets import (
     preset,
     split_assignment,
 )
-from learned.figures import dataset_figure_from
 
 ACTIONS = [(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)]
 
@@ -265,7 +265,7 @@ def test_dataset_figure_is_written(tmp_path, grid_dir, mars_dir):
 
 
 def cli():
-    from compare.cli import cli as command
+    from compare.cli.main import cli as command
 
     return command
 

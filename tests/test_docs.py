@@ -37,14 +37,14 @@ def test_readme_python_example_runs(capsys):
 
 
 def test_cli_reference_matches_the_commands():
-    from compare.cli_reference import current_block, reference_markdown
+    from compare.cli.reference import current_block, reference_markdown
 
     page = (DOCS / "cli.md").read_text()
-    assert current_block(page) == reference_markdown(), "docs/cli.md is stale: run python -m compare.cli_reference --write"
+    assert current_block(page) == reference_markdown(), "docs/cli.md is stale: run python -m compare.cli.reference --write"
 
 
 def test_suites_page_lists_every_suite_as_registered():
-    from compare.suites import available_suites
+    from compare.suites.registry import available_suites
 
     page = (DOCS / "suites.md").read_text()
     for suite in available_suites().values():
@@ -58,7 +58,7 @@ def test_suites_page_lists_every_suite_as_registered():
 
 def test_every_planner_list_in_the_docs_resolves():
     """A ``--planners`` example in README.md or docs/ names registered planners with parameters they take."""
-    from compare.specs import resolve_all
+    from compare.cli.specs import resolve_all
 
     pages = [DOCS.parent / "README.md", *sorted(DOCS.glob("*.md"))]
     lists = {

@@ -24,8 +24,8 @@ from reference import networkx_costs_to
 
 import planners
 import terrain
-from compare.cli import cli
-from compare.suites import get_suite
+from compare.cli.main import cli
+from compare.suites.registry import get_suite
 from planners import registry
 
 TESTS = Path(__file__).parent
@@ -275,7 +275,7 @@ SLOW_TASKS = 3 * 2 * 2
 
 
 def _cli_process(out: Path) -> list[str]:
-    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli import main; main()"
+    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli.main import main; main()"
     return [sys.executable, "-c", code, "run", *SLOW_RUN, "--out", str(out)]
 
 
@@ -365,7 +365,7 @@ def test_perceived_map_is_planned_on_but_paths_are_scored_on_the_truth(tmp_path:
 
 
 def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pytest.MonkeyPatch) -> None:
-    from compare.runner import perceived_terrain
+    from compare.execution.runner import perceived_terrain
 
     seen: dict = {}
 
@@ -384,7 +384,7 @@ def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pyte
 @pytest.mark.parametrize("count", [0, 1, 249, 250, 251, 777])
 def test_bulk_insert_stores_every_row_in_order(tmp_path, count):
     """The store's multi-row INSERTs split rows into statements; none may be lost, repeated or reordered."""
-    from compare.store import _insert_rows
+    from compare.results.store import _insert_rows
 
     db = sqlite3.connect(tmp_path / "rows.sqlite")
     db.execute("CREATE TABLE t (i INTEGER, x REAL, s TEXT)")

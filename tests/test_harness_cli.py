@@ -11,9 +11,10 @@ from click.testing import CliRunner
 
 import planners
 import terrain
-from compare import run_cli, suites
-from compare.cli import cli
-from compare.specs import PlannerSpecError, parse_planners
+from compare.cli import run as run_cli
+from compare.cli.main import cli
+from compare.cli.specs import PlannerSpecError, parse_planners
+from compare.suites import registry as suites
 from planners import PlannerSpec, registry
 
 
@@ -85,7 +86,7 @@ def test_list_suites_and_cli_defaults_match_the_registry() -> None:
     assert result.exit_code == 0
     for suite_id in ("grid64-v1", "mixed64-v1", "maze28-v1", "mars128-v1", "grid16-v1"):
         assert suite_id in result.output
-    assert run_cli.DEFAULT_SUITE == suites.DEFAULT_SUITE and run_cli.MAP_MODES == suites.MAP_MODES
+    assert run_cli.DEFAULT_SUITE == suites.DEFAULT_SUITE
 
 
 def test_planner_list_grammar() -> None:

@@ -10,8 +10,8 @@ import numpy as np
 from click.testing import CliRunner
 
 import planners
-from compare.cli import cli
-from compare.suites import get_suite
+from compare.cli.main import cli
+from compare.suites.registry import get_suite
 
 
 def _tiny_vin_weights(directory: Path) -> Path:

@@ -10,15 +10,15 @@ from reference import legal_moves, networkx_costs_to, random_map
 
 import planners
 import terrain
-from compare.metrics import (
+from compare.results.metrics import (
     MapContext,
     illegal_moves,
     length_and_turning,
     polyline_clearance,
     score_rover,
 )
-from compare.queries import Sampling, sample_queries
-from compare.stats import cluster_geometric_mean, cluster_mean, cluster_median, resample_weights
+from compare.results.stats import cluster_geometric_mean, cluster_mean, cluster_median, resample_weights
+from compare.suites.queries import Sampling, sample_queries
 from planners import RoverPlan, Status
 from planners.dijkstra import cost_to_go
 from terrain import largest_region, path_cost, path_violation

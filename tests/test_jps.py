@@ -201,13 +201,13 @@ def test_jump_table_agrees_with_walking_the_grid():
 
 def test_a_search_cut_into_many_chunks_ends_as_one_uncut(monkeypatch):
     """A time budget runs the kernel in chunks: what it holds between them (heap and least-f stack) must survive."""
-    import planners.kernels
+    import planners.kernels.drive
 
     world = Terrain.from_obstacles(np.random.default_rng(13).random((120, 140)) < 0.25)
     cells = np.argwhere(world.free)
     goal, starts = tuple(cells[-1]), cells[:: len(cells) // 12]
     whole = planners.make("jps").plan(Terrain(world.cost), goal, starts).batch
-    monkeypatch.setattr(planners.kernels, "CHUNK", 3)
+    monkeypatch.setattr(planners.kernels.drive, "CHUNK", 3)
     cut = planners.make("jps").plan(Terrain(world.cost), goal, starts, budget=Budget(seconds=60)).batch
     assert np.array_equal(cut.codes, whole.codes) and np.array_equal(cut.points, whole.points)
     assert np.array_equal(cut.expansions, whole.expansions)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from reference import legal_moves, random_free_cell, random_map
 
-from learned import metrics
+from learned import policy_scores as metrics
 from learned.rollout import COLLISION, LOOP, SOLVED, STEP_LIMIT, failure_messages, greedy_actions, rollout
 from planners.plan import Status
 from terrain import path_cost, path_violation

@@ -10,7 +10,7 @@ import torch
 from click.testing import CliRunner
 from safetensors.torch import load_file
 
-from compare.cli import cli
+from compare.cli.main import cli
 from learned.datasets import build_dataset, preset
 from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
 from learned.trainset import from_dataset

@@ -20,8 +20,8 @@ from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 
 import terrain
-from compare.cli import cli
-from compare.dataset_suite import DatasetSuite
+from compare.cli.main import cli
+from compare.suites.dataset import DatasetSuite
 from learned.datasets import PRESETS, open_dataset
 from terrain import TerrainError
 from terrain.generators import map_family

@@ -9,8 +9,8 @@ import pytest
 from scipy.sparse import csgraph
 
 import terrain
+from compare.suites.navigation import REPLANNERS, navigate
 from planners import Status
-from planners.navigation import REPLANNERS, navigate
 from terrain import Terrain, TerrainError, move_graph, path_cost, path_violation
 
 

@@ -16,13 +16,13 @@ from click.testing import CliRunner
 
 import planners
 import terrain
-from compare.cli import cli
+from compare.cli.main import cli
 from planners import Budget, Status
 from planners.astar import AStarPlanner
 from planners.dijkstra import cost_to_go
-from planners.kernels.continuous import motion_clear, point_clear
-from planners.ompl_planners import OMPLUnavailable
-from planners.ompl_process import Job, run_jobs
+from planners.ompl.continuous import motion_clear, point_clear
+from planners.ompl.planners import OMPLUnavailable
+from planners.ompl.process import Job, run_jobs
 from planners.testing import parametrize_with_checks
 from terrain import Terrain, path_cost
 from terrain.geometry import TOUCH_EPS, cell_centre, polyline_blocked, polyline_cost, polyline_length, segment_cost

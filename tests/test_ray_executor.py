@@ -23,12 +23,12 @@ from click.testing import CliRunner
 from test_harness import _alive, _wait_for_tasks
 
 import planners
-from compare.cli import cli
-from compare.executor import LocalProcessExecutor
-from compare.ray_executor import RayExecutor
-from compare.runner import RunConfig, Runner
-from compare.specs import resolve_all
-from compare.suites import get_suite
+from compare.cli.main import cli
+from compare.cli.specs import resolve_all
+from compare.execution.executor import LocalProcessExecutor
+from compare.execution.ray_executor import RayExecutor
+from compare.execution.runner import RunConfig, Runner
+from compare.suites.registry import get_suite
 from learned.datasets import build_dataset, open_dataset, preset
 from learned.trainset import dataset_hash
 
@@ -126,7 +126,7 @@ def test_ctrl_c_stops_the_cluster_and_the_same_command_resumes(ray_cluster: str,
     # 12 tasks, 6 of them 1 s long on 2 workers: seconds of work are left when the Ctrl-C comes, even on a loaded machine
     args = ["run", "--suite", "grid16-v1", "--maps", "3", "--rovers", "1", "--planners", "slow:delay=1.0,astar", "--workers", "2",
             "--executor", "ray", "--ray-address", ray_cluster, "--out", str(out)]  # fmt: skip
-    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli import main; main()"
+    code = "import planners; planners.register('slow', 'harness_planners:SlowPlanner'); from compare.cli.main import main; main()"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")])}
     driver = subprocess.Popen([sys.executable, "-c", code, *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                               text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip

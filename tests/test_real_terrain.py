@@ -17,11 +17,11 @@ from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 from rasterio.transform import Affine
 
-from compare.cli import cli
-from compare.site_overview import SiteOverview, overview, site_pixels
-from compare.store import Store
-from compare.suites import get_suite
-from compare.summary import summarize
+from compare.cli.main import cli
+from compare.presentation.site_overview import SiteOverview, overview, site_pixels
+from compare.results.store import Store
+from compare.results.summary import summarize
+from compare.suites.registry import get_suite
 from terrain import TerrainFileError, georef, load_orbital
 from terrain.loaders import LUMA_WEIGHTS, read_dem, read_gray
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from compare.cli import cli
+from compare.cli.main import cli
 from compare.reproduce import MODELS, PAPER_TABLE, SCALES, STEP_LOG, ReproduceError, reproduce
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -86,8 +86,8 @@ def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny
     import sqlite3
     from contextlib import closing
 
-    from compare.dataset_suite import DatasetSuite
     from compare.reproduce import CLASSICAL
+    from compare.suites.dataset import DatasetSuite
 
     out, _ = tiny
     table = (out / "table.md").read_text()

@@ -12,8 +12,8 @@ import pytest
 from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 
-from compare.cli import cli
-from compare.store import SCHEMA_VERSION, Store
+from compare.cli.main import cli
+from compare.results.store import SCHEMA_VERSION, Store
 
 RUN = ["run", "--suite", "grid16-v1", "--maps", "1", "--rovers", "2", "--workers", "1"]
 

@@ -20,8 +20,8 @@ from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 from reference import networkx_costs_to
 
-from compare.cli import cli
-from compare.scenario_suite import ScenarioSuite, family_of_map, parse_buckets
+from compare.cli.main import cli
+from compare.suites.scenario import ScenarioSuite, family_of_map, parse_buckets
 from terrain import load_movingai
 
 DATA = Path(__file__).parent / "data" / "movingai"

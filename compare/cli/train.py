@@ -1,0 +1,140 @@
+"""``compare train``: imitation-train a learned planner's network on an expert dataset."""
+
+from __future__ import annotations
+
+import shlex
+
+import click
+
+from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand
+from learned.models import MODELS
+
+
+class _UserError(click.ClickException):
+    """A problem the user can fix: one line, exit code 2."""
+
+    exit_code = 2
+
+    def show(self, file: object = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+def _command_line(config, dataset: str, out: str, resume: bool) -> str:
+    """The full command that reproduces this run, every option spelled out (recorded in the weights)."""
+    words = ["compare", "train", "--model", config.model, "--dataset", str(dataset), "--out", str(out)]
+    words += ["--epochs", str(config.epochs), "--batch-size", str(config.batch_size), "--lr", repr(config.lr)]
+    words += ["--lr-decay", repr(config.lr_decay), "--l2", repr(config.l2)]
+    words += ["--seed", str(config.seed), "--cells", config.cells, "--eval-maps", str(config.eval_maps)]
+    if config.max_maps is not None:
+        words += ["--max-maps", str(config.max_maps)]
+    if config.model == "vin":
+        words += ["--vin-iterations", str(config.vin_iterations)]
+    if config.init is not None:
+        words += ["--init", config.init]
+    words += ["--device", config.device] + (["--threads", str(config.threads)] if config.threads else [])
+    return shlex.join(words + (["--resume"] if resume else []))
+
+
+@click.command("train", cls=OneLineCommand)
+@click.option("--model", required=True, type=click.Choice(list(MODELS)), help="Network to train.")
+@click.option(
+    "--dataset",
+    "dataset",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Expert dataset directory (compare dataset build).",
+)
+@click.option("--out", "out", default=None, type=click.Path(file_okay=False), help="Run directory [default: runs/<model>].")
+@click.option("--epochs", default=10, show_default=True, type=click.IntRange(min=1), help="Total epochs (also with --resume).")
+@click.option(
+    "--batch-size", default=16, show_default=True, type=click.IntRange(min=1), help="Maps (map, goal samples) per step."
+)
+@click.option("--lr", default=1e-3, show_default=True, type=FiniteFloat(0, 10, min_open=True), help="Adam learning rate.")
+@click.option(
+    "--lr-decay",
+    default=1.0,
+    show_default=True,
+    type=FiniteFloat(0, 1, min_open=True),
+    help="Learning-rate factor per epoch.",
+)
+@click.option(
+    "--l2", default=1e-5, show_default=True, type=FiniteFloat(0, 1), help="L2 coefficient on the weights (Eq. 7)."
+)
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(0, MAX_SEED), help="Seeds initialisation and data order.")
+@click.option(
+    "--cells",
+    default="all",
+    show_default=True,
+    type=click.Choice(["all", "path"]),
+    help="Labelled cells per map, or only expert-path cells.",
+)
+@click.option("--max-maps", default=None, type=click.IntRange(min=1), help="Use only the first N training maps.")
+@click.option(
+    "--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples per split scored after each epoch."
+)
+@click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN.")
+@click.option("--device", default="auto", show_default=True, help="auto (CUDA if present), cpu, cuda, cuda:1 ...")
+@click.option("--threads", default=None, type=click.IntRange(min=1), help="torch CPU threads [default: torch's choice].")
+@click.option(
+    "--init",
+    default=None,
+    metavar="WEIGHTS",
+    help="Start from these weights (shipped name or file) instead of a fresh initialisation; "
+    "the network must hold each of their tensors (dbcnn-coord weights start a dbcnn-coord-ctx run).",
+)
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
+@click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
+def train_command(
+    model,
+    dataset,
+    out,
+    epochs,
+    batch_size,
+    lr,
+    lr_decay,
+    l2,
+    seed,
+    cells,
+    max_maps,
+    eval_maps,
+    vin_iterations,
+    device,
+    threads,
+    init,
+    resume,
+    progress,
+) -> None:
+    """Train MODEL on DATASET, checkpointing every epoch; writes metrics.csv/json/png and weights.safetensors/json."""
+    from learned.checkpoint import CheckpointError
+    from learned.storage import DatasetError
+    from learned.training import TrainConfig, TrainingError, train
+    from learned.weights import WeightsError
+
+    out = out or f"runs/{model}"
+    try:
+        config = TrainConfig(
+            model=model,
+            epochs=epochs,
+            batch_size=batch_size,
+            lr=lr,
+            lr_decay=lr_decay,
+            l2=l2,
+            seed=seed,
+            cells=cells,
+            max_maps=max_maps,
+            eval_maps=eval_maps,
+            vin_iterations=vin_iterations,
+            device=device,
+            threads=threads,
+            init=init,
+        )
+        command = _command_line(config, dataset, out, resume)
+        sidecar = train(config, dataset, out, resume=resume, progress=progress, command=command)
+    except (TrainingError, DatasetError, CheckpointError, WeightsError) as error:
+        raise _UserError(str(error)) from None
+    metrics = sidecar.get("metrics", {})
+    click.echo(
+        f"{model}: {sidecar['training']['epochs_done']} epochs in {sidecar['training']['train_seconds']:.1f} s training; "
+        f"test accuracy {metrics.get('test_accuracy', float('nan')):.3f}, test success {metrics.get('test_success', float('nan')):.3f}; "
+        f"weights in {out}/weights.safetensors"
+    )

@@ -1,0 +1,65 @@
+"""How estimates are written in tables: value, then the 95 % interval in brackets."""
+
+from __future__ import annotations
+
+import math
+
+from compare.results.stats import Estimate
+
+MISSING = "-"
+
+
+def _number(x: float, digits: int) -> str:
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if math.isnan(x):
+        return "nan"
+    text = f"{x:.{digits}f}"
+    return text[1:] if text.startswith("-") and float(text) == 0 else text  # no "-0.000"
+
+
+def _with_sign(text: str) -> str:
+    return text if text.startswith("-") or text == "nan" else "+" + text
+
+
+def _adaptive(x: float) -> str:
+    """Times: three significant digits, whatever the magnitude."""
+    if math.isinf(x) or math.isnan(x) or x == 0:
+        return _number(x, 0)
+    return f"{x:.{max(0, 2 - math.floor(math.log10(abs(x))))}f}"
+
+
+def with_interval(estimate: Estimate | None, value: callable, ci: bool = True) -> str:
+    if estimate is None:
+        return MISSING
+    text = value(estimate.value)
+    if ci and estimate.low is not None and estimate.high is not None:
+        text += f" [{value(estimate.low)}, {value(estimate.high)}]"
+    return text
+
+
+def percent(estimate: Estimate | None, ci: bool = True) -> str:
+    """A rate in percent: ``94.0 [90.1, 97.2]``."""
+    return with_interval(estimate, lambda x: _number(100.0 * x, 1), ci)
+
+
+def fixed(estimate: Estimate | None, digits: int = 3, ci: bool = True) -> str:
+    return with_interval(estimate, lambda x: _number(x, digits), ci)
+
+
+def signed_percent(estimate: Estimate | None, ci: bool = True) -> str:
+    """A difference of rates in percentage points: ``+2.0 [-1.0, +5.1]``."""
+    return with_interval(estimate, lambda x: _with_sign(_number(100.0 * x, 1)), ci)
+
+
+def signed(estimate: Estimate | None, digits: int = 3, ci: bool = True) -> str:
+    return with_interval(estimate, lambda x: _with_sign(_number(x, digits)), ci)
+
+
+def timing(estimate: Estimate | None, ci: bool = True) -> str:
+    return with_interval(estimate, _adaptive, ci)
+
+
+def ratio(estimate: Estimate | None, ci: bool = True) -> str:
+    """A time ratio: ``0.42x [0.40, 0.45]``."""
+    return with_interval(estimate, lambda x: _adaptive(x) + "x", ci)

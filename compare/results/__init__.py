@@ -1,0 +1,2 @@
+"""What came out: per-query metrics, the results store, aggregates with confidence intervals.
+"""
