@@ -27,16 +27,16 @@ from planners.dijkstra import cost_to_go
 
 
 def _machine() -> str:
-    from learned.datasets import default_workers
+    from planners.child_processes import usable_cpus
 
-    return f"{platform.processor() or platform.machine()}, {default_workers()} CPUs usable, Python {platform.python_version()}"
+    return f"{platform.processor() or platform.machine()}, {usable_cpus()} CPUs usable, Python {platform.python_version()}"
 
 
 def _build(name: str, maps: int, workers: int, keep: str | None) -> dict:
     config = preset(name, maps=maps)
     root = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="roverbench-bench-")) / name
     started = time.perf_counter()
-    data = build_dataset(config, root, workers=workers, progress=False, preset_name=name)
+    data = build_dataset(config, root, workers=workers, preset_name=name)
     seconds = time.perf_counter() - started
     size = sum(p.stat().st_size for p in root.iterdir())
     result = {

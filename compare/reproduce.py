@@ -27,12 +27,12 @@ import numpy as np
 import planners
 from compare.cli.executor_options import check_executor
 from compare.execution.ray_cluster import session
+from learned.models import MODELS as LEARNED_MODELS
+from learned.progress import Progress
 from planners.plan import Status
 
-#: Networks trained on each dataset, in the table's column order; the two variants sit beside ``dbcnn``.
-MODELS = ("dbcnn", "dbcnn-coord", "dbcnn-coord-ctx", "vin", "resnet", "dcnn")
-#: Networks whose value maps the paper shows in Fig. 5.2 (plus the variants).
-VALUE_MAP_MODELS = ("dbcnn", "dbcnn-coord", "dbcnn-coord-ctx", "resnet", "vin")
+#: Networks trained on each dataset, in the table's column order: every model of ``learned.models.MODELS``.
+MODELS = tuple(LEARNED_MODELS)
 CLASSICAL = ("astar", "dijkstra")
 SUITES = ("grid", "mars")
 #: Map modes of the harness runs per suite: Mars rovers are also scored planning on the perceived map.
@@ -57,8 +57,6 @@ PAPER_TABLE = {
         "dcnn": {"Acc1": 13.0, "Acc2": 12.7, "SR1": 1.1, "SR2": 1.3, "ET": 40.8},
     },
 }
-PAPER_NAMES = {"dbcnn": "DB-CNN", "dbcnn-coord": "DB-CNN + coords", "dbcnn-coord-ctx": "DB-CNN + coords + context",
-               "vin": "VIN", "resnet": "ResNet", "dcnn": "DCNN"}  # fmt: skip
 SUITE_TITLES = {"grid": "Grid maps", "mars": "Martian images"}
 
 
@@ -149,8 +147,8 @@ def _check_record(out: Path, scale: Scale) -> None:
 # ------------------------------------------------------------------ steps
 
 
-def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: bool, executor: str = "local",
-                       ray_address: str | None = None) -> Path:  # fmt: skip
+def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int | None, progress: Progress | None = None,
+                       executor: str = "local", ray_address: str | None = None) -> Path:  # fmt: skip
     """Build the suite's dataset; a complete one already there (a run killed before logging this step) is reused.
 
     ``build_dataset`` writes into a scratch directory and renames it when
@@ -169,7 +167,7 @@ def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int |
     return directory / "manifest.json"
 
 
-def train_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, progress: bool) -> Path:
+def train_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, progress: Progress | None = None) -> Path:
     """Train (or continue training) one network to ``scale.epochs``; returns its weights sidecar."""
     from learned import checkpoint
     from learned.training import TrainConfig, train
@@ -182,14 +180,11 @@ def train_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, 
     return run / "weights.json"
 
 
-def _load(model: str, run: Path, data, device: str):
-    """(network, network config, torch device) of a finished run."""
-    from learned.networks import network_from_weights, resolve_device
-    from learned.weights import resolve
+def _trained_network(model: str, run: Path, data, device: str):
+    """(network, network config, torch device) of a finished run, loaded as the planners load theirs."""
+    from learned.weights import load_network
 
-    found = resolve(run / "weights.safetensors", model, data.image_channels, data.cell_px)
-    torch_device = resolve_device(device)
-    return network_from_weights(found).to(torch_device), found.config, torch_device
+    return load_network(run / "weights.safetensors", model, data.image_channels, data.cell_px, device)
 
 
 def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, out: Path) -> Path:
@@ -203,7 +198,7 @@ def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: st
     if scale.final_train_samples is not None:
         train_set = train_set.subset(slice(0, scale.final_train_samples))
     test_set = from_dataset(data, "test")
-    network, config, torch_device = _load(model, run, test_set, device)
+    network, config, torch_device = _trained_network(model, run, test_set, device)
     history = json.loads((run / "metrics.json").read_text())
     scores = {
         "train": evaluate(network, config, train_set, torch_device),
@@ -266,7 +261,7 @@ def curves_step(suite: str, runs: Path, out: Path) -> Path:
     """Fig. 4.1 analogue: every network's loss and accuracy per epoch on one dataset."""
     from learned.plots import plot_histories
 
-    histories = {PAPER_NAMES[m]: json.loads((runs / m / "metrics.json").read_text()) for m in MODELS}
+    histories = {LEARNED_MODELS[m].label: json.loads((runs / m / "metrics.json").read_text()) for m in MODELS}
     scratch = out.with_name(f".{out.stem}.tmp.png")
     plot_histories(histories, scratch, f"Training curves on {SUITE_TITLES[suite]} (analogue of the paper's Fig. 4.1)")
     os.replace(scratch, out)
@@ -303,9 +298,9 @@ def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     paths: dict[str, dict] = {}
     solved: dict[str, set[int]] = {}
     for model in MODELS:
-        network, config, torch_device = _load(model, runs / model, sample, device)
+        network, config, torch_device = _trained_network(model, runs / model, sample, device)
         result = rollout(cost, greedy_action_maps(network, config, sample, torch_device)[0], goal, starts)
-        label = PAPER_NAMES[model]
+        label = LEARNED_MODELS[model].label
         paths[label] = {k: ("cells", result.path(k)) for k in range(len(starts))}
         solved[label] = {k for k in range(len(starts)) if result.codes[k] == SOLVED}
     plan = planners.make("astar").plan(terrain.Terrain(cost), goal, [tuple(int(v) for v in s) for s in starts])
@@ -319,7 +314,7 @@ def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
 
 
 def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
-    """Fig. 5.2 analogue: max-over-actions Q of DB-CNN, ResNet and VIN next to the exact value."""
+    """Fig. 5.2 analogue: max-over-actions Q of the networks the paper shows there (and the variants) next to the exact value."""
     import torch
 
     from compare.presentation.figures import value_maps
@@ -329,11 +324,11 @@ def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     sample = _test_sample(dataset)
     goal = tuple(int(v) for v in sample.goals[0])
     entries = []
-    for model in VALUE_MAP_MODELS:
-        network, config, torch_device = _load(model, runs / model, sample, device)
+    for model in (m for m in MODELS if LEARNED_MODELS[m].value_map):
+        network, config, torch_device = _trained_network(model, runs / model, sample, device)
         x = to_device(batch_inputs(sample.images, sample.goals, sample.cell_px, config.coords), torch_device, config)
         with torch.inference_mode():
-            entries.append((PAPER_NAMES[model], network(x)[0].float().cpu().numpy().max(axis=0)))
+            entries.append((LEARNED_MODELS[model].label, network(x)[0].float().cpu().numpy().max(axis=0)))
     arrays = {"cost": sample.cost[0], "image": sample.images[0, 0]}
     return _save(value_maps(entries, arrays, goal, "Value maps on a test Mars image (analogue of Fig. 5.2)"), out)
 
@@ -348,7 +343,7 @@ def _percent(value: float) -> str:
 def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]]) -> str:
     """Table 4.1 analogue: each cell 'ours (paper)'; then %Opt and strict accuracy."""
     lines = [f"Scale `{scale.name}`; each cell: this run (the paper's Table 4.1 value).", ""]
-    lines.append("| dataset | metric | " + " | ".join(PAPER_NAMES[m] for m in MODELS) + " |")
+    lines.append("| dataset | metric | " + " | ".join(LEARNED_MODELS[m].label for m in MODELS) + " |")
     lines.append("|---|---|" + "---:|" * len(MODELS))
     rows = [("Acc1", "train", "accuracy"), ("Acc2", "test", "accuracy"), ("SR1", "train", "success"), ("SR2", "test", "success")]
     for suite in SUITES:
@@ -406,9 +401,13 @@ class Outcome:
     skipped: tuple[str, ...]
 
 
-def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers: int | None = None, progress: bool = True,
-              say: Callable[[str], None] = lambda text: None, executor: str = "local", ray_address: str | None = None) -> Outcome:  # fmt: skip
+def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers: int | None = None,
+              progress: Progress | None = None, say: Callable[[str], None] = lambda text: None, executor: str = "local",
+              ray_address: str | None = None) -> Outcome:  # fmt: skip
     """Run (or continue) the whole reproduction at ``scale_name`` in ``out``.
+
+    ``progress`` is told how each dataset build and training run advances;
+    ``say`` gets one line as each step starts.
 
     With ``executor="ray"`` the dataset builds and the harness runs go to Ray
     (one connection for the whole reproduction); training and scoring stay here.
@@ -420,7 +419,7 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
         return _reproduce(SCALES[scale_name], Path(out), device, workers, progress, say, executor, ray_address)
 
 
-def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progress: bool, say: Callable[[str], None],
+def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progress: Progress | None, say: Callable[[str], None],
                executor: str, ray_address: str | None) -> Outcome:  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)
     _check_record(out, scale)

@@ -7,10 +7,11 @@ reachability -- all from :func:`planners.dijkstra.cost_to_go`, the exact
 search every planner is scored against.
 
 Reproducibility: map ``i`` uses seeds derived from ``SeedSequence(seed,
-spawn_key=(i, attempt))`` only, so the arrays are byte-identical whatever the
-number of workers.  A map whose free space cannot host the requested queries
-(no connected pair of free cells, or no start within the distance band) is
-redrawn with the next ``attempt``; the seed actually used is stored per map
+spawn_key=(i, attempt))`` only (one of the streams :mod:`planners.seeds`
+names), so the arrays are byte-identical whatever the number of workers.  A
+map whose free space cannot host the requested queries (no connected pair of
+free cells, or no start within the distance band) is redrawn with the next
+``attempt``; the seed actually used is stored per map
 (``map_seed``), so ``terrain.make(generator, seed=map_seed[i], **params)``
 rebuilds it.  Goals are drawn uniformly from the largest connected free
 region (under the move rule, 4-connected free cells are exactly the mutually
@@ -27,17 +28,20 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import terrain
+from planners.child_processes import usable_cpus
 from planners.dijkstra import cost_to_go
+from planners.seeds import SPLIT_STREAM, int_seed, stream
+from planners.versions import roverbench_version
 from terrain import ACTION_NAMES, Terrain
 
 from . import storage
+from .progress import Progress
 from .storage import DatasetCorruptError, DatasetError
 
 FORMAT = "roverbench-expert-dataset"
@@ -48,7 +52,6 @@ GOAL_TRIES = 16
 TRAIN, TEST = 0, 1
 #: 1/7 of the maps, chosen by a seeded permutation, are the test split (as in the paper).
 TEST_FRACTION = 1 / 7
-_SPLIT_KEY = (2**32 - 1,)
 
 
 @dataclass(frozen=True)
@@ -145,8 +148,8 @@ class MapLabels:
 
 def _seeds(seed: int, index: int, attempt: int) -> tuple[int, np.random.Generator]:
     """(terrain seed, sampling generator) of one map attempt, from the dataset seed alone."""
-    terrain_seq, sample_seq = np.random.SeedSequence(seed, spawn_key=(index, attempt)).spawn(2)
-    return int(terrain_seq.generate_state(1, np.uint64)[0] >> np.uint64(1)), np.random.default_rng(sample_seq)
+    terrain_seq, sample_seq = stream(seed, index, attempt).spawn(2)
+    return int_seed(terrain_seq, wide=True), np.random.default_rng(sample_seq)
 
 
 def _pick(rng: np.random.Generator, candidates: np.ndarray, k: int) -> np.ndarray:
@@ -236,7 +239,7 @@ def _array_layout(config: DatasetConfig, probe: Terrain) -> dict[str, tuple[tupl
 
 def split_assignment(maps: int, seed: int) -> np.ndarray:
     """0 (train) or 1 (test) per map: a seeded permutation, its first round(maps / 7) maps are test."""
-    order = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=_SPLIT_KEY)).permutation(maps)
+    order = np.random.default_rng(stream(seed, SPLIT_STREAM)).permutation(maps)
     split = np.full(maps, TRAIN, dtype=np.uint8)
     split[order[: round(maps * TEST_FRACTION)]] = TEST
     return split
@@ -289,63 +292,45 @@ def _chunks(maps: int, workers: int) -> list[tuple[int, int]]:
     return [(start, min(maps, start + size)) for start in range(0, maps, size)]
 
 
-class _Progress:
-    """A rich progress bar (or nothing) as a context manager that yields ``tick(n)``."""
-
-    def __init__(self, enabled: bool, total: int, label: str) -> None:
-        self.enabled, self.total, self.label = enabled, total, label
-
-    def __enter__(self) -> Callable[[int], None]:
-        if not self.enabled:
-            return lambda n: None
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-        self.bar = Progress(
-            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn()
-        )
-        self.bar.start()
-        task = self.bar.add_task(self.label, total=self.total)
-        return lambda n: self.bar.advance(task, n)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.enabled:
-            self.bar.stop()
+#: ``fill``'s last argument, ``add(n)``: n more maps are written (``add(0)`` says the workers have started).
+MapCounter = Callable[[int], None]
 
 
-def _run(directory: Path, config: DatasetConfig, expected: tuple, workers: int, progress: _Progress) -> None:
+def _map_counter(progress: Progress | None, label: str, total: int) -> MapCounter:
+    """Counts the maps written and reports the running count to ``progress`` (when there is one)."""
+    done = 0
+
+    def add(n: int) -> None:
+        nonlocal done
+        done += n
+        if progress:
+            progress(label, done, total, "")
+
+    return add
+
+
+def _run(directory: Path, config: DatasetConfig, expected: tuple, workers: int, add: MapCounter) -> None:
     chunks = _chunks(config.maps, workers)
     if workers == 1:
         writer = _Writer(str(directory), config, expected)
-        with progress as tick:
-            for bounds in chunks:
-                tick(writer.write(range(*bounds)))
+        add(0)
+        for bounds in chunks:
+            add(writer.write(range(*bounds)))
         return
-    # fork (Linux) starts workers at once; they are forked before the progress
-    # bar starts its thread.  A worker that dies breaks the executor with an
-    # error instead of hanging the build.
+    # fork (Linux) starts workers at once, at the first submit; the first
+    # report comes after it, so a progress bar's thread starts after the fork.
+    # A worker that dies breaks the executor with an error instead of hanging the build.
     context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
     initargs = (str(directory), config, expected)
     with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=initargs) as pool:
         futures = [pool.submit(_work, bounds) for bounds in chunks]
         try:
-            with progress as tick:
-                for done in as_completed(futures):
-                    tick(done.result())
+            add(0)
+            for done in as_completed(futures):
+                add(done.result())
         except BaseException:
             pool.shutdown(cancel_futures=True)
             raise
-
-
-def _roverbench_version() -> str:
-    try:
-        return version("roverbench")
-    except PackageNotFoundError:
-        return "unknown"
-
-
-def default_workers() -> int:
-    """The CPUs this process may use."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def build_dataset(
@@ -353,9 +338,9 @@ def build_dataset(
     out: str | Path,
     *,
     workers: int | None = None,
-    progress: bool = True,
+    progress: Progress | None = None,
     preset_name: str | None = None,
-    fill: Callable[[Path, DatasetConfig, tuple, int, _Progress], None] | None = None,
+    fill: Callable[[Path, DatasetConfig, tuple, int, MapCounter], None] | None = None,
 ) -> Dataset:
     """Generate, label and store a dataset in the new directory ``out``; returns it opened.
 
@@ -365,8 +350,11 @@ def build_dataset(
     the stale ``.partial`` and starts again -- only when its build marker shows
     that a build made it (:func:`learned.storage.claim_scratch`): a
     ``.partial`` holding anything else is refused, never deleted.
+    ``workers`` defaults to every usable CPU (a build has no timings to
+    protect); ``progress`` (:data:`learned.progress.Progress`) is told the
+    number of maps written as it grows.
     """
-    workers = default_workers() if workers is None else workers
+    workers = usable_cpus() if workers is None else workers
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise DatasetError(f"workers must be a positive integer; got {workers!r}")
     workers = min(workers, config.maps)
@@ -385,8 +373,9 @@ def build_dataset(
         os.close(lock)
 
 
-def _build(config: DatasetConfig, directory: Path, scratch: Path, workers: int, progress: bool, preset_name: str | None,
-           fill: Callable[[Path, DatasetConfig, tuple, int, _Progress], None], started: float) -> Dataset:  # fmt: skip
+def _build(config: DatasetConfig, directory: Path, scratch: Path, workers: int, progress: Progress | None,
+           preset_name: str | None, fill: Callable[[Path, DatasetConfig, tuple, int, MapCounter], None],
+           started: float) -> Dataset:  # fmt: skip
     probe = label_map(config, 0).terrain
     config = replace(config, params=probe.spec["params"])  # every map is made from the parameters the manifest records
     layout = _array_layout(config, probe)
@@ -395,11 +384,11 @@ def _build(config: DatasetConfig, directory: Path, scratch: Path, workers: int, 
     arrays["split"][:] = split
     del arrays
     expected = (probe.shape, probe.image.shape, probe.cell_px, probe.meters_per_cell)
-    fill(scratch, config, expected, workers, _Progress(progress, config.maps, f"{config.generator} x{config.maps}"))
+    fill(scratch, config, expected, workers, _map_counter(progress, f"{config.generator} x{config.maps}", config.maps))
     manifest = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "roverbench_version": _roverbench_version(),
+        "roverbench_version": roverbench_version(),
         "preset": preset_name,
         "generator": {
             "id": config.generator,

@@ -1,11 +1,19 @@
-"""Model ids and network configurations, without importing torch.
+"""The learned models, one table, without importing torch.
 
 A *model id* names an architecture plus its input choices: ``dbcnn``,
 ``vin``, ``resnet`` and ``dcnn`` are the paper's networks; ``dbcnn-coord`` is
 DB-CNN fed goal-relative coordinate channels as well (see
 :mod:`learned.inputs`), the variant the paper's network needs to see a
-distant goal.  ``NetworkConfig`` is what a weights file records to rebuild
-the network exactly.
+distant goal; ``dbcnn-coord-ctx`` adds a coarse context branch to it, so
+each cell sees the obstacles of the whole map.
+
+:data:`MODELS` is the only list of them: the planner classes
+(:mod:`learned.planners`), the training command's choices, the
+reproduction's tables and figures, and the model table of docs/models.md
+all come from it.  A new model is one :class:`Model` row here, plus its line
+in ``[project.entry-points."roverbench.planners"]`` of pyproject.toml
+(entry points are static; a test checks the two agree).
+``NetworkConfig`` is what a weights file records to rebuild the network exactly.
 """
 
 from __future__ import annotations
@@ -16,16 +24,69 @@ from dataclasses import asdict, dataclass
 from .inputs import input_channels
 
 ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn")
+#: Where the planner classes made from :data:`MODELS` live (the module their entry points name).
+PLANNER_MODULE = "learned.planners"
 
-#: model id -> (architecture, coordinate channels)
-MODELS: dict[str, tuple[str, bool]] = {
-    "dbcnn": ("dbcnn", False),
-    "dbcnn-coord": ("dbcnn", True),
-    "dbcnn-coord-ctx": ("dbcnn-ctx", True),
-    "vin": ("vin", False),
-    "resnet": ("resnet", False),
-    "dcnn": ("dcnn", False),
-}
+
+@dataclass(frozen=True)
+class Model:
+    """One learned model: its network, its inputs, and how planners, tables and figures name it."""
+
+    id: str
+    arch: str
+    #: fed the goal-relative coordinate channels too
+    coords: bool
+    #: its name in the reproduction's tables and figures (the paper's, where the paper has the network)
+    label: str
+    #: the planner's one-line description (``planners.available()``, ``compare planners``)
+    description: str
+    #: the name of its planner class in :data:`PLANNER_MODULE`; stored results record it, so it never changes
+    planner_class: str
+    #: drawn in the reproduction's value-map figure (the Fig. 5.2 analogue)
+    value_map: bool = True
+
+    def __post_init__(self) -> None:
+        if self.arch not in ARCHITECTURES:
+            raise ValueError(f"model {self.id!r}: unknown architecture {self.arch!r}; known: {', '.join(ARCHITECTURES)}")
+
+    @property
+    def entry_point(self) -> str:
+        """The target of its ``roverbench.planners`` entry point in pyproject.toml."""
+        return f"{PLANNER_MODULE}:{self.planner_class}"
+
+
+def _by_id(*models: Model) -> dict[str, Model]:
+    table = {model.id: model for model in models}
+    if len(table) != len(models):
+        raise ValueError("two learned models share an id")
+    return table
+
+
+#: Every learned model by id, in the order of the reproduction's table columns.
+MODELS: dict[str, Model] = _by_id(
+    Model(id="dbcnn", arch="dbcnn", coords=False, label="DB-CNN", planner_class="DBCNNPlanner",
+          description="DB-CNN (paper Table 3.1): one forward pass gives Q everywhere, greedy rollouts"),
+    Model(id="dbcnn-coord", arch="dbcnn", coords=True, label="DB-CNN + coords", planner_class="DBCNNCoordPlanner",
+          description="DB-CNN fed goal-relative coordinate channels too (so it sees where a distant goal is)"),
+    Model(id="dbcnn-coord-ctx", arch="dbcnn-ctx", coords=True, label="DB-CNN + coords + context",
+          planner_class="DBCNNCoordContextPlanner",
+          description="dbcnn-coord plus a coarse context branch, so each cell sees the obstacles of the whole map"),
+    Model(id="vin", arch="vin", coords=False, label="VIN", planner_class="VINPlanner",
+          description="Value Iteration Network (K recurrent value iterations), read out at every cell"),
+    Model(id="resnet", arch="resnet", coords=False, label="ResNet", planner_class="ResNetPlanner",
+          description="DB-CNN without branch one (local residual features only)"),
+    Model(id="dcnn", arch="dcnn", coords=False, label="DCNN", planner_class="DCNNPlanner", value_map=False,
+          description="ResNet with its residual layers replaced by plain convolutions"),
+)  # fmt: skip
+
+
+def get_model(model: str) -> Model:
+    """The row of ``model``; an unknown id fails with close matches."""
+    if model not in MODELS:
+        close = difflib.get_close_matches(model, list(MODELS), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise ValueError(f"unknown model {model!r}{hint}; known: {', '.join(MODELS)}")
+    return MODELS[model]
 
 
 @dataclass(frozen=True)
@@ -69,9 +130,5 @@ class NetworkConfig:
 
 def model_config(model: str, image_channels: int, cell_px: int, vin_iterations: int = 80) -> NetworkConfig:
     """The network configuration of a model id for images of ``image_channels`` channels and ``cell_px``."""
-    if model not in MODELS:
-        close = difflib.get_close_matches(model, list(MODELS), n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else ""
-        raise ValueError(f"unknown model {model!r}{hint}; known: {', '.join(MODELS)}")
-    arch, coords = MODELS[model]
-    return NetworkConfig(arch, image_channels=image_channels, cell_px=cell_px, coords=coords, vin_iterations=vin_iterations)
+    row = get_model(model)
+    return NetworkConfig(row.arch, image_channels=image_channels, cell_px=cell_px, coords=row.coords, vin_iterations=vin_iterations)

@@ -1,7 +1,8 @@
 """The learned planners: one forward pass per (map, goal), then greedy rollouts for every rover at once.
 
-They join the registry through the ``roverbench.planners`` entry points,
-like any plugin.  Importing this module does not import torch (listing
+There is one planner class per row of :data:`learned.models.MODELS`, made
+here from that row; they join the registry through the
+``roverbench.planners`` entry points, like any plugin.  Importing this module does not import torch (listing
 planners stays fast); the network is built and its weights loaded, checked,
 on the first ``plan`` and kept for later calls.
 
@@ -26,8 +27,9 @@ from planners.plan import Budget, Plan, RoverBatch
 from terrain import Cell, Terrain
 
 from .inputs import terrain_input
+from .models import MODELS, Model
 from .rollout import failure_messages, greedy_actions, rollout
-from .weights import verify
+from .weights import LoadedNetwork, load_network, verify
 
 
 def check_device(device: object) -> None:
@@ -54,7 +56,7 @@ class _Forward:
 
 
 class LearnedPlanner(Planner):
-    """Base of the learned planners; subclasses name their ``model``."""
+    """Base of the learned planners; one subclass per model of the table (below) names its ``model``."""
 
     model: ClassVar[str] = ""
     #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says; a rollout makes its path move by move.
@@ -70,7 +72,7 @@ class LearnedPlanner(Planner):
         self.weights = weights
         self._device = device
         self.max_steps = max_steps
-        self._networks: dict[tuple[int, int], Any] = {}
+        self._networks: dict[tuple[int, int], LoadedNetwork] = {}
 
     # A planner must pickle (worker processes): drop the loaded networks, they reload on demand.
     def __getstate__(self) -> dict:
@@ -94,19 +96,13 @@ class LearnedPlanner(Planner):
         """As :meth:`Planner.plan`; the Plan records the torch device the forward pass ran on."""
         result = super().plan(terrain, goal, starts, budget=budget, seed=seed, prefix_moves=prefix_moves)
         used = self._networks.get((int(terrain.image.shape[0]), int(terrain.cell_px)))
-        return replace(result, device=str(used[2])) if used else result
+        return replace(result, device=str(used.device)) if used else result
 
-    def _network(self, terrain: Terrain) -> tuple[Any, Any, Any]:
+    def _network(self, terrain: Terrain) -> LoadedNetwork:
         """(network, config, torch device) for this map's image channels and cell_px, loaded once per planner."""
         key = (int(terrain.image.shape[0]), int(terrain.cell_px))
         if key not in self._networks:
-            from .networks import memory_format, network_from_weights, resolve_device
-            from .weights import resolve
-
-            found = resolve(self.weights, self.model, *key)
-            device = resolve_device(self.device)
-            network = network_from_weights(found).to(device, memory_format=memory_format(found.config))
-            self._networks[key] = (network, found.config, device)
+            self._networks[key] = load_network(self.weights, self.model, *key, device=self.device)
         return self._networks[key]
 
     def q_values(self, terrain: Terrain, goal: Cell) -> np.ndarray:
@@ -145,37 +141,19 @@ class LearnedPlanner(Planner):
         return offsets, result.cells
 
 
-class DBCNNPlanner(LearnedPlanner):
-    name = "dbcnn"
-    model = "dbcnn"
-    description = "DB-CNN (paper Table 3.1): one forward pass gives Q everywhere, greedy rollouts"
+def _planner_class(model: Model) -> type[LearnedPlanner]:
+    """The planner class of one row of the model table, named so that pickle finds it in this module."""
+    namespace = {
+        "__module__": __name__,
+        "__qualname__": model.planner_class,
+        "__doc__": f"The ``{model.id}`` planner: {model.description}.",
+        "name": model.id,
+        "model": model.id,
+        "description": model.description,
+    }
+    return type(model.planner_class, (LearnedPlanner,), namespace)
 
 
-class DBCNNCoordPlanner(LearnedPlanner):
-    name = "dbcnn-coord"
-    model = "dbcnn-coord"
-    description = "DB-CNN fed goal-relative coordinate channels too (so it sees where a distant goal is)"
-
-
-class DBCNNCoordContextPlanner(LearnedPlanner):
-    name = "dbcnn-coord-ctx"
-    model = "dbcnn-coord-ctx"
-    description = "dbcnn-coord plus a coarse context branch, so each cell sees the obstacles of the whole map"
-
-
-class VINPlanner(LearnedPlanner):
-    name = "vin"
-    model = "vin"
-    description = "Value Iteration Network (K recurrent value iterations), read out at every cell"
-
-
-class ResNetPlanner(LearnedPlanner):
-    name = "resnet"
-    model = "resnet"
-    description = "DB-CNN without branch one (local residual features only)"
-
-
-class DCNNPlanner(LearnedPlanner):
-    name = "dcnn"
-    model = "dcnn"
-    description = "ResNet with its residual layers replaced by plain convolutions"
+#: One planner class per learned model, by model id; each is also a name of this module (its entry point's target).
+PLANNER_CLASSES: dict[str, type[LearnedPlanner]] = {model.id: _planner_class(model) for model in MODELS.values()}
+globals().update({cls.__name__: cls for cls in PLANNER_CLASSES.values()})

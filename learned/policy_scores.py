@@ -1,4 +1,4 @@
-"""Scores of a learned policy, shared by training and the comparison harness.
+"""Scores of a learned policy on an expert dataset: what training reports after each epoch and the paper table.
 
 * accuracy: fraction of labelled cells whose argmax action is *an* optimal
   action (every tie counts; labelled = reachable, free, not the goal);
@@ -6,9 +6,10 @@
   lowest-index optimal action), the single-label definition the paper uses;
 * success rate: fraction of rollouts that reach the goal;
 * %Opt: fraction of rollouts whose cost equals the optimum (a failed rollout
-  is not optimal).
+  is not optimal), by the rule the comparison harness uses too:
+  :func:`terrain.moves.at_optimum`.
 
-All functions take plain arrays, so they serve any planner's output.
+All functions take plain arrays.
 """
 
 from __future__ import annotations
@@ -18,9 +19,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from planners.plan import Status
-
-#: Relative tolerance when comparing a rollout's float cost with the optimum.
-COST_RTOL = 1e-6
+from terrain.moves import at_optimum
 
 
 def _fraction(hits: int, total: int) -> float:
@@ -64,16 +63,12 @@ def success_rate(statuses: Iterable[Status | str]) -> float:
     return _fraction(sum(s is Status.SOLVED for s in statuses), len(statuses))
 
 
-def optimal_counts(costs: np.ndarray, optimal: np.ndarray, rtol: float = COST_RTOL) -> tuple[int, int]:
-    """(optimal, rollouts): rollouts whose finite cost equals the optimum within ``rtol``."""
-    costs = np.asarray(costs, dtype=np.float64)
-    optimal = np.asarray(optimal, dtype=np.float64)
-    if costs.shape != optimal.shape:
-        raise ValueError(f"costs {costs.shape} and optimal costs {optimal.shape} differ in shape")
-    hit = np.isfinite(costs) & np.isfinite(optimal) & (np.abs(costs - optimal) <= rtol * np.maximum(optimal, 1.0))
-    return int(hit.sum()), int(costs.size)
+def optimal_counts(costs: np.ndarray, optimal: np.ndarray) -> tuple[int, int]:
+    """(optimal, rollouts): rollouts whose cost equals the optimum (:func:`terrain.moves.at_optimum`)."""
+    hit = at_optimum(costs, optimal)
+    return int(hit.sum()), int(hit.size)
 
 
-def optimal_rate(costs: np.ndarray, optimal: np.ndarray, rtol: float = COST_RTOL) -> float:
+def optimal_rate(costs: np.ndarray, optimal: np.ndarray) -> float:
     """%Opt as a fraction: rollouts whose cost equals the optimum."""
-    return _fraction(*optimal_counts(costs, optimal, rtol))
+    return _fraction(*optimal_counts(costs, optimal))

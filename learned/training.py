@@ -29,11 +29,12 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from planners.versions import roverbench_version
 
 from . import checkpoint
 from .datasets import open_dataset
@@ -41,6 +42,7 @@ from .evaluation import evaluate, to_device
 from .inputs import batch_inputs
 from .models import MODELS, NetworkConfig, model_config
 from .networks import build_network, memory_format, parameter_count, resolve_device
+from .progress import Progress
 from .trainset import TrainingSet, from_dataset
 from .weights import find, load_into, save_weights
 
@@ -193,13 +195,6 @@ def start_from(network: torch.nn.Module, source: str) -> dict:
     }
 
 
-def _roverbench_version() -> str:
-    try:
-        return version("roverbench")
-    except PackageNotFoundError:
-        return "unknown"
-
-
 def _write_history(out: Path, history: list[dict], plot: bool) -> None:
     with (out / "metrics.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=HISTORY_FIELDS)
@@ -212,41 +207,8 @@ def _write_history(out: Path, history: list[dict], plot: bool) -> None:
         plot_history(history, out / "metrics.png")
 
 
-class _Bar:
-    """A rich progress bar over the batches of each epoch, or nothing."""
-
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-
-    def __enter__(self) -> _Bar:
-        if self.enabled:
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self.progress = Progress(
-                TextColumn("{task.description}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                TextColumn("{task.fields[info]}"),
-            )
-            self.progress.start()
-        return self
-
-    def epoch(self, label: str, total: int) -> None:
-        if self.enabled:
-            self.task = self.progress.add_task(label, total=total, info="")
-
-    def advance(self, info: str) -> None:
-        if self.enabled:
-            self.progress.update(self.task, advance=1, info=info)
-
-    def note(self, info: str) -> None:
-        if self.enabled:
-            self.progress.update(self.task, info=info)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.enabled:
-            self.progress.stop()
+def _ignore(label: str, done: int, total: int, note: str) -> None:
+    """The progress callback of a run that reports to no one."""
 
 
 def fit(
@@ -256,13 +218,15 @@ def fit(
     out: str | Path,
     *,
     resume: bool = False,
-    progress: bool = True,
+    progress: Progress | None = None,
     callback: Callable[[int, int, int], None] | None = None,
     command: str | None = None,
     plot: bool = True,
 ) -> dict:
     """Train ``config.model`` on ``train_set``, scoring on both sets every epoch; returns the weights sidecar.
 
+    ``progress`` (:data:`learned.progress.Progress`) is told, per epoch, the
+    optimiser steps done with the running loss, then the scores;
     ``callback(epoch, batch, batches)`` runs after every optimiser step;
     ``plot=False`` skips redrawing metrics.png after each epoch.
     """
@@ -305,51 +269,53 @@ def fit(
     train_eval = train_set.subset(slice(0, config.eval_maps))
     test_eval = test_set.subset(slice(0, config.eval_maps))
     batches = -(-len(train_set) // config.batch_size)
-    with _Bar(progress) as bar:
-        for epoch in range(first_epoch, config.epochs):
-            order = rng.permutation(len(train_set))
-            for group in optimizer.param_groups:
-                group["lr"] = config.lr * config.lr_decay**epoch
-            bar.epoch(f"{config.model} epoch {epoch + 1}/{config.epochs}", batches)
+    report = progress or _ignore
+    for epoch in range(first_epoch, config.epochs):
+        order = rng.permutation(len(train_set))
+        for group in optimizer.param_groups:
+            group["lr"] = config.lr * config.lr_decay**epoch
+        label = f"{config.model} epoch {epoch + 1}/{config.epochs}"
+        report(label, 0, batches, "")
 
-            def after_step(batch: int, mean_loss: float, epoch: int = epoch) -> None:
-                bar.advance(f"loss {mean_loss:.4f}")
-                if callback is not None:
-                    callback(epoch, batch, batches)
+        def after_step(batch: int, mean_loss: float, epoch: int = epoch, label: str = label) -> None:
+            report(label, batch + 1, batches, f"loss {mean_loss:.4f}")
+            if callback is not None:
+                callback(epoch, batch, batches)
 
-            started = time.perf_counter()
-            step = Step(network, optimizer, net_config, device, config.l2)
-            total_loss = train_one_epoch(step, train_set, cells, order, config.batch_size, after_step)
-            epoch_seconds = time.perf_counter() - started
-            bar.note(f"loss {total_loss / batches:.4f}, evaluating")
-            started = time.perf_counter()
-            scores = {
-                "train": evaluate(network, net_config, train_eval, device),
-                "test": evaluate(network, net_config, test_eval, device),
-            }
-            row = {
-                "epoch": epoch + 1,
-                "epoch_seconds": round(epoch_seconds, 3),
-                "eval_seconds": round(time.perf_counter() - started, 3),
-            }
-            row["loss"] = total_loss / batches
-            for split in ("train", "test"):
-                for metric in ("accuracy", "strict_accuracy", "success", "optimal"):
-                    row[f"{split}_{metric}"] = scores[split][metric]
-            history.append(row)
-            bar.note(f"loss {row['loss']:.4f}, test acc {row['test_accuracy']:.3f}, test success {row['test_success']:.3f}")
-            state = {
-                "epoch": epoch + 1,
-                "model": config.model,
-                "network": net_config.to_json(),
-                "run": config.run_key(),
-                "data": data_key,
-                "history": history,
-                "numpy_rng": rng.bit_generator.state,
-                "init": init,
-            }
-            checkpoint.save_checkpoint(out, network, optimizer, state)
-            _write_history(out, history, plot)
+        started = time.perf_counter()
+        step = Step(network, optimizer, net_config, device, config.l2)
+        total_loss = train_one_epoch(step, train_set, cells, order, config.batch_size, after_step)
+        epoch_seconds = time.perf_counter() - started
+        report(label, batches, batches, f"loss {total_loss / batches:.4f}, evaluating")
+        started = time.perf_counter()
+        scores = {
+            "train": evaluate(network, net_config, train_eval, device),
+            "test": evaluate(network, net_config, test_eval, device),
+        }
+        row = {
+            "epoch": epoch + 1,
+            "epoch_seconds": round(epoch_seconds, 3),
+            "eval_seconds": round(time.perf_counter() - started, 3),
+        }
+        row["loss"] = total_loss / batches
+        for split in ("train", "test"):
+            for metric in ("accuracy", "strict_accuracy", "success", "optimal"):
+                row[f"{split}_{metric}"] = scores[split][metric]
+        history.append(row)
+        report(label, batches, batches,
+               f"loss {row['loss']:.4f}, test acc {row['test_accuracy']:.3f}, test success {row['test_success']:.3f}")  # fmt: skip
+        state = {
+            "epoch": epoch + 1,
+            "model": config.model,
+            "network": net_config.to_json(),
+            "run": config.run_key(),
+            "data": data_key,
+            "history": history,
+            "numpy_rng": rng.bit_generator.state,
+            "init": init,
+        }
+        checkpoint.save_checkpoint(out, network, optimizer, state)
+        _write_history(out, history, plot)
     info = {
         "dataset": train_set.source,
         "test_dataset": test_set.source,
@@ -367,7 +333,7 @@ def fit(
         },
         "metrics": history[-1] if history else {},
         "parameters_total": parameter_count(network),
-        "roverbench_version": _roverbench_version(),
+        "roverbench_version": roverbench_version(),
         "torch_version": torch.__version__,
     }
     return save_weights(out / "weights", network.state_dict(), config.model, net_config, info).sidecar

@@ -20,7 +20,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from .inputs import INPUT_VERSION
 from .models import MODELS, NetworkConfig
@@ -267,3 +267,26 @@ def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -
             f"this map has {image_channels} channel(s) at cell_px={cell_px}"
         )
     return weights
+
+
+class LoadedNetwork(NamedTuple):
+    """A network ready for inference: the module, the configuration it was built from, the torch device it is on."""
+
+    network: Any
+    config: NetworkConfig
+    device: Any
+
+
+def load_network(source: str | Path, model: str, image_channels: int, cell_px: int, device: str = "auto") -> LoadedNetwork:
+    """The ``model`` network ``source`` names (see :func:`resolve`) for such maps, checked, in eval mode on ``device``.
+
+    The one way a trained network is loaded for inference (the planners, the
+    reproduction's scoring and figures), so every caller runs it in the memory
+    format it is fastest in (:func:`learned.networks.memory_format`).
+    """
+    from .networks import memory_format, network_from_weights, resolve_device
+
+    weights = resolve(source, model, image_channels, cell_px)
+    torch_device = resolve_device(device)
+    network = network_from_weights(weights).to(torch_device, memory_format=memory_format(weights.config))
+    return LoadedNetwork(network, weights.config, torch_device)

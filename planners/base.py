@@ -31,8 +31,12 @@ from terrain.moves import cells_free
 from .plan import CODE, Budget, Plan, RoverBatch, RoverPlan, Status
 from .seeds import rover_seeds
 
-#: The promises a planner may make; `check_planner` tests each one.  Every planner honours the
-#: Budget (seconds and count) unless it declares ``ignores_budget`` (docs/contract.md, "Budgets").
+#: What a planner may declare about itself.  `check_planner` tests the promises of ``optimal``,
+#: ``any_angle``, ``uniform_costs`` and ``path_prefix``; it runs ``stochastic`` planners under a
+#: count budget, and relaxes its checks for ``learned``, ``batched`` and ``ignores_budget`` ones;
+#: ``incremental`` (the planner's own tests cover it) and ``needs_weights`` it does not check
+#: (docs/contract.md, "Tags").  Every planner honours the Budget (seconds and count) unless it
+#: declares ``ignores_budget`` (docs/contract.md, "Budgets").
 KNOWN_TAGS = frozenset(
     {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget", "uniform_costs",
      "path_prefix"}

@@ -1,4 +1,26 @@
-"""Per-rover seeds derived from a call's seed, for K rovers at once.
+"""Seeds derived from seeds: every stream of random numbers a run draws, named in one place.
+
+A run's seed feeds several independent draws.  Each has its own spawn key of
+``np.random.SeedSequence(seed, spawn_key=key)``, so no two draws share random
+numbers and adding a draw never shifts another.  The keys, by layer:
+
+=====================  ==================================  ============================================
+layer                  spawn key                           draws
+=====================  ==================================  ============================================
+planners               ``(i,)`` of ``SeedSequence(s)``     rover i of a call with seed s (:func:`rover_seeds`)
+learned.datasets       ``(i, a)``, spawned in two          map i, attempt a: its terrain seed, its goal/start sampler
+learned.datasets       ``(SPLIT_STREAM,)``                 the train/test split
+compare suites         ``(i,)``                            map i's terrain seed
+compare suites         ``(i, GOALS_STREAM)``               map i's goals
+compare suites         ``(i, STARTS_STREAM, g, b)``        goal g's starts in band b
+compare runner         ``(i, PLANNER_STREAM, g)``          the planner seed of (map i, goal g), the same for every planner
+compare results        ``(BOOTSTRAP_STREAM,)``             the bootstrap's resampling
+=====================  ==================================  ============================================
+
+Datasets and suites are pinned by these keys: changing one changes every map
+or query made from it.  Where a draw hands an int to code that takes one (a
+generator's ``seed``, a planner's ``seed``), :func:`int_seed` turns the
+stream into it.
 
 Rover i of a call with seed s gets the first 32-bit word of
 ``np.random.SeedSequence(s).spawn(K)[i].generate_state(1)``.  Spawning K
@@ -11,6 +33,27 @@ test suite checks it against SeedSequence word for word.
 from __future__ import annotations
 
 import numpy as np
+
+#: Spawn-key entries naming the streams of the table above (after the map index where there is one).
+GOALS_STREAM = 1
+STARTS_STREAM = 2
+PLANNER_STREAM = 3
+SPLIT_STREAM = 2**32 - 1
+BOOTSTRAP_STREAM = 0xB007
+
+
+def stream(seed: int, *key: int) -> np.random.SeedSequence:
+    """The stream ``key`` of ``seed`` (one row of the module's table)."""
+    return np.random.SeedSequence(seed, spawn_key=key)
+
+
+def int_seed(sequence: np.random.SeedSequence, *, wide: bool = False) -> int:
+    """An int seed drawn from ``sequence``: its first 32-bit state word, or with ``wide`` its first
+    64-bit word halved (63 bits, so that it fits a signed int64 column)."""
+    if wide:
+        return int(sequence.generate_state(1, np.uint64)[0] >> np.uint64(1))
+    return int(sequence.generate_state(1, dtype=np.uint32)[0])
+
 
 # Constants of numpy's SeedSequence (bit_generator.pyx), a version of M. E. O'Neill's seed_seq.
 _POOL_SIZE = 4

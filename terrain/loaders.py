@@ -11,7 +11,7 @@
   metres, read with tifffile, or a HiRISE DTM in PDS ``.IMG`` form.  rasterio,
   from the optional ``geo`` extra, reads PDS, the TIFF codecs tifffile lacks
   (LZW, the floating-point predictor) and georeferencing.  Without an image,
-  the DEM is hillshaded instead.
+  the DEM is hillshaded instead (:mod:`terrain.imagery`).
 
 Every problem a user can cause -- a missing, unreadable or mismatched file,
 or values that cannot be elevations -- raises :class:`TerrainFileError`
@@ -28,10 +28,10 @@ from typing import BinaryIO
 import cv2
 import numpy as np
 
+from . import imagery
 from . import slope as slope_rule
 from .georef import coregister, read_with_rasterio, require_rasterio
 from .grid import Terrain, TerrainError, TerrainFileError
-from .mars import canny_edges, hillshade
 
 #: Elevations at or below this are "no data" markers (HiRISE DTMs use -3.4028e38).
 NODATA_BELOW = -1e30
@@ -56,6 +56,8 @@ _GDAL_NODATA = 42113
 _PLACEMENT_TAGS = (33922, 34264)
 #: ITU-R BT.601 luma weights of R, G and B: how a colour orbital image becomes the gray channel.
 LUMA_WEIGHTS = (0.299, 0.587, 0.114)
+#: Sky light of the stand-in image hillshaded from a DEM when no orbital image is given.
+HILLSHADE_AMBIENT = 0.2
 
 
 # ---------------------------------------------------------------------- reading
@@ -381,8 +383,8 @@ def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5
 def _hillshaded(dem: np.ndarray, mpp: float, azimuth_deg: float, elevation_deg: float) -> np.ndarray:
     """A stand-in orbital image of a DEM: Lambert shading (no cast shadows, so large DTMs stay quick), 8-bit."""
     filled = np.where(np.isfinite(dem), dem, np.nanmedian(dem))
-    shade = hillshade(filled, mpp, azimuth_deg, elevation_deg, ambient=0.2, shadows=False)
-    return np.rint(np.clip(0.45 * shade / (0.2 + 0.8 * math.sin(math.radians(elevation_deg))), 0, 1) * 255) / 255
+    shade = imagery.hillshade(filled, mpp, azimuth_deg, elevation_deg, ambient=HILLSHADE_AMBIENT, shadows=False)
+    return imagery.camera_gray(shade, HILLSHADE_AMBIENT, elevation_deg)
 
 
 def _same_grid_dem(dem_path: Path, meters_per_pixel: float | None, cell_px: int) -> tuple[np.ndarray, float]:
@@ -399,10 +401,10 @@ def load_orbital(
     *,
     meters_per_pixel: float | None = None,
     cell_px: int = 4,
-    max_slope_deg: float = 25.0,
-    slope_cost: float = 4.0,
-    canny_thresholds: tuple[float, float] = (30.0, 70.0),
-    canny_blur_px: float = 1.0,
+    max_slope_deg: float = slope_rule.DEFAULT_MAX_SLOPE_DEG,
+    slope_cost: float = slope_rule.DEFAULT_SLOPE_COST,
+    canny_thresholds: tuple[float, float] = imagery.DEFAULT_CANNY_THRESHOLDS,
+    canny_blur_px: float = imagery.DEFAULT_CANNY_BLUR_PX,
     sun_azimuth_deg: float = 315.0,
     sun_elevation_deg: float = 45.0,
 ) -> Terrain:
@@ -448,7 +450,7 @@ def load_orbital(
         raise TerrainFileError(
             dem_path, f"has no cell with slope below {max_slope_deg:g} degrees; check meters_per_pixel ({mpp:g})"
         )
-    edges = canny_edges(gray, canny_thresholds[0], canny_thresholds[1], canny_blur_px)
+    edges = imagery.canny_edges(gray, canny_thresholds[0], canny_thresholds[1], canny_blur_px)
     spec = {
         "loader": "orbital",
         "dem": {**_file_record(dem_path), "nodata_fraction": float(np.mean(np.isnan(dem)))},

@@ -29,6 +29,7 @@ import cv2
 import numpy as np
 from numba import njit
 
+from . import imagery
 from . import slope as slope_rule
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
@@ -40,8 +41,6 @@ CRATER_REFERENCE_DIAMETER_M = 10.0
 ROCK_HEIGHT_RATIO = 0.5
 #: The ejecta blanket ends at this many crater radii.
 EJECTA_EXTENT = 3.0
-#: Reflectance of flat, lit ground maps to this gray level.
-FLAT_GRAY = 0.45
 
 
 @dataclass(frozen=True)
@@ -210,60 +209,6 @@ def _stamp_rocks(dem, rows, cols, radii, heights):
 # ------------------------------------------------------------------- rendering
 
 
-@njit(cache=True)
-def _cast_shadows(dem, step_row, step_col, rise_per_step):
-    """True where the sun is visible: march from each pixel towards the sun
-    one pixel at a time and test whether the terrain rises above the ray."""
-    h, w = dem.shape
-    top = dem.max()
-    lit = np.ones((h, w), dtype=np.bool_)
-    for r in range(h):
-        for c in range(w):
-            z = dem[r, c]
-            y = r + 0.0
-            x = c + 0.0
-            while True:
-                y += step_row
-                x += step_col
-                z += rise_per_step
-                if z > top:
-                    break
-                iy = int(math.floor(y + 0.5))
-                ix = int(math.floor(x + 0.5))
-                if iy < 0 or iy >= h or ix < 0 or ix >= w:
-                    break
-                if dem[iy, ix] > z:
-                    lit[r, c] = False
-                    break
-    return lit
-
-
-def hillshade(
-    dem: np.ndarray, meters_per_pixel: float, azimuth_deg: float, elevation_deg: float, ambient: float, shadows: bool = True
-) -> np.ndarray:
-    """Reflectance of a Lambertian surface under the sun, with diffuse sky light and (optionally) cast shadows.
-
-    Azimuth is clockwise from north (up the image); elevation above the horizon.
-    """
-    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
-    d_row, d_col = np.gradient(dem, meters_per_pixel)
-    # Normal (east, north, up) = (-dz/dx, -dz/dnorth, 1); north is up the image, so dz/dnorth = -dz/drow.
-    sun = (math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el))
-    lambert = (-d_col * sun[0] + d_row * sun[1] + sun[2]) / np.sqrt(1.0 + d_row**2 + d_col**2)
-    if not shadows:
-        return ambient + (1.0 - ambient) * np.clip(lambert, 0.0, None)
-    lit = _cast_shadows(dem, -math.cos(az), math.sin(az), math.tan(el) * meters_per_pixel)
-    return ambient + (1.0 - ambient) * np.clip(lambert, 0.0, None) * lit
-
-
-def canny_edges(gray: np.ndarray, low: float, high: float, blur_sigma: float) -> np.ndarray:
-    """Canny edge map (0/1 float32) of a [0, 1] gray image, after a Gaussian blur of ``blur_sigma`` px."""
-    image = np.clip(np.rint(np.asarray(gray) * 255.0), 0, 255).astype(np.uint8)
-    if blur_sigma > 0:
-        image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur_sigma)
-    return (cv2.Canny(image, float(low), float(high), L2gradient=True) > 0).astype(np.float32)
-
-
 def render_gray(
     rng: np.random.Generator,
     dem: np.ndarray,
@@ -274,12 +219,11 @@ def render_gray(
     albedo_contrast: float,
     sensor_noise: float,
 ) -> np.ndarray:
-    """The orbital gray image in [0, 1], quantised to 8 bits like a camera product."""
-    reflectance = hillshade(dem, meters_per_pixel, azimuth_deg, elevation_deg, ambient)
+    """The orbital gray image in [0, 1]: the hillshaded DEM on a low-frequency albedo field, with sensor noise, in 8 bits."""
+    reflectance = imagery.hillshade(dem, meters_per_pixel, azimuth_deg, elevation_deg, ambient)
     albedo = np.clip(1.0 + albedo_contrast * fractal_surface(rng, dem.shape, 0.95), 0.3, None)
-    flat = ambient + (1.0 - ambient) * math.sin(math.radians(elevation_deg))
-    gray = FLAT_GRAY * albedo * reflectance / flat + sensor_noise * rng.standard_normal(dem.shape)
-    return np.rint(np.clip(gray, 0.0, 1.0) * 255.0) / 255.0
+    noise = sensor_noise * rng.standard_normal(dem.shape)
+    return imagery.camera_gray(reflectance, ambient, elevation_deg, albedo, noise)
 
 
 # ------------------------------------------------------------------- synthesis
@@ -309,10 +253,10 @@ def synthesize(
     ambient: float = 0.2,
     albedo_contrast: float = 0.08,
     sensor_noise: float = 0.012,
-    canny_thresholds: tuple[float, float] = (30.0, 70.0),
-    canny_blur_px: float = 1.0,
-    max_slope_deg: float = 25.0,
-    slope_cost: float = 4.0,
+    canny_thresholds: tuple[float, float] = imagery.DEFAULT_CANNY_THRESHOLDS,
+    canny_blur_px: float = imagery.DEFAULT_CANNY_BLUR_PX,
+    max_slope_deg: float = slope_rule.DEFAULT_MAX_SLOPE_DEG,
+    slope_cost: float = slope_rule.DEFAULT_SLOPE_COST,
 ) -> MarsScene:
     """Build one scene: DEM, gray image, edges and slope-rule costs (``size`` in pixels).
 
@@ -383,7 +327,7 @@ def synthesize(
         albedo_contrast,
         positive_number(sensor_noise, "sensor_noise", allow_zero=True),
     )
-    edges = canny_edges(gray, low, high, positive_number(canny_blur_px, "canny_blur_px", allow_zero=True))
+    edges = imagery.canny_edges(gray, low, high, positive_number(canny_blur_px, "canny_blur_px", allow_zero=True))
     cost, steepest = slope_rule.slope_cost(dem, mpp, int(cell_px), max_slope_deg, slope_cost)
     return MarsScene(
         dem=dem,

@@ -7,7 +7,9 @@ module, so that "optimal" means the same thing everywhere:
 * both cells of a move are free (finite cost);
 * a diagonal move needs both orthogonal cells beside it free (no corner cutting);
 * a move from u to v costs ``length * (cost[u] + cost[v]) / 2``, with length 1
-  or sqrt(2).
+  or sqrt(2);
+* a path is optimal when its cost is the minimum up to rounding
+  (:func:`at_optimum`, :data:`OPTIMAL_RTOL`).
 
 Search kernels work on exact integers: :func:`fixed_point_scale` picks a power
 of two ``S`` for a map and :func:`edge_weight` rounds ``S * move cost`` once per
@@ -306,6 +308,41 @@ def path_cost(cost: np.ndarray, path: np.ndarray) -> float:
     """Float cost of a legal cell path under the move rule (0 for one cell)."""
     cells = np.ascontiguousarray(path, dtype=np.int64).reshape(-1, 2)
     return float(path_costs(np.ascontiguousarray(cost, dtype=np.float64), cells, np.array([0, len(cells)]))[0])
+
+
+#: Relative tolerance of "optimal": a float path cost equals the optimum when they differ by less than this
+#: fraction of it, either way.  The optimum comes from the exact integer search, so a cost and the optimum
+#: that mean the same path quality still differ by rounding: at most one :func:`edge_weight` rounding per move
+#: on each side, together below 1 / S of the cost (2.3e-10 at the usual S = 2**32, which every map with
+#: largest cell cost x cells below 1.9e8 gets), plus float summation order (about 1e-15).
+OPTIMAL_RTOL = 1e-9
+
+
+def _finite_pairs(costs: np.ndarray, optima: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    costs, optima = np.asarray(costs, dtype=np.float64), np.asarray(optima, dtype=np.float64)
+    if costs.shape != optima.shape:
+        raise ValueError(f"costs {costs.shape} and optima {optima.shape} differ in shape")
+    return costs, optima, np.isfinite(costs) & np.isfinite(optima)
+
+
+def at_optimum(costs: np.ndarray, optima: np.ndarray) -> np.ndarray:
+    """Whether each cost is optimal: finite and within :data:`OPTIMAL_RTOL` of its finite optimum, above or below.
+
+    The one definition of an optimal path, for the harness and the learned layer's scores alike.
+    """
+    costs, optima, finite = _finite_pairs(costs, optima)
+    with np.errstate(invalid="ignore"):
+        return finite & (np.abs(costs - optima) <= OPTIMAL_RTOL * optima)
+
+
+def below_optimum(costs: np.ndarray, optima: np.ndarray) -> np.ndarray:
+    """Whether each cost is below its optimum by more than :data:`OPTIMAL_RTOL`: shorter than every 8-connected path.
+
+    Only an any-angle path (continuous waypoints) can be; such a path is not counted as optimal.
+    """
+    costs, optima, finite = _finite_pairs(costs, optima)
+    with np.errstate(invalid="ignore"):
+        return finite & (costs < optima - OPTIMAL_RTOL * optima)
 
 
 def move_graph(cost: np.ndarray):

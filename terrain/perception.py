@@ -31,8 +31,9 @@ import math
 import cv2
 import numpy as np
 
+from . import slope as slope_rule
 from .grid import Terrain, TerrainError
-from .mars import canny_edges
+from .imagery import canny_edges
 
 #: Robust gradient units per unit tangent of slope, fitted on mars-synth-v1.
 DEFAULT_GAIN = 1.8
@@ -52,7 +53,7 @@ def slope_score(image: np.ndarray, cell_px: int, blur_px: float = 0.5, edge_weig
     gradient = np.hypot(cv2.Sobel(smooth, cv2.CV_64F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_64F, 0, 1, ksize=3)) / (
         8.0 * spread
     )
-    edges = image[1] if image.shape[0] > 1 else canny_edges(np.clip(gray, 0.0, 1.0), 30.0, 70.0, 1.0)
+    edges = image[1] if image.shape[0] > 1 else canny_edges(np.clip(gray, 0.0, 1.0))
     return _cell_mean(gradient, cell_px) + edge_weight * _cell_mean(edges.astype(np.float64), cell_px)
 
 
@@ -60,8 +61,8 @@ def perceive(
     image: Terrain | np.ndarray,
     *,
     cell_px: int | None = None,
-    max_slope_deg: float = 25.0,
-    slope_cost: float = 4.0,
+    max_slope_deg: float = slope_rule.DEFAULT_MAX_SLOPE_DEG,
+    slope_cost: float = slope_rule.DEFAULT_SLOPE_COST,
     gain: float = DEFAULT_GAIN,
     blur_px: float = 0.5,
     edge_weight: float = 2.0,

@@ -14,6 +14,10 @@ import numpy as np
 
 from .grid import TerrainError
 
+#: The default rover's slope limit (degrees) and the extra cost of a cell at that limit, for every map made or read here.
+DEFAULT_MAX_SLOPE_DEG = 25.0
+DEFAULT_SLOPE_COST = 4.0
+
 
 def slope_degrees(dem: np.ndarray, meters_per_pixel: float) -> np.ndarray:
     """Per-pixel slope in degrees, from central differences (one-sided at the edges).

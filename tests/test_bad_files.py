@@ -269,7 +269,7 @@ def test_dataset_build_refuses_a_partial_directory_another_build_is_writing(tmp_
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("dataset") / "tiny"
-    build_dataset(preset("tiny-grid16", maps=7), out, workers=1, progress=False, preset_name="tiny-grid16")
+    build_dataset(preset("tiny-grid16", maps=7), out, workers=1, preset_name="tiny-grid16")
     return out
 
 

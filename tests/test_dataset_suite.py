@@ -20,7 +20,7 @@ from learned.datasets import build_dataset, open_dataset, preset
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("suite") / "tiny"
-    build_dataset(preset("tiny-grid16", maps=21), out, workers=1, progress=False, preset_name="tiny-grid16")
+    build_dataset(preset("tiny-grid16", maps=21), out, workers=1, preset_name="tiny-grid16")
     return out
 
 

@@ -31,14 +31,14 @@ ACTIONS = [(0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)]
 @pytest.fixture(scope="module")
 def grid_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("grid") / "tiny"
-    build_dataset(preset("tiny-grid16", maps=21), out, workers=1, progress=False, preset_name="tiny-grid16")
+    build_dataset(preset("tiny-grid16", maps=21), out, workers=1, preset_name="tiny-grid16")
     return out
 
 
 @pytest.fixture(scope="module")
 def mars_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("mars") / "tiny"
-    build_dataset(preset("tiny-mars64", maps=7), out, workers=2, progress=False, preset_name="tiny-mars64")
+    build_dataset(preset("tiny-mars64", maps=7), out, workers=2, preset_name="tiny-mars64")
     return out
 
 
@@ -121,7 +121,7 @@ def test_starts_respect_the_distance_band(tmp_path):
     config = DatasetConfig(
         "grid-rects-v1", {"size": 20}, maps=6, goals_per_map=2, starts_per_goal=5, start_band=(6.0, 9.0), seed=3
     )
-    data = build_dataset(config, tmp_path / "band", workers=1, progress=False)
+    data = build_dataset(config, tmp_path / "band", workers=1)
     for sample in data:
         for g in range(2):
             optimal = sample.cost_to_go[g][sample.start[g][:, 0], sample.start[g][:, 1]]
@@ -129,8 +129,16 @@ def test_starts_respect_the_distance_band(tmp_path):
     assert data.manifest["start_band"] == [6.0, 9.0]
 
 
+def test_a_build_reports_the_growing_count_of_maps_written(tmp_path):
+    reports = []
+    build_dataset(preset("tiny-grid16", maps=9), tmp_path / "d", workers=2, progress=lambda *report: reports.append(report))
+    assert {(label, total, note) for label, _, total, note in reports} == {("grid-rects-v1 x9", 9, "")}
+    done = [report[1] for report in reports]
+    assert done[0] == 0 and done[-1] == 9 and done == sorted(done)  # 0 first: the workers are started
+
+
 def test_same_arguments_give_byte_identical_arrays_whatever_the_worker_count(tmp_path, grid_dir):
-    build_dataset(preset("tiny-grid16", maps=21), tmp_path / "two", workers=2, progress=False, preset_name="tiny-grid16")
+    build_dataset(preset("tiny-grid16", maps=21), tmp_path / "two", workers=2, preset_name="tiny-grid16")
     one = json.loads((grid_dir / "manifest.json").read_text())["arrays"]
     two = json.loads((tmp_path / "two" / "manifest.json").read_text())["arrays"]
     assert one.keys() == two.keys()
@@ -233,10 +241,10 @@ def test_bad_configurations_and_outputs_are_rejected(tmp_path, grid_dir):
     with pytest.raises(DatasetError, match="unknown dataset preset"):
         preset("paper-grid-64")
     with pytest.raises(DatasetError, match="already exists"):
-        build_dataset(preset("tiny-grid16", maps=2), grid_dir, workers=1, progress=False)
+        build_dataset(preset("tiny-grid16", maps=2), grid_dir, workers=1)
     impossible = DatasetConfig("grid-rects-v1", {"size": 8}, maps=1, start_band=(500.0, 600.0))
     with pytest.raises(DatasetError, match="no map able to hold"):
-        build_dataset(impossible, tmp_path / "never", workers=1, progress=False)
+        build_dataset(impossible, tmp_path / "never", workers=1)
     with pytest.raises(DatasetError, match="split must be"):
         open_dataset(grid_dir).indices("validation")
 
@@ -345,7 +353,7 @@ def shape_shifter():
 def test_a_failing_build_reports_the_map_and_leaves_nothing_behind(tmp_path, shape_shifter, workers):
     out = tmp_path / "broken"
     with pytest.raises(DatasetError, match=r"test-shape-shifter-v1 map \d+ has layout"):
-        build_dataset(DatasetConfig(shape_shifter, maps=40), out, workers=workers, progress=False)
+        build_dataset(DatasetConfig(shape_shifter, maps=40), out, workers=workers)
     assert not out.exists()
 
 
@@ -363,12 +371,12 @@ def test_a_killed_build_leaves_no_dataset_and_the_next_build_starts_clean(tmp_pa
 
     monkeypatch.setattr(datasets, "_run", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        build_dataset(preset("tiny-grid16", maps=3), out, workers=1, progress=False)
+        build_dataset(preset("tiny-grid16", maps=3), out, workers=1)
     assert not out.exists() and not stale.exists()
     monkeypatch.undo()
     stale.mkdir()
     (stale / storage.BUILD_MARKER).write_text("12345\n")
     (stale / "cost.npy").write_bytes(b"half written")
-    data = build_dataset(preset("tiny-grid16", maps=3), out, workers=1, progress=False)
+    data = build_dataset(preset("tiny-grid16", maps=3), out, workers=1)
     assert not stale.exists() and len(data) == 3
     data.verify()

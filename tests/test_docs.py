@@ -72,3 +72,14 @@ def test_every_planner_list_in_the_docs_resolves():
             resolve_all(text.strip("`."))
         except (KeyError, ValueError) as error:  # an unknown planner or parameter
             raise AssertionError(f"{page}: --planners {text}: {error}") from None
+
+
+def test_models_page_lists_every_learned_model_as_registered():
+    from learned.models import MODELS
+
+    inputs = {False: "image + goal", True: "image + goal + (Δrow, Δcol, distance)"}
+    expected = [f"| `{m.id}` | `{m.arch}` | {m.label} | {m.description} | {inputs[m.coords]} |" for m in MODELS.values()]
+    lines = (DOCS / "models.md").read_text().splitlines()
+    header = lines.index("| model id | architecture | in tables and figures | planner | input channels |")
+    rows = [line for line in lines[header + 2 : header + 2 + len(expected) + 1] if line.startswith("|")]
+    assert rows == expected, "docs/models.md's model table differs from learned.models.MODELS"

@@ -7,9 +7,11 @@ means of the stored rows, the OMPL log read back by OMPL's own parser.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -27,6 +29,7 @@ import terrain
 from compare.cli.main import cli
 from compare.suites.registry import get_suite
 from planners import registry
+from planners.child_processes import usable_cpus
 
 TESTS = Path(__file__).parent
 SUITE = "grid16-v1"
@@ -128,9 +131,12 @@ def test_exact_planners_optimal_and_stored_paths_cost_what_is_recorded(experimen
     db = experiment / "results.sqlite"
     per_planner = dict(
         _rows(db, "SELECT p.label, MIN(x.success) * MIN(x.optimal) FROM results x JOIN runs r ON r.id = x.run_id"
-                  " JOIN planners p ON p.id = r.planner_id GROUP BY p.label")  # fmt: skip
+                  " JOIN planners p ON p.id = r.planner_id WHERE p.label != 'theta_star' GROUP BY p.label")  # fmt: skip
     )
-    assert per_planner == {label: 1 for label in PLANNERS}  # every query solved at the optimum (theta*: at or below)
+    assert per_planner == {label: 1 for label in PLANNERS if label != "theta_star"}  # every query solved at the optimum
+    theta = _rows(db, "SELECT x.success, x.optimal, x.ratio FROM results x JOIN runs r ON r.id = x.run_id"
+                      " JOIN planners p ON p.id = r.planner_id WHERE p.label = 'theta_star'")  # fmt: skip
+    assert all(success == 1 and optimal == (ratio >= 1 - 1e-9) for success, optimal, ratio in theta)  # below it: not optimal
     ratios = _rows(db, "SELECT p.label, MAX(x.ratio), MIN(x.ratio) FROM results x JOIN runs r ON r.id = x.run_id"
                        " JOIN planners p ON p.id = r.planner_id GROUP BY p.label")  # fmt: skip
     for label, high, low in ratios:
@@ -161,11 +167,15 @@ def test_aggregates_equal_direct_means_and_carry_intervals(experiment: Path) -> 
                 " ON p.id = r.planner_id WHERE p.label = ? AND r.k = ?", label, k,
             )  # fmt: skip
             success = np.mean([r[0] for r in rows])
+            optimal = np.mean([r[1] for r in rows])
+            shorter = np.mean([r[0] == 1 and r[2] < 1 - 1e-9 for r in rows])
             score = np.mean([1 / r[2] if r[0] else 0.0 for r in rows])
             stored = dict((m, (v, lo, hi, n)) for m, v, lo, hi, n in _rows(
                 db, "SELECT metric, value, ci_low, ci_high, n FROM aggregates WHERE planner = ? AND k = ? AND family = 'all'", label, k,
             ))  # fmt: skip
             assert math.isclose(stored["success_rate"][0], success) and stored["success_rate"][3] == len(rows)
+            assert math.isclose(stored["optimal_rate"][0], optimal) and math.isclose(stored["shorter_rate"][0], shorter)
+            assert (shorter > 0) == (label == "theta_star")  # any-angle paths go below the grid optimum, in their own column
             assert math.isclose(stored["score"][0], score, rel_tol=1e-12)
             value, low, high, _ = stored["score"]
             assert low <= value <= high
@@ -183,7 +193,7 @@ def test_value_map_hook_is_stored_for_the_sample_maps(experiment: Path) -> None:
         db, "SELECT r.map_index, r.goal_index, r.k, v.dtype, v.shape_json, v.data FROM value_maps v JOIN runs r ON r.id = v.run_id"
         " JOIN planners p ON p.id = r.planner_id WHERE p.label = 'valued' ORDER BY r.map_index",
     )  # fmt: skip
-    assert [(m, g, k) for m, g, k, *_ in rows] == [(0, 0, 1), (1, 0, 1)]
+    assert [(m, g, k) for m, g, k, *_ in rows] == [(m, 0, 1) for m in range(MAPS)]  # the maps and goal the path figures draw
     suite = get_suite(SUITE)
     for map_index, _, _, dtype, shape, data in rows:
         values = np.frombuffer(data, dtype=dtype).reshape(json.loads(shape))
@@ -207,6 +217,7 @@ def test_report_is_self_contained_and_exports_parse(experiment: Path, tmp_path: 
     markdown = (experiment / "report.md").read_text()
     for figure in figures:
         assert f"(figures/{figure.name})" in markdown
+    assert "| astar | true map | 1 |" in markdown and "| shorter % |" in markdown
 
     result = CliRunner().invoke(cli, ["export", str(experiment), "--csv", "--ompl", "--to", str(tmp_path)])
     assert result.exit_code == 0, result.output
@@ -221,6 +232,24 @@ def test_report_is_self_contained_and_exports_parse(experiment: Path, tmp_path: 
     counts = dict(_rows(arena, "SELECT c.name, COUNT(*) FROM runs r JOIN plannerConfigs c ON c.id = r.plannerid GROUP BY c.name"))
     assert counts == {label: MAPS * get_suite(SUITE).goals_per_map * 4 for label in PLANNERS}
     assert solved == {label: 1.0 for label in PLANNERS}
+
+
+def test_optimal_and_shorter_come_from_costs_not_the_stored_flag(experiment: Path, tmp_path: Path) -> None:
+    def queries(directory: Path, to: Path) -> list[dict]:
+        result = CliRunner().invoke(cli, ["export", str(directory), "--csv", "--to", str(to)])
+        assert result.exit_code == 0, result.output
+        with (to / "queries.csv").open() as handle:
+            return list(csv.DictReader(handle))
+
+    now = queries(experiment, tmp_path / "now")
+    theta = [q for q in now if q["planner"] == "theta_star"]
+    assert any(q["shorter"] == "1" and q["optimal"] == "0" for q in theta)
+    assert all(q["shorter"] == "0" for q in now if q["planner"] != "theta_star")
+    older = tmp_path / "older"
+    shutil.copytree(experiment, older)
+    with sqlite3.connect(older / "results.sqlite") as db:
+        db.execute("UPDATE results SET optimal = success")  # what runs wrote when a path below the optimum counted as optimal
+    assert queries(older, tmp_path / "then") == now
 
 
 def test_crashing_hanging_and_raising_planners_fail_alone(tmp_path: Path) -> None:
@@ -258,7 +287,7 @@ def test_workers_share_out_the_cpus(tmp_path: Path) -> None:
     _register("threads", "ThreadsPlanner")
     out = tmp_path / "threads"
     _run("--suite", SUITE, "--maps", "1", "--planners", "threads", "--workers", "2", "--out", str(out))
-    expected = os.environ.get("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // 2)))
+    expected = os.environ.get("OMP_NUM_THREADS", str(max(1, usable_cpus() // 2)))
     assert {m for (m,) in _rows(out / "results.sqlite", "SELECT message FROM results")} == {f"OMP_NUM_THREADS={expected}"}
 
 
@@ -349,12 +378,13 @@ def test_interrupted_and_killed_runs_resume_and_same_seed_gives_identical_metric
 
 
 def test_perceived_map_is_planned_on_but_paths_are_scored_on_the_truth(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    def blind(image: np.ndarray, cell_px: int, **limits: float) -> np.ndarray:  # sees no obstacle at all
-        return np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px))
+    def blind(image: np.ndarray, cell_px: int, **limits: float) -> terrain.Terrain:  # sees no obstacle at all
+        return terrain.Terrain(np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px)), image, cell_px)
 
     monkeypatch.setattr(terrain, "perceive", blind)
     out = tmp_path / "perceived"
-    _run("--suite", SUITE, "--maps", "2", "--planners", "astar", "--map", "perceived", "--workers", "1", "--out", str(out))
+    said = _run("--suite", SUITE, "--maps", "2", "--planners", "astar", "--map", "perceived", "--workers", "1", "--out", str(out))
+    assert "Planned astar on the perceived map" in " ".join(said.output.split())  # the table says which map it saw
     db = out / "results.sqlite"
     rows = _rows(db, "SELECT success, valid, collisions, status FROM results")
     assert {r[3] for r in rows} == {"solved"}  # astar believed every straight line was free...
@@ -369,9 +399,9 @@ def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pyte
 
     seen: dict = {}
 
-    def recording(image: np.ndarray, cell_px: int, **limits: float) -> np.ndarray:
+    def recording(image: np.ndarray, cell_px: int, **limits: float) -> terrain.Terrain:
         seen.update(limits)
-        return np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px))
+        return terrain.Terrain(np.ones((image.shape[1] // cell_px, image.shape[2] // cell_px)), image, cell_px)
 
     monkeypatch.setattr(terrain, "perceive", recording)
     perceived_terrain(terrain.make("mars-synth-v1", size=64, max_slope_deg=10.0, seed=0))

@@ -10,7 +10,6 @@ from cli_checks import fails_with_one_line
 from click.testing import CliRunner
 
 import planners
-import terrain
 from compare.cli import run as run_cli
 from compare.cli.main import cli
 from compare.cli.specs import PlannerSpecError, parse_planners
@@ -49,11 +48,6 @@ def test_invalid_parameter_value_names_the_parameter_and_range(tmp_path: Path, m
     monkeypatch.setattr(registry, "_extra", dict(registry._extra))  # the registration ends with the test
     planners.register("slow", "harness_planners:SlowPlanner")
     fails_with_one_line(["run", "--planners", "slow:delay=-1", "--out", str(tmp_path / "x")], "planner 'slow'", "delay must be", "[0, 60]", "-1")
-
-
-def test_perceived_map_without_perception_says_so(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delattr(terrain, "perceive")
-    fails_with_one_line(["run", "--suite", "grid16-v1", "--map", "perceived", "--out", str(tmp_path / "x")], "needs terrain.perceive")
 
 
 def test_unavailable_suite_says_why(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

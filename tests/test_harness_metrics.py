@@ -23,6 +23,7 @@ from planners import RoverPlan, Status
 from planners.dijkstra import cost_to_go
 from terrain import largest_region, path_cost, path_violation
 from terrain.geometry import polyline_cost, segment_cost
+from terrain.moves import OPTIMAL_RTOL, at_optimum, below_optimum
 
 
 def _reference_illegal(cost: np.ndarray, path: np.ndarray) -> int:
@@ -120,6 +121,35 @@ def test_score_rover_judges_paths_on_the_ground_truth() -> None:
     assert hit.collisions == 1 and not hit.success
     failed = score_rover(context, RoverPlan((0, 1), Status.COLLISION, corner_cut, message="hit a wall"), (2, 1), optimum, any_angle=False)
     assert failed.status == "collision" and failed.collisions == 1 and "hit a wall" in failed.message
+
+
+def test_an_any_angle_path_below_the_grid_optimum_is_shorter_not_optimal() -> None:
+    cost = np.ones((3, 4))
+    context = MapContext.of(terrain.Terrain(cost))
+    start, goal = (0, 0), (1, 2)
+    optimum = 1.0 + math.sqrt(2.0)  # one diagonal and one straight move
+    cells = np.array([[0, 0], [1, 1], [1, 2]])
+    grid = score_rover(context, RoverPlan(start, Status.SOLVED, cells, optimum), goal, optimum, any_angle=False)
+    assert grid.optimal and not grid.shorter
+    line = np.array([[0.5, 0.5], [2.5, 1.5]])  # straight from centre to centre: sqrt(5) < 1 + sqrt(2)
+    direct = score_rover(context, RoverPlan(start, Status.SOLVED, line, math.sqrt(5.0)), goal, optimum, any_angle=True)
+    assert direct.success and direct.shorter and not direct.optimal and direct.cost == pytest.approx(math.sqrt(5.0))
+    bent = np.array([[0.5, 0.5], [1.5, 1.5], [2.5, 1.5]])  # the grid path as waypoints: at the optimum, not below
+    along = score_rover(context, RoverPlan(start, Status.SOLVED, bent, optimum), goal, optimum, any_angle=True)
+    assert along.optimal and not along.shorter
+    failed = score_rover(context, RoverPlan(start, Status.TIMEOUT, line), goal, optimum, any_angle=True)
+    assert not failed.shorter and not failed.optimal  # a path counts only when it succeeded
+
+
+def test_optimal_means_equal_up_to_rounding_either_way() -> None:
+    optimum = 40.0
+    costs = np.array([optimum, optimum * (1 + 0.5 * OPTIMAL_RTOL), optimum * (1 - 0.5 * OPTIMAL_RTOL),
+                      optimum * (1 + 3 * OPTIMAL_RTOL), optimum * (1 - 3 * OPTIMAL_RTOL), np.nan, np.inf])  # fmt: skip
+    optima = np.full(len(costs), optimum)
+    assert at_optimum(costs, optima).tolist() == [True, True, True, False, False, False, False]
+    assert below_optimum(costs, optima).tolist() == [False, False, False, False, True, False, False]
+    assert not at_optimum(np.array([5.0]), np.array([np.inf])).any()  # an unreachable optimum matches nothing
+    assert at_optimum(np.array([0.0]), np.array([0.0])).all()  # a start on its goal
 
 
 def test_clearance_and_turning_against_brute_force() -> None:

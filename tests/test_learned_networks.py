@@ -42,7 +42,7 @@ def test_q_shape_on_mars_like_images(model):
 
 
 def network_coords(model: str) -> bool:
-    return MODELS[model][1]
+    return MODELS[model].coords
 
 
 def test_pool_strides_shrink_exactly_to_the_grid():

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import pickle
 import subprocess
 import sys
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ import pytest
 import planners
 import terrain
 from learned.models import MODELS
+from learned.planners import PLANNER_CLASSES
 from learned.weights import WeightsError
 from planners.plan import Status
 from planners.testing import parametrize_with_checks
@@ -25,6 +29,25 @@ def test_registered_through_entry_points_with_their_tags():
         assert not infos[name].error, infos[name].error
         assert infos[name].source.startswith("plugin")
         assert {"learned", "batched", "needs_weights"} <= infos[name].tags
+
+
+def test_pyproject_entry_points_are_the_model_table():
+    pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    declared = pyproject["project"]["entry-points"]["roverbench.planners"]
+    expected = {model.id: model.entry_point for model in MODELS.values()}
+    lines = "\n".join(f'{name} = "{target}"' for name, target in expected.items())
+    assert declared == expected, f"pyproject.toml's roverbench.planners entry points must be, one per learned model:\n{lines}"
+
+
+def test_each_model_row_makes_a_planner_class_that_pickles_by_name():
+    for model in MODELS.values():
+        cls = planners.planner_class(model.id)
+        assert cls is PLANNER_CLASSES[model.id]
+        assert (cls.__module__, cls.__qualname__) == tuple(model.entry_point.split(":"))
+        assert (cls.name, cls.model, cls.description) == (model.id, model.id, model.description)
+        planner = planners.make(model.id, device="cpu", max_steps=7)
+        copy = pickle.loads(pickle.dumps(planner))
+        assert type(copy) is cls and copy.get_params() == planner.get_params()
 
 
 def test_listing_planners_does_not_import_torch():

@@ -21,7 +21,7 @@ TIME_FIELDS = ("epoch_seconds", "eval_seconds")
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     directory = tmp_path_factory.mktemp("data") / "tiny-grid16"
-    dataset = build_dataset(preset("tiny-grid16"), directory, workers=1, progress=False, preset_name="tiny-grid16")
+    dataset = build_dataset(preset("tiny-grid16"), directory, workers=1, preset_name="tiny-grid16")
     return directory, from_dataset(dataset, "train"), from_dataset(dataset, "test")
 
 
@@ -52,7 +52,7 @@ def _chance(data) -> float:
 def test_tiny_dataset_trains_well_above_chance(tiny, tmp_path):
     _, train_set, test_set = tiny
     config = TrainConfig("dbcnn-coord", epochs=12, batch_size=8, lr=3e-3, threads=1, eval_maps=64)
-    sidecar = fit(config, train_set, test_set, tmp_path / "run", progress=False, plot=False)
+    sidecar = fit(config, train_set, test_set, tmp_path / "run", plot=False)
     chance = _chance(train_set)
     first, last = json.loads((tmp_path / "run" / "metrics.json").read_text())[0], sidecar["metrics"]
     assert last["loss"] < first["loss"]
@@ -68,18 +68,18 @@ class _Interrupt(Exception):
 def test_resume_after_interruption_continues_the_same_run(tiny, tmp_path):
     _, train_set, test_set = tiny
     config = TrainConfig("resnet", epochs=3, batch_size=16, lr=2e-3, threads=1, eval_maps=8)
-    whole = fit(config, train_set, test_set, tmp_path / "whole", progress=False, plot=False)
+    whole = fit(config, train_set, test_set, tmp_path / "whole", plot=False)
 
     def stop(epoch, batch, batches):
         if epoch == 1 and batch == 2:
             raise _Interrupt
 
     with pytest.raises(_Interrupt):
-        fit(config, train_set, test_set, tmp_path / "cut", progress=False, plot=False, callback=stop)
+        fit(config, train_set, test_set, tmp_path / "cut", plot=False, callback=stop)
     assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text())["epoch"] == 1
     with pytest.raises(TrainingError, match="already holds a run"):
-        fit(config, train_set, test_set, tmp_path / "cut", progress=False, plot=False)
-    resumed = fit(config, train_set, test_set, tmp_path / "cut", resume=True, progress=False, plot=False)
+        fit(config, train_set, test_set, tmp_path / "cut", plot=False)
+    resumed = fit(config, train_set, test_set, tmp_path / "cut", resume=True, plot=False)
 
     a, b = load_file(tmp_path / "whole" / "weights.safetensors"), load_file(tmp_path / "cut" / "weights.safetensors")
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
@@ -91,7 +91,7 @@ def test_resume_after_interruption_continues_the_same_run(tiny, tmp_path):
 
     changed = TrainConfig("resnet", epochs=4, batch_size=16, lr=1e-3, threads=1, eval_maps=8)
     with pytest.raises(TrainingError, match="another run"):
-        fit(changed, train_set, test_set, tmp_path / "cut", resume=True, progress=False, plot=False)
+        fit(changed, train_set, test_set, tmp_path / "cut", resume=True, plot=False)
 
 
 def test_resume_needs_a_checkpoint(tiny, tmp_path):
@@ -99,7 +99,7 @@ def test_resume_needs_a_checkpoint(tiny, tmp_path):
     from learned.checkpoint import CheckpointError
 
     with pytest.raises(CheckpointError, match="no checkpoint"):
-        fit(TrainConfig("dcnn", epochs=1), train_set, test_set, tmp_path / "empty", resume=True, progress=False)
+        fit(TrainConfig("dcnn", epochs=1), train_set, test_set, tmp_path / "empty", resume=True)
 
 
 def test_compare_train_writes_metrics_plot_and_weights(tiny, tmp_path):
@@ -126,10 +126,22 @@ def test_compare_train_writes_metrics_plot_and_weights(tiny, tmp_path):
     assert missing.exit_code == 2 and "no such dataset directory" in missing.output
 
 
+def test_training_reports_each_epochs_steps_then_its_scores(tiny, tmp_path):
+    _, train_set, test_set = tiny
+    reports = []
+    config = TrainConfig("dcnn", epochs=2, batch_size=32, threads=1, eval_maps=2)
+    fit(config, train_set, test_set, tmp_path / "r", plot=False, progress=lambda *report: reports.append(report))
+    assert [label for label, *_ in reports][:: len(reports) - 1] == ["dcnn epoch 1/2", "dcnn epoch 2/2"]
+    first = [report for report in reports if report[0] == "dcnn epoch 1/2"]
+    batches = first[0][2]
+    assert [done for _, done, _, _ in first] == [0, *range(1, batches + 1), batches, batches]
+    assert first[1][3].startswith("loss ") and first[-2][3].endswith("evaluating") and "test success" in first[-1][3]
+
+
 def test_train_reads_the_dataset_splits(tiny, tmp_path):
     directory, train_set, test_set = tiny
     sidecar = train(
-        TrainConfig("dcnn", epochs=1, max_maps=5, eval_maps=2, threads=1), directory, tmp_path / "r", progress=False, plot=False
+        TrainConfig("dcnn", epochs=1, max_maps=5, eval_maps=2, threads=1), directory, tmp_path / "r", plot=False
     )
     assert sidecar["dataset"]["maps"] == 5 and sidecar["dataset"]["split"] == "train"
     assert sidecar["test_dataset"]["maps"] == test_set.source["maps"] == 6  # 1/7 of the 42 maps
@@ -138,10 +150,10 @@ def test_train_reads_the_dataset_splits(tiny, tmp_path):
 
 def test_init_fine_tunes_from_weights_records_them_and_resumes(tiny, tmp_path):
     directory, train_set, test_set = tiny
-    base = fit(TrainConfig("dbcnn-coord", epochs=1, threads=1, eval_maps=4), train_set, test_set, tmp_path / "base", progress=False, plot=False)
+    base = fit(TrainConfig("dbcnn-coord", epochs=1, threads=1, eval_maps=4), train_set, test_set, tmp_path / "base", plot=False)
     init = str(tmp_path / "base" / "weights.safetensors")
     config = TrainConfig("dbcnn-coord-ctx", epochs=2, batch_size=16, threads=1, eval_maps=4, init=init)
-    whole = fit(config, train_set, test_set, tmp_path / "whole", progress=False, plot=False)
+    whole = fit(config, train_set, test_set, tmp_path / "whole", plot=False)
     assert whole["training"]["init"]["sha256"] == base["sha256"] and whole["training"]["init"]["model"] == "dbcnn-coord"
 
     def stop(epoch, batch, batches):
@@ -149,14 +161,14 @@ def test_init_fine_tunes_from_weights_records_them_and_resumes(tiny, tmp_path):
             raise _Interrupt
 
     with pytest.raises(_Interrupt):
-        fit(config, train_set, test_set, tmp_path / "cut", progress=False, plot=False, callback=stop)
-    resumed = fit(config, train_set, test_set, tmp_path / "cut", resume=True, progress=False, plot=False)
+        fit(config, train_set, test_set, tmp_path / "cut", plot=False, callback=stop)
+    resumed = fit(config, train_set, test_set, tmp_path / "cut", resume=True, plot=False)
     assert resumed["training"]["init"] == whole["training"]["init"]
     a, b = load_file(tmp_path / "whole" / "weights.safetensors"), load_file(tmp_path / "cut" / "weights.safetensors")
     assert all(torch.equal(a[k], b[k]) for k in a)
     with pytest.raises(TrainingError, match="another run"):  # the init is part of what a resume must keep
         fit(TrainConfig("dbcnn-coord-ctx", epochs=3, batch_size=16, threads=1, eval_maps=4), train_set, test_set,
-            tmp_path / "cut", resume=True, progress=False, plot=False)  # fmt: skip
+            tmp_path / "cut", resume=True, plot=False)  # fmt: skip
 
     args = ["train", "--model", "dbcnn", "--dataset", str(directory), "--out", str(tmp_path / "bad"), "--init", init]
     wrong = CliRunner().invoke(cli, [*args, "--epochs", "1", "--no-progress"])

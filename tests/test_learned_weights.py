@@ -12,8 +12,8 @@ import terrain
 from learned import weights as weights_module
 from learned.inputs import batch_inputs
 from learned.models import MODELS, NetworkConfig
-from learned.networks import build_network, network_from_weights
-from learned.weights import WeightsError, read_sidecar, resolve, save_weights, shipped
+from learned.networks import build_network, memory_format, network_from_weights
+from learned.weights import WeightsError, load_network, read_sidecar, resolve, save_weights, shipped
 
 
 @pytest.fixture
@@ -124,5 +124,16 @@ def test_shipped_weights_cover_every_model_on_grid_and_mars_maps_and_load():
             weights = resolve("auto", model, world.image.shape[0], world.cell_px)
             assert weights.name in found
             network_from_weights(weights)  # hash and shapes check out
+            assert (weights.config.arch, weights.config.coords) == (MODELS[model].arch, MODELS[model].coords)
             assert weights.sidecar["training"]["command"].startswith(("compare train", "compare reproduce paper"))
             assert weights.sidecar["dataset"]["sha256"]
+
+
+def test_load_network_runs_each_network_in_its_memory_format_in_eval_mode():
+    """VIN stays in the default layout, the others go channels-last: the planners and the reproduction load alike."""
+    for model in ("dbcnn", "vin"):
+        network, config, device = load_network("grid64", model, 1, 1, "cpu")
+        kernels = [p for p in network.parameters() if p.dim() == 4]
+        assert not network.training and device == torch.device("cpu") and config == resolve("grid64", model, 1, 1).config
+        assert all(p.is_contiguous(memory_format=memory_format(config)) for p in kernels)
+        assert any(not p.is_contiguous() for p in kernels) == (model != "vin")

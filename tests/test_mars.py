@@ -11,7 +11,7 @@ import pytest
 from scipy import optimize, stats
 
 import terrain
-from terrain import TerrainError, mars, perceive
+from terrain import TerrainError, imagery, mars, perceive
 from terrain.slope import slope_cost
 
 
@@ -185,17 +185,17 @@ def test_slope_rule_marks_no_data_as_obstacle_and_checks_its_inputs():
 def test_hillshade_lights_slopes_facing_the_sun_and_casts_shadows():
     x = np.arange(64) * 0.5
     facing_east = np.tile(-np.tan(np.radians(20)) * x, (64, 1))  # descends eastwards: its normal tilts east
-    east_sun = mars.hillshade(facing_east, 0.5, azimuth_deg=90.0, elevation_deg=40.0, ambient=0.1, shadows=False)
-    west_sun = mars.hillshade(facing_east, 0.5, azimuth_deg=270.0, elevation_deg=40.0, ambient=0.1, shadows=False)
+    east_sun = imagery.hillshade(facing_east, 0.5, azimuth_deg=90.0, elevation_deg=40.0, ambient=0.1, shadows=False)
+    west_sun = imagery.hillshade(facing_east, 0.5, azimuth_deg=270.0, elevation_deg=40.0, ambient=0.1, shadows=False)
     assert east_sun.mean() > west_sun.mean() + 0.2
     north_facing = np.tile(-np.tan(np.radians(20)) * np.arange(64)[::-1, None] * 0.5, (1, 64))  # rises southwards
     assert (
-        mars.hillshade(north_facing, 0.5, 0.0, 40.0, 0.1, False).mean()
-        > mars.hillshade(north_facing, 0.5, 180.0, 40.0, 0.1, False).mean()
+        imagery.hillshade(north_facing, 0.5, 0.0, 40.0, 0.1, False).mean()
+        > imagery.hillshade(north_facing, 0.5, 180.0, 40.0, 0.1, False).mean()
     )
     wall = np.zeros((40, 40))
     wall[:, 20] = 5.0  # a 5 m wall; the sun in the east at 45 degrees: a 10-pixel (5 m) shadow to its west
-    lit = mars.hillshade(wall, 0.5, azimuth_deg=90.0, elevation_deg=45.0, ambient=0.0) > 0
+    lit = imagery.hillshade(wall, 0.5, azimuth_deg=90.0, elevation_deg=45.0, ambient=0.0) > 0
     assert not lit[20, 11:20].any() and lit[20, 5:9].all() and lit[20, 21:].all()
 
 

@@ -183,7 +183,7 @@ def test_datasets_built_on_ray_have_the_local_content_hash_and_the_reproduction_
 
     tiny = reproduce.SCALES["tiny"]
     config = preset(tiny.grid_preset, maps=tiny.grid_maps, seed=tiny.seed)
-    local = build_dataset(config, tmp_path / "local", workers=1, progress=False)
+    local = build_dataset(config, tmp_path / "local", workers=1)
     result = CliRunner().invoke(cli, ["dataset", "build", "--preset", tiny.grid_preset, "--maps", str(tiny.grid_maps), "--executor",
                                       "ray", "--workers", "2", "--no-progress", "--out", str(tmp_path / "cli")])  # fmt: skip
     assert result.exit_code == 0, result.output

@@ -129,7 +129,7 @@ def test_an_interrupted_run_continues_with_the_missing_steps_only(tiny):
         Path(log[name]["artefact"]).unlink()
     weights = out / "runs" / "mars" / "dbcnn" / "weights.safetensors"
     before = weights.stat().st_mtime_ns
-    outcome = reproduce("tiny", out, workers=1, progress=False)
+    outcome = reproduce("tiny", out, workers=1)
     assert sorted(outcome.ran) == sorted(lost)
     assert weights.stat().st_mtime_ns == before
     assert all((out / name).is_file() for name in ARTEFACTS)
@@ -145,7 +145,7 @@ def test_a_stale_partial_dataset_is_rebuilt(tmp_path):
     scratch.mkdir()
     (scratch / BUILD_MARKER).write_text("12345\n")
     (scratch / "cost.npy").write_bytes(b"half written")
-    build_dataset_step(SCALES["tiny"], "grid", target, workers=1, progress=False)
+    build_dataset_step(SCALES["tiny"], "grid", target, workers=1)
     assert not scratch.exists()
     data = open_dataset(target)
     assert len(data) == SCALES["tiny"].grid_maps
@@ -153,7 +153,7 @@ def test_a_stale_partial_dataset_is_rebuilt(tmp_path):
     assert np.all(np.isin(data.array("split"), (0, 1)))
     # a complete dataset left by a run killed before it logged the step is reused, not rebuilt
     before = (target / "manifest.json").stat().st_mtime_ns
-    build_dataset_step(SCALES["tiny"], "grid", target, workers=1, progress=False)
+    build_dataset_step(SCALES["tiny"], "grid", target, workers=1)
     assert (target / "manifest.json").stat().st_mtime_ns == before
 
 

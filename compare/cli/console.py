@@ -1,29 +1,12 @@
-"""What ``compare run`` prints: a progress bar while it works, the results table at the end."""
+"""What ``compare run`` prints at the end: the results tables (its progress bar is :mod:`compare.cli.progress`)."""
 
 from __future__ import annotations
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from compare.presentation import formats
 from compare.results.summary import ALL, Summary
-
-
-def progress_bar(console: Console) -> Progress:
-    """Tasks done out of all tasks of the experiment (resumed ones count as done)."""
-    return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("tasks"),
-        TimeElapsedColumn(),
-        TextColumn("eta"),
-        TimeRemainingColumn(),
-        TextColumn("{task.fields[note]}"),
-        console=console,
-        disable=not console.is_terminal,
-    )
 
 
 def _two_lines(text: str) -> str:
@@ -32,10 +15,11 @@ def _two_lines(text: str) -> str:
     return f"{value}\n[dim][{interval}[/dim]" if interval else value
 
 
-def _table(title: str, columns: list[str]) -> Table:
-    table = Table(title=title, title_justify="left", show_lines=False)
+def _table(title: str, columns: list[str], caption: str | None = None) -> Table:
+    """A results table; a planner name too long for a narrow terminal folds onto a second line rather than being cut."""
+    table = Table(title=title, title_justify="left", show_lines=False, caption=caption, caption_justify="left")
     for i, name in enumerate(columns):
-        table.add_column(name, justify="left" if i == 0 else "right")
+        table.add_column(name, justify="left" if i == 0 else "right", overflow="fold" if i == 0 else "ellipsis")
     return table
 
 
@@ -45,7 +29,9 @@ def quality_table(summary: Summary, family: str = ALL) -> Table:
     where = f" - {family} maps" if family != ALL else ""
     table = _table(
         f"{summary.experiment.suite_id}{where}: quality over all queries (failures count; 95 % CI below each value)",
-        ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "subopt (solved)", f"Δ score vs {base}"],
+        ["planner", "K", "queries", "success %", "optimal %", "shorter %", "score", "median ratio", "subopt (solved)"]
+        + [f"Δ score vs {base}"],
+        caption=f"{map_seen_caption(summary)}. {formats.SHORTER_NOTE}." if family == ALL else None,
     )
     for label in summary.planners:
         for k in summary.ks:
@@ -55,12 +41,22 @@ def quality_table(summary: Summary, family: str = ALL) -> Table:
             table.add_row(
                 label, str(k), str(success.n), _two_lines(formats.percent(success)),
                 _two_lines(formats.percent(summary.get(label, k, "optimal_rate", family))),
+                _two_lines(formats.percent(summary.get(label, k, "shorter_rate", family))),
                 _two_lines(formats.fixed(summary.get(label, k, "score", family))),
                 formats.fixed(summary.get(label, k, "ratio_median", family), ci=False),
                 formats.fixed(summary.get(label, k, "suboptimality_solved", family), 4, ci=False),
                 "baseline" if label == base else _two_lines(formats.signed(summary.diff(label, k, "score", family))),
             )  # fmt: skip
     return table
+
+
+def map_seen_caption(summary: Summary) -> str:
+    """Which map each planner planned on, grouped (``Summary.map_seen``), and that every path is judged on the true one."""
+    groups: dict[str, list[str]] = {}
+    for label in summary.planners:
+        groups.setdefault(formats.map_seen(summary.map_seen.get(label)), []).append(label)
+    seen = "; ".join(f"{', '.join(labels)} on the {words}" for words, labels in groups.items())
+    return f"Planned {seen}; every path is judged on the true map"
 
 
 def timing_table(summary: Summary) -> Table:

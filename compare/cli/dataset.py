@@ -9,6 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from compare.cli.executor_options import check_executor, executor_options
+from compare.cli.progress import progress_bars
 from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand
 
 #: Bounds of a dataset request: far beyond the paper's 10 000 maps, well inside what the manifest and arrays index.
@@ -108,12 +109,13 @@ def build_command(
                 raise click.UsageError("--maps is required with --generator")
             config = DatasetConfig(generator=generator, params=extra, **chosen)
         check_executor(executor, ray_address)
-        if executor == "ray":
-            from compare.execution.ray_dataset import build_on_ray
+        with progress_bars(progress) as bars:
+            if executor == "ray":
+                from compare.execution.ray_dataset import build_on_ray
 
-            data = build_on_ray(config, out, workers=workers, address=ray_address, progress=progress, preset_name=preset_name)
-        else:
-            data = build_dataset(config, out, workers=workers, progress=progress, preset_name=preset_name)
+                data = build_on_ray(config, out, workers=workers, address=ray_address, progress=bars, preset_name=preset_name)
+            else:
+                data = build_dataset(config, out, workers=workers, progress=bars, preset_name=preset_name)
     except (DatasetError, TerrainError, ClusterError) as error:
         raise _UserError(str(error)) from None
     counts = data.manifest["counts"]

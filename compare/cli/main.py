@@ -6,8 +6,6 @@ one-line message and exit code 2, never a traceback.
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
 import click
 from rich.console import Console
 from rich.table import Table
@@ -16,17 +14,11 @@ from compare.cli.dataset import dataset
 from compare.cli.reproduce import reproduce_group
 from compare.cli.run import export_command, report_command, run_command
 from compare.cli.train import train_command
-
-
-def _version() -> str:
-    try:
-        return version("roverbench")
-    except PackageNotFoundError:
-        return "unknown (not installed)"
+from planners.versions import roverbench_version
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(_version(), "--version", "-V", prog_name="roverbench")
+@click.version_option(roverbench_version(), "--version", "-V", prog_name="roverbench")
 def cli() -> None:
     """roverbench: classical and learned planetary-rover planners, compared on identical maps."""
 

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import click
 
 from compare.cli.executor_options import executor_options
+from compare.cli.progress import ProgressBars, progress_bars
 from compare.cli.run import OneLineCommand
 from compare.reproduce import SCALES
 
@@ -50,10 +53,22 @@ def paper_command(scale: str, device: str, out: str | None, workers: int | None,
 
     out = out or f"reproduction/{scale}"
     try:
-        outcome = reproduce(scale, out, device=device, workers=workers, progress=progress, say=click.echo, executor=executor,
-                            ray_address=ray_address)  # fmt: skip
+        with progress_bars(progress) as bars:
+            outcome = reproduce(scale, out, device=device, workers=workers, progress=bars, say=_say_between(bars),
+                                executor=executor, ray_address=ray_address)  # fmt: skip
     except (ReproduceError, TrainingError, DatasetError, CheckpointError, WeightsError, ClusterError) as error:
         raise _UserError(str(error)) from None
     click.echo(
         f"{len(outcome.ran)} steps run, {len(outcome.skipped)} already done; table in {outcome.out}/table.md, figures in {outcome.out}/figures"
     )
+
+
+def _say_between(bars: ProgressBars | None) -> Callable[[str], None]:
+    """Print a step's line below the bars of the step before, which end there (each step draws its own)."""
+
+    def say(text: str) -> None:
+        if bars is not None:
+            bars.close()
+        click.echo(text)
+
+    return say

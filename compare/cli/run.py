@@ -198,7 +198,7 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     """The run's configuration, with the suite's defaults filled in; bad names and parameters stop here."""
     import planners
     from compare.cli.specs import resolve_all
-    from compare.execution.runner import HarnessError, RunConfig, check_limits, command_line, default_workers
+    from compare.execution.runner import HarnessError, RunConfig, check_limits, command_line, default_harness_workers
     from compare.suites.registry import FixedProblems, UnknownSuiteError, get_suite, rover_counts
     from learned.storage import DatasetError
     from terrain import TerrainError
@@ -226,7 +226,8 @@ def _config(planner_list: str, suite_name: str, maps: int | None, rovers: tuple[
     out = out or _default_out(suite.id, seed, maps, rovers, budget, map_mode, budget_count)
     command = command_line(planner_list, suite_name, maps, None if fixed else rovers, seed, budget, map_mode, out, budget_count,
                            selection)  # fmt: skip
-    config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers or default_workers(), out, command,
+    workers = workers or default_harness_workers()
+    config = RunConfig(suite, tuple(specs), maps, rovers, seed, budget, map_mode, workers, out, command,
                        task_timeout, device=device, budget_count=budget_count)  # fmt: skip
     try:
         check_limits(config)
@@ -258,8 +259,8 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
     """Run the configuration with a progress bar; input problems found on the way end as one-line errors."""
     from dataclasses import replace
 
-    from compare.cli.console import progress_bar
     from compare.cli.executor_options import open_executor
+    from compare.cli.progress import task_bar
     from compare.execution.ray_cluster import ClusterError
     from compare.execution.runner import HarnessError, Runner
     from compare.results.store import StoreError
@@ -281,7 +282,7 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
         sys.exit(INTERRUPTED)
     config = replace(config, workers=pool.workers)
     try:
-        with pool, progress_bar(errors) as bar:
+        with pool, task_bar(errors) as bar:
             progress = bar.add_task("compare", total=None, note="")
 
             def advance(key: object, status: str) -> None:

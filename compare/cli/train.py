@@ -6,6 +6,7 @@ import shlex
 
 import click
 
+from compare.cli.progress import progress_bars
 from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand
 from learned.models import MODELS
 
@@ -129,7 +130,8 @@ def train_command(
             init=init,
         )
         command = _command_line(config, dataset, out, resume)
-        sidecar = train(config, dataset, out, resume=resume, progress=progress, command=command)
+        with progress_bars(progress) as bars:
+            sidecar = train(config, dataset, out, resume=resume, progress=bars, command=command)
     except (TrainingError, DatasetError, CheckpointError, WeightsError) as error:
         raise _UserError(str(error)) from None
     metrics = sidecar.get("metrics", {})

@@ -38,6 +38,7 @@ from typing import Protocol
 
 from compare.execution.tasks import CRASHED, TIME_LIMIT, Task, TaskResult
 from compare.execution.worker import serve
+from planners.child_processes import usable_cpus
 
 
 class Executor(Protocol):
@@ -143,7 +144,7 @@ class LocalProcessExecutor:
             raise ValueError(f"workers must be >= 1; got {workers}")
         self.workers = workers
         #: Threads each worker's planner may use: by default the CPUs shared out between the workers.
-        self.threads = threads or max(1, (os.cpu_count() or 1) // workers)
+        self.threads = threads or max(1, usable_cpus() // workers)
         self._context = _context()
         self._pool: list[_Worker] = []
         self._again: deque[Task] = deque()  # tasks whose worker died with the fork server, to run alone

@@ -9,14 +9,13 @@ driver needs the output directory, and the arrays -- hence the content hash
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from contextlib import AbstractContextManager
 from pathlib import Path
 
 import numpy as np
 
 from compare.execution.ray_cluster import cluster_cpus, import_ray, session
-from learned.datasets import Dataset, DatasetConfig, DatasetError, build_dataset, label_map
+from learned.datasets import Dataset, DatasetConfig, DatasetError, MapCounter, build_dataset, label_map
+from learned.progress import Progress
 
 #: The per-map arrays of a dataset, as :func:`label_rows` returns them.
 ROWS = ("map_seed", "cost", "image", "goal", "start", "cost_to_go", "action_mask", "label", "reachable")
@@ -39,8 +38,7 @@ def label_rows(config: DatasetConfig, start: int, stop: int, expected: tuple) ->
     return rows
 
 
-def fill_on_ray(directory: Path, config: DatasetConfig, expected: tuple, workers: int,
-                progress: AbstractContextManager[Callable[[int], None]]) -> None:  # fmt: skip
+def fill_on_ray(directory: Path, config: DatasetConfig, expected: tuple, workers: int, add: MapCounter) -> None:
     """``build_dataset``'s fill step on Ray: ``workers`` chunks (one CPU each) in flight, rows written as they come."""
     ray = import_ray()
     task = ray.remote(num_cpus=1)(label_rows)
@@ -48,21 +46,21 @@ def fill_on_ray(directory: Path, config: DatasetConfig, expected: tuple, workers
     chunks = iter([(start, min(config.maps, start + CHUNK_MAPS)) for start in range(0, config.maps, CHUNK_MAPS)])
     running: dict[object, tuple[int, int]] = {}
     try:
-        with progress as tick:
-            while True:
-                while len(running) < workers and (bounds := next(chunks, None)) is not None:
-                    running[task.remote(config, *bounds, expected)] = bounds
-                if not running:
-                    break
-                [ref], _ = ray.wait(list(running), num_returns=1)
-                start, stop = running.pop(ref)
-                try:
-                    rows = ray.get(ref)
-                except ray.exceptions.RayTaskError as error:
-                    raise error.cause from None  # e.g. the DatasetError of a map, as a local build raises it
-                for name, values in rows.items():
-                    arrays[name][start:stop] = values
-                tick(stop - start)
+        add(0)
+        while True:
+            while len(running) < workers and (bounds := next(chunks, None)) is not None:
+                running[task.remote(config, *bounds, expected)] = bounds
+            if not running:
+                break
+            [ref], _ = ray.wait(list(running), num_returns=1)
+            start, stop = running.pop(ref)
+            try:
+                rows = ray.get(ref)
+            except ray.exceptions.RayTaskError as error:
+                raise error.cause from None  # e.g. the DatasetError of a map, as a local build raises it
+            for name, values in rows.items():
+                arrays[name][start:stop] = values
+            add(stop - start)
     except BaseException:
         for ref in running:
             ray.cancel(ref, force=True)
@@ -71,8 +69,8 @@ def fill_on_ray(directory: Path, config: DatasetConfig, expected: tuple, workers
         array.flush()
 
 
-def build_on_ray(config: DatasetConfig, out: str | Path, *, workers: int | None, address: str | None, progress: bool = True,
-                 preset_name: str | None = None) -> Dataset:  # fmt: skip
+def build_on_ray(config: DatasetConfig, out: str | Path, *, workers: int | None, address: str | None,
+                 progress: Progress | None = None, preset_name: str | None = None) -> Dataset:  # fmt: skip
     """``build_dataset`` with its maps labelled on Ray; ``workers`` None uses every CPU of the cluster."""
     with session(address, workers):
         return build_dataset(config, out, workers=workers or cluster_cpus(), progress=progress, preset_name=preset_name,

@@ -19,7 +19,6 @@ import time
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
@@ -29,17 +28,19 @@ from compare.execution.executor import Executor, LocalProcessExecutor
 from compare.execution.tasks import DONE, ERROR, Task, TaskKey, TaskResult
 from compare.results.metrics import MapContext, ScoredRovers, failed_rovers, score_plan
 from compare.results.store import Store
-from compare.suites.map_modes import PERCEIVED
+from compare.suites.map_modes import IMAGE, PERCEIVED, map_seen
 from compare.suites.queries import GoalQueries
 from compare.suites.registry import FixedProblems, Suite
 from planners import Budget, PlannerSpec
+from planners.child_processes import usable_cpus
+from planners.seeds import PLANNER_STREAM, int_seed, stream
+from planners.versions import package_version
 from terrain import Terrain
 
-#: Maps whose first rovers' paths are stored for the report's figures (a suite may ask for more: :func:`figure_maps`).
+#: Maps whose first rovers' paths are stored for the report's figures (a suite may ask for more: :func:`figure_maps`);
+#: planners with a ``value_map`` hook are asked for it on these maps, at the goal the path figure draws (smallest K).
 SAMPLE_MAPS = 3
 SAMPLE_ROVERS = 8
-#: Maps (goal 0, smallest K) on which planners with a ``value_map`` hook are asked for it.
-VALUE_MAPS = 2
 
 
 class HarnessError(ValueError):
@@ -134,17 +135,14 @@ class _MapWork:
     queries: list[GoalQueries]
     pending: int
     sample_goals: set[int]  # goals whose first rovers' paths are stored (none beyond the suite's figure maps)
+    value_goal: int  # the goal whose value maps are stored: the path figure's, on the first SAMPLE_MAPS maps (-1: none)
 
 
 def versions() -> dict:
     """Versions of roverbench and of the libraries that decide results."""
-    out = {"python": platform.python_version()}
-    for package in ("roverbench", "numpy", "numba", "scipy", "torch", "ompl"):
-        try:
-            out[package] = version(package)
-        except PackageNotFoundError:
-            out[package] = None
-    return out
+    return {"python": platform.python_version()} | {
+        package: package_version(package) for package in ("roverbench", "numpy", "numba", "scipy", "torch", "ompl")
+    }
 
 
 def host() -> dict:
@@ -165,24 +163,18 @@ def map_checksum(world: Terrain) -> str:
 def perceived_terrain(truth: Terrain) -> Terrain:
     """The map a classical planner gets under ``--map perceived``: costs estimated from the image alone.
 
-    Uses ``terrain.perceive(image, cell_px=...)``, which returns a cost grid
-    (or a Terrain holding one) of the map's shape.
+    ``terrain.perceive`` reads the image in cells of the map's ``cell_px``, so
+    its grid has the map's shape.
     """
-    perceive = getattr(terrain, "perceive", None)
-    if perceive is None:
-        raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
     # The slope limit is the rover's, recorded with the map; perception uses the same one.
     limit = truth.spec.get("params", {}).get("max_slope_deg")
-    estimate = perceive(truth.image, cell_px=truth.cell_px, **({"max_slope_deg": limit} if limit else {}))
-    cost = np.asarray(estimate.cost if isinstance(estimate, Terrain) else estimate, dtype=np.float64)
-    if cost.shape != truth.shape:
-        raise HarnessError(f"terrain.perceive returned a {cost.shape} grid for a {truth.shape} map")
-    return Terrain(cost, truth.image, truth.cell_px, truth.meters_per_cell, {"perceived": True, "source": truth.spec})
+    estimate = terrain.perceive(truth.image, cell_px=truth.cell_px, **({"max_slope_deg": limit} if limit else {}))
+    return Terrain(estimate.cost, truth.image, truth.cell_px, truth.meters_per_cell, {"perceived": True, "source": truth.spec})
 
 
 def task_seed(seed: int, map_index: int, goal_index: int) -> int:
     """The planner seed of a (map, goal): the same for every planner and every K."""
-    return int(np.random.SeedSequence(seed, spawn_key=(map_index, 3, goal_index)).generate_state(1, dtype=np.uint32)[0])
+    return int_seed(stream(seed, map_index, PLANNER_STREAM, goal_index))
 
 
 def figure_maps(suite: Suite) -> int:
@@ -273,8 +265,7 @@ def _task_count(config: RunConfig) -> tuple[int, str]:
 def check_limits(config: RunConfig) -> None:
     """Refuse, before any work, a request the suite cannot serve or this machine cannot hold.
 
-    The suite must be usable here (and perception installed for a perceived
-    run); a suite with a finite store of maps or starts (an expert dataset) refuses
+    The suite must be usable here; a suite with a finite store of maps or starts (an expert dataset) refuses
     more; the task list must fit :data:`MAX_TASKS`; one task's rovers (queries,
     paths in the worker, in transit and in the main process, metrics) must fit
     the memory available now, estimated on the suite's first map.
@@ -283,8 +274,6 @@ def check_limits(config: RunConfig) -> None:
     reason = suite.unavailable_reason()
     if reason:
         raise HarnessError(f"suite {suite.id} cannot run here: {reason}")
-    if config.map_mode == PERCEIVED and getattr(terrain, "perceive", None) is None:
-        raise HarnessError("--map perceived needs terrain.perceive (the perception baseline), which this installation lacks")
     if suite.max_maps is not None and config.maps > suite.max_maps:
         raise HarnessError(f"suite {suite.id} has {suite.max_maps} maps; --maps {config.maps} asks for more")
     if suite.max_rovers is not None and max(config.rovers) > suite.max_rovers:
@@ -364,7 +353,8 @@ class Runner:
             )
         else:
             queries = self.store.queries(map_index)
-        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks, _sample_goals(queries) if figured else set())
+        value_goal = figure_goal(queries) if map_index < SAMPLE_MAPS else -1
+        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks, _sample_goals(queries) if figured else set(), value_goal)
         outcome.prepare_s += time.perf_counter() - started
         return work
 
@@ -382,11 +372,11 @@ class Runner:
             queries = work.queries[key.goal_index]
             spec = specs[key.planner]
             # --map applies to classical planners; learned ones read the image and roll out in the true world
-            world = work.truth if "learned" in spec.tags else work.seen
+            world = work.truth if map_seen(config.map_mode, spec.tags) == IMAGE else work.seen
             yield Task(
                 key, spec, world, queries.goal, queries.starts[: key.k], budget,
                 task_seed(config.seed, key.map_index, key.goal_index), config.time_limit(key.k),
-                want_value_map=key.map_index < VALUE_MAPS and key.goal_index == 0 and key.k == min(config.rovers),
+                want_value_map=key.goal_index == work.value_goal and key.k == min(config.rovers),
                 device=config.device,
             )  # fmt: skip
 
@@ -430,6 +420,10 @@ class Runner:
         return outcome
 
 
-def default_workers() -> int:
-    """Half the CPUs (at least one): leaves room so that timings are not skewed by contention."""
-    return max(1, math.floor((os.cpu_count() or 2) / 2))
+def default_harness_workers() -> int:
+    """Workers of a harness run when none are asked for: half the usable CPUs, at least one.
+
+    Not every CPU, unlike a dataset build: the harness measures time, and
+    workers that fill every core skew each other's timings.
+    """
+    return max(1, usable_cpus() // 2)

@@ -18,7 +18,6 @@ import os
 import resource
 import signal
 import sys
-import threading
 import time
 import traceback
 from collections.abc import Mapping
@@ -30,6 +29,7 @@ import numpy as np
 from compare.execution.tasks import DONE, ERROR, Task, TaskResult
 from planners import STATUSES, Plan, Planner, RoverBatch, Status
 from planners.base import PREFIX_MOVES
+from planners.child_processes import die_with_parent
 from planners.plan import CODE
 from terrain import Terrain
 
@@ -203,26 +203,6 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
     )
 
 
-def _die_with_parent() -> None:
-    """Exit when the process that started this worker dies, even mid-task."""
-    parent = os.getppid()
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        pr_set_pdeathsig = 1
-        ctypes.CDLL(None).prctl(pr_set_pdeathsig, signal.SIGKILL)
-        if os.getppid() != parent:  # the parent died before prctl took effect
-            os._exit(1)
-        return
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
 def limit_threads(threads: int) -> None:
     """Cap the thread pools a planner may start (OpenMP, BLAS, numba) at ``threads``.
 
@@ -252,7 +232,7 @@ def serve(connection: Connection, threads: int) -> None:
     """
     os.setpgrp()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent()
+    die_with_parent()
     limit_threads(threads)
     planners_built: dict[str, Planner] = {}
     while True:

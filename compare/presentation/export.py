@@ -2,7 +2,9 @@
 
 CSV: ``queries.csv`` (one row per planner x query), ``runs.csv`` (one row
 per task), ``aggregates.csv`` and ``paired.csv`` -- the store's tables joined
-into flat, self-explaining columns.
+into flat, self-explaining columns.  A query's ``optimal`` and ``shorter``
+(below the 8-connected optimum) are derived from its cost and optimum, as the
+aggregates are, so every results file exports them by the same rule.
 
 OMPL benchmark log (the text format ``ompl_benchmark_statistics.py`` turns
 into the database Planner Arena plots).  The mapping, one log per rover count K:
@@ -31,12 +33,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+import sqlite3
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from compare.execution.tasks import DONE, TIME_LIMIT
+from compare.results.metrics import optimum_flags
 from compare.results.store import Store
 from compare.results.summary import Summary, aggregate_rows, paired_rows
 
@@ -91,6 +95,21 @@ def _table_rows(rows: list[tuple], order: tuple[int, ...]) -> list[tuple]:
     return sorted(cleaned, key=lambda row: tuple(row[i] for i in order))
 
 
+def _query_table(cursor: sqlite3.Cursor) -> tuple[list[str], list[tuple]]:
+    """queries.csv's header and rows, with ``optimal`` and, after it, ``shorter`` derived from cost and optimum."""
+    header = [d[0] for d in cursor.description]
+    rows = cursor.fetchall()
+    at = {name: header.index(name) for name in ("success", "cost", "optimum", "optimal")}
+
+    def column(name: str) -> np.ndarray:
+        return np.array([np.nan if row[at[name]] is None else row[at[name]] for row in rows], dtype=np.float64)
+
+    optimal, shorter = optimum_flags(column("success") == 1, column("cost"), column("optimum"))
+    i = at["optimal"]
+    table = [(*row[:i], int(o), int(s), *row[i + 1 :]) for row, o, s in zip(rows, optimal.tolist(), shorter.tolist())]
+    return [*header[: i + 1], "shorter", *header[i + 1 :]], table
+
+
 def export_csv(store: Store, summary: Summary, out: Path) -> list[Path]:
     """queries.csv and runs.csv from the store, aggregates.csv and paired.csv from ``summary``, in ``out``.
 
@@ -98,11 +117,10 @@ def export_csv(store: Store, summary: Summary, out: Path) -> list[Path]:
     store's tables, so an experiment on a read-only medium exports as well.
     """
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, sql in (("queries", _queries_sql(store)), ("runs", _RUNS_SQL.format(prefix=store.prefix_column()))):
-        cursor = store.db.execute(sql)
-        _write_csv(out / f"{name}.csv", [d[0] for d in cursor.description], cursor)
-        written.append(out / f"{name}.csv")
+    _write_csv(out / "queries.csv", *_query_table(store.db.execute(_queries_sql(store))))
+    cursor = store.db.execute(_RUNS_SQL.format(prefix=store.prefix_column()))
+    _write_csv(out / "runs.csv", [d[0] for d in cursor.description], cursor)
+    written = [out / "queries.csv", out / "runs.csv"]
     _write_csv(out / "aggregates.csv", _AGGREGATE_COLUMNS, _table_rows(aggregate_rows(summary), (0, 1, 2, 3)))
     _write_csv(out / "paired.csv", _PAIRED_COLUMNS, _table_rows(paired_rows(summary), (0, 2, 3, 4)))
     return [*written, out / "aggregates.csv", out / "paired.csv"]

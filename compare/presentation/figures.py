@@ -10,6 +10,7 @@ from __future__ import annotations
 import io
 import math
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,7 +27,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.ticker import FuncFormatter, MultipleLocator, NullLocator  # noqa: E402
 
-from compare.results.summary import Summary  # noqa: E402
+from compare.results.stats import Estimate  # noqa: E402
+from compare.results.summary import ALL, Summary  # noqa: E402
 from planners.dijkstra import cost_to_go  # noqa: E402
 from terrain import Terrain  # noqa: E402
 
@@ -84,34 +86,78 @@ def _whisker(estimate: object) -> tuple[float, float]:
     return max(0.0, estimate.value - estimate.low), max(0.0, estimate.high - estimate.value)
 
 
-def quality_bars(summary: Summary, k: int) -> Figure:
-    """Success rate, optimal rate and score per planner (all queries of K = k), with CIs."""
-    metrics = (("success_rate", "success"), ("optimal_rate", "optimal"), ("score", "score (optimum / cost)"))
+#: The quality figure's groups of bars: (aggregate, axis label).
+QUALITY_METRICS = (
+    ("success_rate", "success"),
+    ("optimal_rate", "optimal"),
+    ("shorter_rate", "shorter than the\n8-connected optimum"),
+    ("score", "score (optimum / cost)"),
+)
+
+
+@dataclass(frozen=True)
+class QualityPanel:
+    """What one panel of the quality figure draws: a map family's queries (or all of them), one bar per planner and metric."""
+
+    family: str
+    queries: int
+    metrics: tuple[str, ...]
+    bars: dict[str, tuple[Estimate | None, ...]]  # planner -> one estimate per metric
+
+
+def quality_panels(summary: Summary, k: int) -> list[QualityPanel]:
+    """The quality figure's data at K = k: one panel per map family when the run has several, else one for all queries.
+
+    The "shorter" group is there only when some planner went below the 8-connected optimum.
+    """
     labels = [p for p in summary.planners if summary.get(p, k, "success_rate") is not None]
-    colours = planner_colours(summary.planners)
-    figure, ax = plt.subplots(figsize=(max(5.0, 1.6 + 1.5 * len(labels) * 0.9), 3.6))
-    width = 0.8 / max(1, len(labels))
+    families = summary.families if summary.multi_family else [ALL]
+    shorter = any((e := summary.get(p, k, "shorter_rate", f)) is not None and e.value > 0 for p in labels for f in families)
+    metrics = tuple(m for m, _ in QUALITY_METRICS if m != "shorter_rate" or shorter)
+    panels = []
+    for family in families:
+        bars = {p: tuple(summary.get(p, k, m, family) for m in metrics) for p in labels}
+        counted = [e.n for e in (summary.get(p, k, "success_rate", family) for p in labels) if e is not None]
+        panels.append(QualityPanel(family, max(counted, default=0), metrics, bars))
+    return panels
+
+
+def _quality_axes(ax: plt.Axes, panel: QualityPanel, colours: dict[str, str]) -> float:
+    """One panel's grouped bars with CI whiskers; returns the highest value or whisker drawn."""
+    width = 0.8 / max(1, len(panel.bars))
     top = 1.0
-    for i, label in enumerate(labels):
-        values, errors = [], [[], []]
-        for metric, _ in metrics:
-            estimate = summary.get(label, k, metric)
-            values.append(estimate.value if estimate else 0.0)
-            low, high = _whisker(estimate)
-            errors[0].append(low)
-            errors[1].append(high)
-            top = max(top, (estimate.high or estimate.value) if estimate else 0.0)
-        x = np.arange(len(metrics)) + (i - (len(labels) - 1) / 2) * width
+    for i, (label, estimates) in enumerate(panel.bars.items()):
+        values = [e.value if e else 0.0 for e in estimates]
+        errors = np.array([_whisker(e) for e in estimates]).T.reshape(2, -1)
+        top = max([top, *(e.high if e and e.high is not None else (e.value if e else 0.0) for e in estimates)])
+        x = np.arange(len(panel.metrics)) + (i - (len(panel.bars) - 1) / 2) * width
         ax.bar(x, values, width * 0.92, yerr=errors, capsize=3, color=colours[label], label=short_label(label, 60), edgecolor="white")
-    ax.set_xticks(np.arange(len(metrics)), [name for _, name in metrics])
-    ax.set_ylim(0, top * 1.08)
+    names = dict(QUALITY_METRICS)
+    ax.set_xticks(np.arange(len(panel.metrics)), [names[m] for m in panel.metrics], fontsize=8)
     ax.axhline(1.0, color="0.6", lw=0.8, ls=":")
-    n = summary.get(labels[0], k, "success_rate").n if labels else 0
-    ax.set_title(f"Quality over all {n} queries (K = {k}; failures count)", fontsize=10)
-    ax.set_ylabel("fraction of queries / mean score")
-    ax.legend(fontsize=8, ncols=min(4, len(labels)), loc="lower center", bbox_to_anchor=(0.5, 1.1), frameon=False)
-    ax.text(1.0, -0.16, "whiskers: 95 % cluster-bootstrap CI; a score above 1 is an any-angle path below the grid optimum",
-            transform=ax.transAxes, ha="right", fontsize=7, color="0.35")  # fmt: skip
+    return top
+
+
+def quality_bars(summary: Summary, k: int) -> Figure:
+    """Success, optimal and shorter-than-optimum rates and score per planner at K = k, with CIs; one panel per map
+    family when the run mixes families, so that a planner's strong and weak families show apart."""
+    panels = quality_panels(summary, k)
+    colours = planner_colours(summary.planners)
+    planners = len(panels[0].bars) if panels else 0
+    figure, axes = plt.subplots(len(panels), 1, figsize=(max(5.0, 1.6 + 1.5 * planners * 0.9) + 1.8, 0.8 + 2.5 * len(panels)),
+                                sharex=True, sharey=True, squeeze=False, layout="constrained")  # fmt: skip
+    top = 1.0
+    for ax, panel in zip(axes[:, 0], panels):
+        top = max(top, _quality_axes(ax, panel, colours))
+        where = "all" if panel.family == ALL else f"{panel.family} maps:"
+        ax.set_title(f"{where} {panel.queries} queries", fontsize=9, loc="left")
+        ax.set_ylabel("fraction / mean score", fontsize=8)
+    axes[0, 0].set_ylim(0, top * 1.08)
+    split = " by map family" if len(panels) > 1 else ""
+    figure.suptitle(f"Quality{split} (K = {k}; failures count)", fontsize=10)
+    figure.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside right upper", fontsize=8, frameon=False)
+    figure.supxlabel("whiskers: 95 % cluster-bootstrap CI; a score above 1 is an any-angle path below the grid optimum",
+                     x=0.99, ha="right", fontsize=7, color="0.35")  # fmt: skip
     return figure
 
 
@@ -222,37 +268,49 @@ def sample_paths(summary: Summary, arrays: dict[str, np.ndarray], starts: np.nda
                                 layout="constrained")  # fmt: skip
     for ax in axes.ravel()[len(labels):]:
         ax.set_axis_off()
-    any_failed = False
+    drawn = {"goal"} | ({"obstacle"} if not np.isfinite(cost).all() else set())
     for i, (ax, label) in enumerate(zip(axes.ravel(), labels)):
         _map_axes(ax, (h, w), meters_per_cell, i, columns, len(labels))
         _background(ax, arrays)
-        mine, ok = paths.get(label, {}), solved[label]
-        for rover, (kind, points) in sorted(mine.items()):
-            _draw_path(ax, kind, points, colours[label], rover in ok)
-        good = np.array([starts[r] for r in range(len(starts)) if r in ok]).reshape(-1, 2)
-        bad = np.array([starts[r] for r in range(len(starts)) if r not in ok]).reshape(-1, 2)
-        ax.scatter(good[:, 1] + 0.5, good[:, 0] + 0.5, s=24, c=START_COLOUR, edgecolors="white", linewidths=0.6, zorder=3)
-        ax.scatter(bad[:, 1] + 0.5, bad[:, 0] + 0.5, s=46, c=START_COLOUR, marker="X", edgecolors="black", linewidths=0.6, zorder=3)
+        drawn |= _draw_rovers(ax, starts, paths.get(label, {}), solved[label], colours[label])
         ax.scatter([goal[1] + 0.5], [goal[0] + 0.5], s=110, c=GOAL_COLOUR, marker="*", edgecolors="white", linewidths=0.8, zorder=4)
         ax.set_xlim(0, w)
         ax.set_ylim(h, 0)
-        ax.set_title(f"{short_label(label)}: solved {len(ok)}/{len(starts)}", fontsize=9, color=colours[label])
-        any_failed = any_failed or len(bad) > 0
-    handles = [
-        Line2D([], [], marker="o", ls="", color=START_COLOUR, label="start"),
-        Line2D([], [], marker="*", ls="", color=GOAL_COLOUR, ms=11, label="goal"),
-    ]
-    if not np.isfinite(cost).all():
-        handles.append(Line2D([], [], color="black" if "image" in arrays else str(OBSTACLE_SHADE), lw=0, marker="s", ms=8,
-                              alpha=0.55 if "image" in arrays else 1.0, label="obstacle (ground truth)"))  # fmt: skip
-    if any_failed:
-        handles += [
-            Line2D([], [], marker="X", ls="", color=START_COLOUR, markeredgecolor="black", label="start of a failed query"),
-            Line2D([], [], color="0.3", ls="--", label="path of a failed query"),
-        ]
+        ax.set_title(f"{short_label(label)}: solved {len(solved[label])}/{len(starts)}", fontsize=9, color=colours[label])
+    handles = [handle for key, handle in _path_legend(image="image" in arrays).items() if key in drawn]
     figure.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8, frameon=False)
     figure.suptitle(title, fontsize=10)
     return figure
+
+
+def _draw_rovers(ax: plt.Axes, starts: np.ndarray, paths: dict[int, tuple[str, np.ndarray]], solved: set[int], colour: str) -> set[str]:
+    """One planner's stored paths and its rovers' starts; returns the :func:`_path_legend` keys of what it drew."""
+    drawn = set()
+    for rover, (kind, points) in sorted(paths.items()):
+        _draw_path(ax, kind, points, colour, rover in solved)
+        drawn.add("solved path" if rover in solved else "failed path")
+    for key, rovers in (("start", [r for r in range(len(starts)) if r in solved]),
+                        ("failed start", [r for r in range(len(starts)) if r not in solved])):  # fmt: skip
+        if not rovers:
+            continue
+        cells = np.asarray(starts)[rovers].reshape(-1, 2)
+        style = {"s": 24, "edgecolors": "white"} if key == "start" else {"s": 46, "marker": "X", "edgecolors": "black"}
+        ax.scatter(cells[:, 1] + 0.5, cells[:, 0] + 0.5, c=START_COLOUR, linewidths=0.6, zorder=3, **style)
+        drawn.add(key)
+    return drawn
+
+
+def _path_legend(image: bool) -> dict[str, Line2D]:
+    """Legend entries of the path figure, in their order, keyed by what :func:`sample_paths` drew (planner colours are
+    in the panel titles, so solved paths need none)."""
+    obstacle = {"color": "black", "alpha": 0.55} if image else {"color": str(OBSTACLE_SHADE)}
+    return {
+        "start": Line2D([], [], marker="o", ls="", color=START_COLOUR, label="start"),
+        "goal": Line2D([], [], marker="*", ls="", color=GOAL_COLOUR, ms=11, label="goal"),
+        "obstacle": Line2D([], [], lw=0, marker="s", ms=8, label="obstacle (ground truth)", **obstacle),
+        "failed start": Line2D([], [], marker="X", ls="", color=START_COLOUR, markeredgecolor="black", label="start of a failed query"),
+        "failed path": Line2D([], [], color="0.3", ls="--", label="path of a failed query"),
+    }
 
 
 #: The overview of a site: inches of the map's longer side, and how light the obstacle shading is.

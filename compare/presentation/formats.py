@@ -5,8 +5,18 @@ from __future__ import annotations
 import math
 
 from compare.results.stats import Estimate
+from compare.suites.map_modes import IMAGE, ORACLE, PERCEIVED
 
 MISSING = "-"
+#: The words tables use for what a planner planned on (``Summary.map_seen``).
+MAP_SEEN = {ORACLE: "true map", PERCEIVED: "perceived map", IMAGE: "image"}
+#: What the "map seen" column means, for a table's caption.
+MAP_SEEN_NOTE = (
+    "map seen is what the planner planned on (the true cost grid, the grid terrain.perceive estimated from the image, "
+    "or the image itself for learned planners, whose rollouts run on the true map); every path is judged on the true map"
+)
+#: What the "shorter %" column means, for a table's caption.
+SHORTER_NOTE = "shorter %: solved below the 8-connected optimum (any-angle paths), not counted in optimal %"
 
 
 def _number(x: float, digits: int) -> str:
@@ -27,6 +37,11 @@ def _adaptive(x: float) -> str:
     if math.isinf(x) or math.isnan(x) or x == 0:
         return _number(x, 0)
     return f"{x:.{max(0, 2 - math.floor(math.log10(abs(x))))}f}"
+
+
+def map_seen(mode: str | None) -> str:
+    """A planner's ``Summary.map_seen`` entry in a table's words."""
+    return MAP_SEEN.get(mode, MISSING) if mode else MISSING
 
 
 def with_interval(estimate: Estimate | None, value: callable, ci: bool = True) -> str:

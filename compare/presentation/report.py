@@ -84,8 +84,9 @@ def _quality_rows(summary: Summary, family: str) -> list[list[str]]:
             if success is None:
                 continue
             rows.append([
-                label, str(k), str(success.n), formats.percent(success),
+                label, formats.map_seen(summary.map_seen.get(label)), str(k), str(success.n), formats.percent(success),
                 formats.percent(summary.get(label, k, "optimal_rate", family)),
+                formats.percent(summary.get(label, k, "shorter_rate", family)),
                 formats.fixed(summary.get(label, k, "score", family)),
                 formats.fixed(summary.get(label, k, "ratio_median", family)),
                 formats.fixed(summary.get(label, k, "suboptimality_solved", family), 4),
@@ -113,15 +114,16 @@ def _outcome_blocks(summary: Summary) -> list[Block]:
 
 
 def _quality_blocks(summary: Summary) -> list[Block]:
-    header = ["planner", "K", "queries", "success %", "optimal %", "score", "median ratio", "suboptimality (solved)"]
-    header.append("illegal path %")
+    header = ["planner", "map seen", "K", "queries", "success %", "optimal %", "shorter %", "score", "median ratio"]
+    header += ["suboptimality (solved)", "illegal path %"]
     blocks = [
         Block("h2", "Quality (all queries; failures count)"),
         Block("p", "Rates and scores are over every query, a failure counting as unsuccessful, not optimal, "
-                   "score 0 and ratio infinite; suboptimality (cost / optimum - 1) is the mean over the solved ones; "
+                   "score 0 and ratio infinite; optimal: the cost equals the exact 8-connected optimum (up to rounding); "
+                   f"{formats.SHORTER_NOTE}; suboptimality (cost / optimum - 1) is the mean over the solved ones; "
                    "an illegal path is a returned path that breaks the move rule or enters an obstacle (the harness's "
                    "verdict; a rollout that stops before an obstacle returns a legal path and ends in `collision`, "
-                   "see Outcomes). Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
+                   f"see Outcomes); {formats.MAP_SEEN_NOTE}. Brackets: 95 % cluster-bootstrap CI over maps."),  # fmt: skip
         _table(header, _quality_rows(summary, ALL)),
         *_outcome_blocks(summary),
     ]
@@ -285,7 +287,8 @@ def _budget_blocks(store: Store, summary: Summary) -> list[Block]:
     ]
 
 
-def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
+def _sample_blocks(store: Store, summary: Summary) -> list[tuple[int, Block]]:
+    """(map, figure) of the sample maps' path figures."""
     queries = store.query_rows()
     blocks = []
     for map_index in range(SAMPLE_MAPS):
@@ -316,7 +319,7 @@ def _sample_blocks(store: Store, summary: Summary) -> list[Block]:
             title += "\nnon-learned planners planned on the perceived map; every path is judged on the true one drawn here"
         figure = figures.sample_paths(summary, arrays, goal_queries.starts, goal_queries.goal, paths, solved, title,
                                       _map_record(store, map_index).get("meters_per_cell"))  # fmt: skip
-        blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"paths_map{map_index}"))
+        blocks.append((map_index, Block("figure", title, png=figures.png_bytes(figure), name=f"paths_map{map_index}")))
     return blocks
 
 
@@ -342,7 +345,8 @@ def _map_record(store: Store, map_index: int) -> dict:
     return next((m for m in store.maps() if m["map_index"] == map_index), {})
 
 
-def _value_map_blocks(store: Store) -> list[Block]:
+def _value_map_blocks(store: Store) -> list[tuple[int, Block]]:
+    """(map, figure) of every stored value map's figure."""
     entries: dict[tuple[int, int], list[tuple[str, np.ndarray]]] = {}
     for label, map_index, goal_index, values in store.value_maps():
         entries.setdefault((map_index, goal_index), []).append((label, values))
@@ -354,7 +358,7 @@ def _value_map_blocks(store: Store) -> list[Block]:
         goal = store.queries(map_index)[goal_index].goal
         title = f"value maps, map {map_index}, goal {goal_index}"
         figure = figures.value_maps(found, arrays, goal, title, _map_record(store, map_index).get("meters_per_cell"))
-        blocks.append(Block("figure", title, png=figures.png_bytes(figure), name=f"values_map{map_index}"))
+        blocks.append((map_index, Block("figure", title, png=figures.png_bytes(figure), name=f"values_map{map_index}")))
     return blocks
 
 
@@ -362,15 +366,19 @@ def _figure_blocks(store: Store, summary: Summary, site: Path | None) -> list[Bl
     blocks = [Block("h2", "Figures")]
     if summary.planners and summary.ks:
         k = max(summary.ks)
-        blocks.append(Block("figure", f"success, optimality and score at K = {k}", png=figures.png_bytes(figures.quality_bars(summary, k)), name="quality"))
+        split = " per map family" if summary.multi_family else ""
+        caption = f"success, optimal and shorter-than-optimum rates and score at K = {k}{split}"
+        blocks.append(Block("figure", caption, png=figures.png_bytes(figures.quality_bars(summary, k)), name="quality"))
     if len(summary.ks) >= 2:
         blocks.append(Block("figure", "planning time against the number of rovers", png=figures.png_bytes(figures.scaling(summary)), name="scaling"))
     else:
         blocks.append(Block("p", "Run with a list of rover counts (e.g. `--rovers 1,10,100,1000`) for the multi-rover scaling figure."))
     blocks += _site_blocks(store, summary, site)
-    blocks += _sample_blocks(store, summary)
     values = _value_map_blocks(store)
-    blocks += values or [Block("p", "No planner in this experiment exposes `value_map(terrain, goal)`, so there are no value-map figures.")]
+    per_map = sorted(_sample_blocks(store, summary) + values, key=lambda item: item[0])  # each map's paths, then its values
+    blocks += [block for _, block in per_map]
+    if not values:
+        blocks.append(Block("p", "No planner in this experiment exposes `value_map(terrain, goal)`, so there are no value-map figures."))
     return blocks
 
 
@@ -421,7 +429,7 @@ def to_markdown(blocks: list[Block], figure_dir: str) -> str:
             out.append("\n".join(["| " + " | ".join(map(_md_cell, header)) + " |", "|" + "---|" * len(header)]
                                  + ["| " + " | ".join(map(_md_cell, row)) + " |" for row in rows]))  # fmt: skip
         elif block.kind == "figure":
-            out.append(f"![{block.text}]({figure_dir}/{block.name}.png)")
+            out.append(f"![{_md_cell(block.text)}]({figure_dir}/{block.name}.png)")
     return "\n\n".join(out) + "\n"
 
 

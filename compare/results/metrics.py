@@ -12,7 +12,9 @@ quantity; in short:
 * ``collisions`` counts illegal moves (cell paths) or segments that touch an
   obstacle square or leave the map (waypoints);
 * a query succeeds when the planner says SOLVED and the path is legal, starts
-  at the start and ends at the goal.
+  at the start and ends at the goal;
+* a successful path is optimal when its cost equals the optimum up to rounding,
+  and shorter when it is below it (an any-angle path): :func:`optimum_flags`.
 """
 
 from __future__ import annotations
@@ -31,10 +33,8 @@ from planners import STATUSES, Plan, RoverBatch, RoverPlan, Status
 from planners.plan import CODE
 from terrain import ACTION_DELTAS, Terrain
 from terrain.geometry import cell_centre, polyline_cost_kernel, segment_blocked
-from terrain.moves import move_allowed, pairwise_sum, path_violation, step_cost
+from terrain.moves import at_optimum, below_optimum, move_allowed, pairwise_sum, path_violation, step_cost
 
-#: Relative tolerance under which a path's cost counts as equal to the optimum.
-OPTIMAL_RTOL = 1e-9
 #: Spacing (cell widths) of the points at which an any-angle path's clearance is read.
 CLEARANCE_STEP = 0.25
 
@@ -258,6 +258,7 @@ class QueryMetrics:
     expansions: int
     samples: int
     message: str
+    shorter: bool  # below the 8-connected optimum (not stored: read back from cost and optimum)
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,6 +283,7 @@ class ScoredRovers:
     expansions: np.ndarray
     samples: np.ndarray
     message: list[str]
+    shorter: np.ndarray  # not a column of ``results``: readers derive it from cost and optimum (optimum_flags)
 
     def __len__(self) -> int:
         return len(self.status)
@@ -326,7 +328,7 @@ def _nullable(values: np.ndarray) -> list[float | None]:
 def failed_rovers(status: str, message: str, count: int) -> ScoredRovers:
     """The metrics of ``count`` rovers whose task produced no plan."""
     nan, zero, no = np.full(count, np.nan), np.zeros(count, dtype=np.int64), np.zeros(count, dtype=bool)
-    return ScoredRovers([status] * count, no, no, nan, nan, no, zero, nan, nan, nan, nan, zero, zero, [message] * count)
+    return ScoredRovers([status] * count, no, no, nan, nan, no, zero, nan, nan, nan, nan, zero, zero, [message] * count, no)
 
 
 def _batch_problem(batch: RoverBatch, any_angle: bool) -> str:
@@ -356,6 +358,16 @@ def _end_problems(ends: np.ndarray, batch: RoverBatch, starts: np.ndarray, goal:
         else:
             problems[k] = f"the path ends at {path[-1].tolist()}, not at the goal {list(last)}"
     return problems
+
+
+def optimum_flags(success: np.ndarray, costs: np.ndarray, optima: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(optimal, shorter) per query: a success at the optimum, and a success below it (an any-angle path).
+
+    Derived from the cost and the optimum alone, so a stored experiment gets
+    them from its ``results`` and ``queries`` rows whatever version wrote them.
+    """
+    success = np.asarray(success, dtype=bool)
+    return success & at_optimum(costs, optima), success & below_optimum(costs, optima)
 
 
 def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.ndarray) -> ScoredRovers:
@@ -390,13 +402,14 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where((costs == 0) & (optima == 0), 1.0, costs / optima)  # a start on its goal is solved at the optimum
     metres = lengths * context.meters_per_cell if context.meters_per_cell else np.full(k, np.nan)
+    optimal, shorter = optimum_flags(success, costs, np.asarray(optima, dtype=np.float64))
     return ScoredRovers(
         status=_STATUS_TEXT[batch.codes].tolist(),
         success=success,
         valid=valid,
         cost=costs,
         ratio=ratio,
-        optimal=success & (costs <= optima * (1.0 + OPTIMAL_RTOL)),
+        optimal=optimal,
         collisions=collisions,
         length_cells=np.where(success, lengths, np.nan),
         length_m=np.where(success, metres, np.nan),
@@ -405,6 +418,7 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
         expansions=batch.expansions.astype(np.int64),
         samples=batch.samples.astype(np.int64),
         message=_messages(batch.messages, problems, k),
+        shorter=shorter,
     )
 
 

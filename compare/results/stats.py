@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planners.seeds import BOOTSTRAP_STREAM, stream
+
 RESAMPLES = 2000
 LEVEL = 0.95
 #: Largest number of weights a median resample batch may hold at once.
@@ -37,7 +39,7 @@ class Estimate:
 
 def resample_weights(clusters: int, seed: int, resamples: int = RESAMPLES) -> np.ndarray:
     """(resamples, clusters) draw counts of a cluster bootstrap; each row sums to ``clusters``."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0xB007,)))
+    rng = np.random.default_rng(stream(seed, BOOTSTRAP_STREAM))
     return rng.multinomial(clusters, np.full(clusters, 1.0 / clusters), size=resamples).astype(np.float64)
 
 

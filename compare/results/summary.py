@@ -2,7 +2,9 @@
 
 Quality metrics are taken over *all* queries, failures included (a failed
 query is unsuccessful, not optimal, scores 0 and has an infinite optimality
-ratio).  Path-shape metrics exist only for a path that reached the goal, so
+ratio).  Whether a query is optimal, or shorter than the 8-connected optimum,
+is derived from its stored cost and optimum, so files of every version read
+back with today's rule.  Path-shape metrics exist only for a path that reached the goal, so
 they are averaged over the solved queries and named ``*_solved``.  Times are
 medians over the tasks that returned a plan.  Paired differences compare each
 planner with the baseline on exactly the queries (or tasks) both have.
@@ -17,8 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from compare.execution.tasks import DONE
+from compare.results.metrics import optimum_flags
 from compare.results.stats import Estimate, cluster_geometric_mean, cluster_mean, cluster_median, resample_weights
 from compare.results.store import Experiment, Store
+from compare.suites.map_modes import map_seen
 from planners.base import PREFIX_MOVES
 
 ALL = "all"
@@ -29,7 +33,8 @@ OVERRUN_TOLERANCE = 1.1
 #: name -> (statistic, what it is, unit); the order is the order of tables.
 QUERY_METRICS = {
     "success_rate": ("mean", "fraction of queries solved with a legal path to the goal", ""),
-    "optimal_rate": ("mean", "fraction of queries solved at the exact optimum cost (or below, any-angle)", ""),
+    "optimal_rate": ("mean", "fraction of queries solved at the optimum cost (equal up to rounding)", ""),
+    "shorter_rate": ("mean", "fraction of queries solved below the 8-connected optimum (any-angle paths; not optimal)", ""),
     "score": ("mean", "optimum / cost per query, 0 when it failed (SPL-style)", ""),
     "ratio_median": ("median", "median of cost / optimum, failures counted as infinite", ""),
     "collision_rate": ("mean", "fraction of queries whose returned path breaks the move rule or touches an obstacle", ""),
@@ -83,6 +88,8 @@ class Summary:
     #: how the queries ended, by rover status (``planners.Status`` values), per (planner, k)
     outcomes: dict[tuple[str, int], Counter] = field(default_factory=dict)
     devices: dict[str, str] = field(default_factory=dict)
+    #: what each planner planned on: the run's map mode, or the image (``compare.suites.map_modes.map_seen``)
+    map_seen: dict[str, str] = field(default_factory=dict)
     failures: dict[str, list[tuple[str, str, int]]] = field(default_factory=dict)
     #: planners whose tasks timed a path prefix (the others' first moves come with the whole path)
     prefix_planners: set[str] = field(default_factory=set)
@@ -107,11 +114,13 @@ class Summary:
 
 def _query_values(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     success = q["success"] == 1
+    optimal, shorter = optimum_flags(success, q["cost"], q["optimum"])
     with np.errstate(divide="ignore"):
         score = np.where(success, 1.0 / q["ratio"], 0.0)
     return {
         "success_rate": success.astype(float),
-        "optimal_rate": (q["optimal"] == 1).astype(float),
+        "optimal_rate": optimal.astype(float),
+        "shorter_rate": shorter.astype(float),
         "score": score,
         "ratio_median": np.where(success, q["ratio"], np.inf),
         "collision_rate": (q["collisions"] > 0).astype(float),
@@ -177,13 +186,15 @@ def summarize(store: Store, baseline: str | None = None, save: bool = True) -> S
     Report and export pass ``save=False``: they read an experiment, possibly an archived, read-only one.
     """
     experiment = store.experiment()
-    labels = [p["label"] for p in store.planners()]
+    records = store.planners()
+    labels = [p["label"] for p in records]
     maps = store.maps()
     families = sorted({m["family"] for m in maps}, key=[m["family"] for m in maps].index)
     queries, runs = store.query_rows(), store.run_rows()
     ks = sorted({int(k) for k in runs["k"]}) if len(runs["k"]) else list(experiment.rovers)
     chosen = baseline if baseline is not None else (labels[0] if labels else "")
     summary = Summary(experiment, labels, ks, families, chosen, scenarios=store.scenario_rows())
+    summary.map_seen = {p["label"]: map_seen(experiment.map_mode, p["tags"].split(",")) for p in records}
     groups = [(ALL, [m["map_index"] for m in maps])]
     if len(families) > 1:
         groups += [(f, [m["map_index"] for m in maps if m["family"] == f]) for f in families]

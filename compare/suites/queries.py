@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners.dijkstra import CostToGo, cost_to_go
+from planners.seeds import GOALS_STREAM, STARTS_STREAM, stream
 from terrain import Terrain, largest_region
 
 UNIFORM = "uniform"
@@ -130,7 +131,7 @@ def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, 
         raise QuerySamplingError(f"map {map_index} has no two connected free cells to join")
     if goals > len(cells):
         raise QuerySamplingError(f"map {map_index} has {len(cells)} connected free cells, fewer than the {goals} goals asked for")
-    goal_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(map_index, 1)))
+    goal_rng = np.random.default_rng(stream(seed, map_index, GOALS_STREAM))
     out = []
     for goal_index, cell in enumerate(cells[goal_rng.choice(len(cells), size=goals, replace=False)]):
         goal = (int(cell[0]), int(cell[1]))
@@ -140,7 +141,7 @@ def sample_queries(world: Terrain, goals: int, rovers: int, sampling: Sampling, 
         band = np.arange(rovers) % len(groups)
         starts = np.empty((rovers, 2), dtype=np.int64)
         for b, group in enumerate(groups):
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(map_index, 2, goal_index, b)))
+            rng = np.random.default_rng(stream(seed, map_index, STARTS_STREAM, goal_index, b))
             starts[band == b] = _stream(rng, group, int(np.count_nonzero(band == b)))
         out.append(GoalQueries(goal, starts, exact_optima(field, starts), band.astype(np.int64)))
     return out

@@ -24,11 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar, Protocol, runtime_checkable
 
-import numpy as np
-
 import terrain
 from compare.suites.map_modes import MAP_MODES, ORACLE, PERCEIVED
 from compare.suites.queries import GoalQueries, Sampling, sample_queries
+from planners.seeds import int_seed, stream
 from terrain import Terrain
 
 
@@ -102,7 +101,7 @@ class Family:
 
 def map_seed(seed: int, index: int) -> int:
     """Seed of map ``index``: independent of every other map and of the number of maps."""
-    return int(np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1, dtype=np.uint32)[0])
+    return int_seed(stream(seed, index))
 
 
 @dataclass(frozen=True)

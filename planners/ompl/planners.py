@@ -41,6 +41,7 @@ from terrain.geometry import cell_centre, polyline_blocked, polyline_cost
 from ..base import Planner
 from ..dijkstra import cost_to_go
 from ..plan import Budget, RoverPlan, Status
+from ..seeds import int_seed
 from . import process as ompl_process
 from .process import OMPLUnavailable, ompl_problem
 from .protocol import Job, Reply
@@ -219,7 +220,7 @@ def _is_count(value: object) -> bool:
 
 def _fresh_seed() -> int:
     """A seed from OS entropy, so that unseeded runs are independent but still seeded explicitly."""
-    return int(np.random.SeedSequence().generate_state(1, dtype=np.uint32)[0])
+    return int_seed(np.random.SeedSequence())
 
 
 # -- the planners ------------------------------------------------------------------------

@@ -13,7 +13,7 @@ pristine within milliseconds, seeds OMPL, answers its jobs and exits.  The
 server is started with ``subprocess`` rather than ``multiprocessing``, so it
 needs no ``if __name__ == "__main__"`` guard in the caller's script and works
 inside daemonic pool workers.  It exits when its parent closes the pipe or
-(on Linux) dies, and a worker dies with its server.
+dies, and a worker dies with its server.
 
 This module is the parent side; the code that runs in the OMPL processes is
 :mod:`planners.ompl.server` and :mod:`planners.ompl.worker`, and the messages

@@ -3,22 +3,23 @@
 It runs in a plain ``python`` subprocess started by :mod:`planners.ompl.process`
 and never plans itself, so every worker it forks starts with OMPL loaded and
 OMPL's random generator untouched.  It exits when its parent closes the pipe or
-(on Linux) dies, and a worker dies with its server.
+dies, and a worker dies with its server (:func:`planners.child_processes.die_with_parent`).
 """
 
 from __future__ import annotations
 
 import os
 import signal
-import sys
 from multiprocessing.connection import Connection
 
+from ..child_processes import die_with_parent
 from .protocol import OPEN, PING, READY, error_reply
 
 
 def serve_forever() -> None:
     """Fork server main loop: one forked worker per 'open', until the parent goes away."""
-    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; forked workers inherit this
+    die_with_parent()
     inbox = Connection(os.dup(0), writable=False)
     outbox = Connection(os.dup(1), readable=False)
     os.dup2(2, 1)  # OMPL prints to stdout: keep it out of the reply stream
@@ -44,7 +45,7 @@ def serve_forever() -> None:
         if pid == 0:
             code = 1
             try:
-                _die_with_parent()
+                die_with_parent()
                 outbox.send(READY)
                 worker.serve(inbox, outbox)
                 code = 0
@@ -53,18 +54,6 @@ def serve_forever() -> None:
         _, status = os.waitpid(pid, 0)
         if status != 0:
             outbox.send(error_reply(f"the OMPL worker process died ({_describe(status)})"))
-
-
-def _die_with_parent() -> None:
-    """Ignore Ctrl-C (the parent handles it) and, on Linux, get SIGKILL when the parent dies."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        parent = os.getppid()
-        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        if os.getppid() != parent:  # the parent died before prctl took effect
-            os._exit(1)
 
 
 def _describe(status: int) -> str:
