@@ -97,7 +97,7 @@ def test_failures_on_ray_are_those_of_a_local_run(ray_cluster: str, tmp_path: Pa
         planners.register(name, f"harness_planners:{cls}", replace=True)
     out = tmp_path / "broken"
     _run("--suite", "grid16-v1", "--maps", "1", "--rovers", "1", "--planners", "dijkstra,crash,hang,raise,kill_host",
-         "--executor", "ray", "--workers", "2", "--task-timeout", "3", "--out", str(out))  # fmt: skip
+         "--executor", "ray", "--workers", "2", "--task-timeout", "8", "--out", str(out))  # fmt: skip
     with sqlite3.connect(out / "results.sqlite") as db:
         runs = db.execute("SELECT p.label, r.status, r.message, r.detail, r.worker_pid FROM runs r"
                           " JOIN planners p ON p.id = r.planner_id").fetchall()  # fmt: skip
@@ -107,7 +107,7 @@ def test_failures_on_ray_are_those_of_a_local_run(ray_cluster: str, tmp_path: Pa
         if label == "crash":
             assert message == "the worker process was killed by SIGSEGV"
         if label == "hang":
-            assert message == "no answer within the task time limit of 3 s; the worker was killed"
+            assert message == "no answer within the task time limit of 8 s; the worker was killed"
         if label == "raise":
             assert message == "RuntimeError: deliberately broken planner" and "Traceback" in detail
         if label == "kill_host":

@@ -25,7 +25,7 @@ ARTEFACTS = (
 
 def _invoke(out: Path) -> str:
     result = CliRunner().invoke(
-        cli, ["reproduce", "paper", "--scale", "tiny", "--out", str(out), "--workers", "1", "--no-progress"]
+        cli, ["reproduce", "paper", "--scale", "tiny", "--out", str(out), "--workers", "2", "--no-progress"]
     )
     assert result.exit_code == 0, result.output
     return result.output
