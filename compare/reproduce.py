@@ -25,8 +25,8 @@ from types import SimpleNamespace
 import numpy as np
 
 import planners
-from compare.cli.executor_options import check_executor
 from compare.execution.ray_cluster import session
+from compare.execution.selection import check_executor
 from learned.models import MODELS as LEARNED_MODELS
 from learned.progress import Progress
 from planners.plan import Status
@@ -227,8 +227,8 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     """
     from dataclasses import replace
 
-    from compare.cli.executor_options import open_executor
     from compare.execution.runner import RunConfig, Runner, command_line
+    from compare.execution.selection import open_executor
     from compare.results.summary import summarize
     from compare.suites.dataset import DatasetSuite
 

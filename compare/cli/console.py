@@ -77,19 +77,13 @@ def timing_table(summary: Summary) -> Table:
                 label, str(k), _two_lines(formats.timing(summary.get(label, k, "setup_ms"))),
                 _two_lines(formats.timing(summary.get(label, k, "planning_ms"))),
                 _two_lines(formats.timing(summary.get(label, k, "query_ms"))),
-                first_moves_text(summary, label, k),
+                formats.first_moves_text(summary, label, k),
                 "baseline" if label == base else _two_lines(formats.ratio(summary.diff(label, k, "total_time_ratio"))),
                 formats.timing(summary.get(label, k, "init_s"), ci=False),
                 formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
                 summary.devices.get(label, "-"), f"[red]{failed}[/red]" if failed else "0",
             )  # fmt: skip
     return table
-
-
-def first_moves_text(summary: Summary, label: str, k: int) -> str:
-    """The time to the first moves, marked ``(whole)`` where the planner gives whole paths only (it is then its total time)."""
-    text = formats.timing(summary.get(label, k, "first20_ms"), ci=False)
-    return text if label in summary.prefix_planners or text == formats.MISSING else f"{text} (whole)"
 
 
 def print_summary(console: Console, summary: Summary) -> None:

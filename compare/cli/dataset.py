@@ -8,22 +8,14 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from compare.cli.executor_options import check_executor, executor_options
+from compare.cli.executor_options import executor_options
 from compare.cli.progress import progress_bars
-from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand
+from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageError
+from compare.execution.selection import check_executor
 
 #: Bounds of a dataset request: far beyond the paper's 10 000 maps, well inside what the manifest and arrays index.
 MAX_DATASET_MAPS = 10_000_000
 MAX_PER_MAP = 100_000
-
-
-class _UserError(click.ClickException):
-    """A problem the user can fix: one line, exit code 2."""
-
-    exit_code = 2
-
-    def show(self, file: object = None) -> None:
-        click.echo(f"error: {self.format_message()}", err=True)
 
 
 def _size(text: str | None) -> int | list[int] | None:
@@ -117,7 +109,7 @@ def build_command(
             else:
                 data = build_dataset(config, out, workers=workers, progress=bars, preset_name=preset_name)
     except (DatasetError, TerrainError, ClusterError) as error:
-        raise _UserError(str(error)) from None
+        raise OneLineUsageError(str(error)) from None
     counts = data.manifest["counts"]
     click.echo(
         f"wrote {counts['maps']} maps x {counts['goals_per_map']} goals ({config.generator}) to {out} "
@@ -138,7 +130,7 @@ def info_command(directory: str, verify: bool, as_json: bool) -> None:
         if verify:
             data.verify()
     except DatasetError as error:
-        raise _UserError(str(error)) from None
+        raise OneLineUsageError(str(error)) from None
     summary = describe(data)
     if as_json:
         click.echo(json.dumps(summary, indent=1))

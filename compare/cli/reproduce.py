@@ -8,14 +8,8 @@ import click
 
 from compare.cli.executor_options import executor_options
 from compare.cli.progress import ProgressBars, progress_bars
-from compare.cli.run import OneLineCommand
+from compare.cli.run import OneLineCommand, OneLineUsageError
 from compare.reproduce import SCALES
-
-
-class _UserError(click.ClickException):
-    """A problem the user can fix: one line, exit code 2."""
-
-    exit_code = 2
 
 
 @click.group("reproduce")
@@ -57,7 +51,7 @@ def paper_command(scale: str, device: str, out: str | None, workers: int | None,
             outcome = reproduce(scale, out, device=device, workers=workers, progress=bars, say=_say_between(bars),
                                 executor=executor, ray_address=ray_address)  # fmt: skip
     except (ReproduceError, TrainingError, DatasetError, CheckpointError, WeightsError, ClusterError) as error:
-        raise _UserError(str(error)) from None
+        raise OneLineUsageError(str(error)) from None
     click.echo(
         f"{len(outcome.ran)} steps run, {len(outcome.skipped)} already done; table in {outcome.out}/table.md, figures in {outcome.out}/figures"
     )

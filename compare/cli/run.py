@@ -259,10 +259,10 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
     """Run the configuration with a progress bar; input problems found on the way end as one-line errors."""
     from dataclasses import replace
 
-    from compare.cli.executor_options import open_executor
     from compare.cli.progress import task_bar
     from compare.execution.ray_cluster import ClusterError
     from compare.execution.runner import HarnessError, Runner
+    from compare.execution.selection import open_executor
     from compare.results.store import StoreError
     from compare.suites.queries import QuerySamplingError
     from compare.suites.registry import SuiteUnavailableError

@@ -7,17 +7,8 @@ import shlex
 import click
 
 from compare.cli.progress import progress_bars
-from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand
+from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageError
 from learned.models import MODELS
-
-
-class _UserError(click.ClickException):
-    """A problem the user can fix: one line, exit code 2."""
-
-    exit_code = 2
-
-    def show(self, file: object = None) -> None:
-        click.echo(f"error: {self.format_message()}", err=True)
 
 
 def _command_line(config, dataset: str, out: str, resume: bool) -> str:
@@ -133,7 +124,7 @@ def train_command(
         with progress_bars(progress) as bars:
             sidecar = train(config, dataset, out, resume=resume, progress=bars, command=command)
     except (TrainingError, DatasetError, CheckpointError, WeightsError) as error:
-        raise _UserError(str(error)) from None
+        raise OneLineUsageError(str(error)) from None
     metrics = sidecar.get("metrics", {})
     click.echo(
         f"{model}: {sidecar['training']['epochs_done']} epochs in {sidecar['training']['train_seconds']:.1f} s training; "

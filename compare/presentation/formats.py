@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from compare.results.stats import Estimate
 from compare.suites.map_modes import IMAGE, ORACLE, PERCEIVED
+
+if TYPE_CHECKING:
+    from compare.results.summary import Summary
 
 MISSING = "-"
 #: The words tables use for what a planner planned on (``Summary.map_seen``).
@@ -78,3 +82,9 @@ def timing(estimate: Estimate | None, ci: bool = True) -> str:
 def ratio(estimate: Estimate | None, ci: bool = True) -> str:
     """A time ratio: ``0.42x [0.40, 0.45]``."""
     return with_interval(estimate, lambda x: _adaptive(x) + "x", ci)
+
+
+def first_moves_text(summary: Summary, label: str, k: int) -> str:
+    """The time to the first moves, marked ``(whole)`` where the planner gives whole paths only (it is then its total time)."""
+    text = timing(summary.get(label, k, "first20_ms"), ci=False)
+    return text if label in summary.prefix_planners or text == MISSING else f"{text} (whole)"

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.cli.console import first_moves_text
 from compare.execution.runner import SAMPLE_MAPS, SAMPLE_ROVERS, figure_goal
 from compare.presentation import figures, formats
 from compare.presentation.site_overview import overview
@@ -162,7 +161,7 @@ def _timing_blocks(summary: Summary) -> list[Block]:
                 continue
             rows.append([
                 label, str(k), *(formats.timing(summary.get(label, k, m)) for m in ("setup_ms", "planning_ms", "total_ms", "per_rover_ms")),
-                formats.timing(summary.get(label, k, "query_ms")), first_moves_text(summary, label, k),
+                formats.timing(summary.get(label, k, "query_ms")), formats.first_moves_text(summary, label, k),
                 formats.timing(summary.get(label, k, "init_s"), ci=False),
                 formats.timing(summary.get(label, k, "expansions_per_task"), ci=False),
                 formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
