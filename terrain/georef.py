@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from . import imagery
 from .grid import TerrainFileError
 
 GEO_EXTRA = "pip install 'roverbench[geo]'"
@@ -225,7 +226,7 @@ def resample_image(gray: np.ndarray, source: Placement, grid: CellGrid) -> np.nd
     """The [0, 1] gray image on the grid's pixels, by area-weighted average, quantised to 8 bits again."""
     if _same_grid(source, grid):
         return gray.copy()
-    return np.rint(np.clip(_warp(gray, source, grid, "average"), 0.0, 1.0) * 255.0) / 255.0
+    return imagery.to_8bit(_warp(gray, source, grid, "average"))
 
 
 def resample_dem(dem: np.ndarray, source: Placement, grid: CellGrid) -> np.ndarray:

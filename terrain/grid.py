@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,14 @@ class TerrainFileError(TerrainError):
     def __reduce__(self) -> tuple:
         # Rebuilt from its two arguments, so that it crosses from a worker process to the parent intact.
         return type(self), (self.path, self.problem)
+
+
+def file_sha256(path: str | Path) -> str:
+    """The sha256 of a file's bytes: what pins an input file (a map, a scenario, a site) to the results made from it."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as error:
+        raise TerrainFileError(path, f"cannot be read ({error.strerror})") from None
 
 
 def _validated_cost(cost: Any) -> np.ndarray:

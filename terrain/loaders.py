@@ -20,7 +20,6 @@ naming the file and what is wrong with it.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from pathlib import Path
 from typing import BinaryIO
@@ -31,7 +30,7 @@ import numpy as np
 from . import imagery
 from . import slope as slope_rule
 from .georef import coregister, read_with_rasterio, require_rasterio
-from .grid import Terrain, TerrainError, TerrainFileError
+from .grid import Terrain, TerrainError, TerrainFileError, file_sha256
 
 #: Elevations at or below this are "no data" markers (HiRISE DTMs use -3.4028e38).
 NODATA_BELOW = -1e30
@@ -73,7 +72,7 @@ def _existing(path: str | Path) -> Path:
 
 
 def _file_record(path: Path) -> dict:
-    return {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    return {"file": path.name, "sha256": file_sha256(path)}
 
 
 def _check_pixels(path: Path, rows: int, cols: int) -> None:
@@ -254,7 +253,7 @@ def read_gray(path: str | Path) -> tuple[np.ndarray, str]:
         raise TerrainFileError(path, f"is a constant image (every pixel {pixels.flat[0]}); there is nothing to see")
     if pixels.ndim == 3 and pixels.shape[2] > 1:
         scaling = f"BT.601 luma of {'RGBA' if pixels.shape[2] == 4 else 'RGB'}, {scaling}"
-    return np.rint(gray * 255.0) / 255.0, scaling
+    return imagery.to_8bit(gray), scaling
 
 
 def _read_pds(path: Path) -> tuple[np.ndarray, float | None, float | None]:

@@ -18,13 +18,12 @@ Every problem in a file raises :class:`TerrainFileError` with the line number.
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .grid import Terrain
+from .grid import Terrain, file_sha256
 from .loaders import MAX_PIXELS, TerrainFileError
 
 PASSABLE = frozenset(".GS")
@@ -113,7 +112,7 @@ def load_movingai(path: str | Path) -> Terrain:
     blocked = read_map(path)
     if blocked.all():
         raise TerrainFileError(path, "has no passable cell")
-    spec = {"loader": "movingai", "file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    spec = {"loader": "movingai", "file": path.name, "sha256": file_sha256(path)}
     return Terrain(np.where(blocked, np.inf, 1.0), spec=spec)
 
 

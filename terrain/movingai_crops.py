@@ -23,27 +23,18 @@ crop is an error naming it.
 from __future__ import annotations
 
 import functools
-import hashlib
 import re
 from pathlib import Path
 
 import numpy as np
 
 from .generators import grid_shape, register_generator
-from .grid import Terrain, TerrainError
+from .grid import Terrain, TerrainError, file_sha256
 from .moves import largest_region
 from .movingai import read_map
 
 GENERATOR = "movingai-crops-v1"
 _SHA256 = re.compile(r"[0-9a-f]{64}")
-#: Free cells joined by sides: without corner cutting these are exactly the mutually reachable ones.
-
-
-def _sha256(path: Path) -> str:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError as error:
-        raise TerrainError(f"{path}: cannot be read ({error.strerror})") from None
 
 
 def _found(source: str) -> dict[str, Path]:
@@ -81,14 +72,14 @@ def _wanted(files: object, found: dict[str, Path], source: str) -> dict[str, str
 def _parsed(path: str, sha256: str) -> np.ndarray:
     """The obstacle grid of the file whose bytes hash to ``sha256`` (cached by content: parsing a 512x512 map takes 50 ms)."""
     blocked = read_map(path)
-    if _sha256(Path(path)) != sha256:
+    if file_sha256(path) != sha256:
         raise TerrainError(f"{path}: changed while it was being read")
     blocked.flags.writeable = False
     return blocked
 
 
 def _blocked(path: Path, pinned: str) -> np.ndarray:
-    digest = _sha256(path)
+    digest = file_sha256(path)
     if digest != pinned:
         raise TerrainError(
             f"{path}: its sha256 is {digest[:16]}..., not the pinned {pinned[:16]}... "
@@ -190,7 +181,7 @@ def movingai_crops(
     window = (shape[0] - 2, shape[1] - 2) if border else shape
     found = _found(source)
     wanted = _wanted(files, found, source)
-    pins = {name: pin or _sha256(found[name]) for name, pin in wanted.items()}
+    pins = {name: pin or file_sha256(found[name]) for name, pin in wanted.items()}
     if any(pin is None for pin in wanted.values()):  # maps hashed just now are checked in full, before any is used
         for name in sorted(pins):
             _check_fits(found[name], _parsed(str(found[name]), pins[name]), window, shape, border)

@@ -13,7 +13,6 @@ back to the stored gray and says why.
 
 from __future__ import annotations
 
-import hashlib
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from compare.presentation.figures import path_xy
 from compare.results.store import Store
 from compare.results.summary import Summary
 from terrain import TerrainFileError, georef
+from terrain.grid import file_sha256
 from terrain.loaders import MAX_PIXELS
 
 
@@ -88,7 +88,7 @@ def read_colour(directory: Path, record: dict) -> np.ndarray:
     for role, path in paths.items():
         if not path.is_file():
             raise TerrainFileError(path, "not found")
-        if hashlib.sha256(path.read_bytes()).hexdigest() != record["sha256"][role]:
+        if file_sha256(path) != record["sha256"][role]:
             raise TerrainFileError(path, "is not the file the run used (its sha256 differs)")
     return georef.colour_on_grid(paths["image"], paths["dem"], float(site["meters_per_pixel"]), site["cell_px"], MAX_PIXELS)
 

@@ -27,8 +27,6 @@ from terrain import Terrain, largest_region
 
 UNIFORM = "uniform"
 BANDS = "bands"
-#: Under the move rule a diagonal step needs both orthogonal cells free, so
-#: mutual reachability is exactly 4-connectivity of free cells.
 
 
 class QuerySamplingError(ValueError):

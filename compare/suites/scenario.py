@@ -34,6 +34,7 @@ from compare.suites.map_modes import ORACLE
 from compare.suites.queries import GoalQueries, StatedProblems, exact_optima
 from planners.dijkstra import cost_to_go
 from terrain import Terrain, TerrainFileError
+from terrain.grid import file_sha256
 from terrain.movingai import Scenarios, agrees_with_file, check_scenarios, load_movingai, read_scenarios
 
 SUFFIX = ".scen"
@@ -140,10 +141,6 @@ def scenario_files(source: Path) -> list[Path]:
     return [source]
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def map_beside(scenario: Path, name: str) -> Path:
     """The ``.map`` a scenario file names, in the scenario's folder (the name as given, or its last part)."""
     tried = [scenario.parent / name, scenario.parent / Path(name).name]
@@ -219,7 +216,7 @@ class ScenarioSuite:
         check_scenarios(world, problems)
         chosen = select_problems(problems, self.buckets, self.max_problems)
         groups = tuple(chosen[g] for g in group_by_goal(problems.goals[chosen], world.shape[1]))
-        return _Map(path, map_path, problems, groups, _sha256(path), world.spec["sha256"])
+        return _Map(path, map_path, problems, groups, file_sha256(path), world.spec["sha256"])
 
     def _selection(self) -> dict:
         return {"buckets": None if self.buckets is None else self.buckets.text(), "max_problems": self.max_problems}

@@ -8,7 +8,7 @@ what makes this faster than the indexed heap on large maps.  D* Lite, which
 must remove and re-key arbitrary cells, uses :mod:`.heap` instead.
 
 The caller owns the array; ``push`` needs ``size < len(heap)`` (the search
-kernels return NEED_SPACE, and ``planners.kernels.HeapSearch`` grows it).
+kernels return NEED_SPACE, and ``planners.kernels.drive.HeapSearch`` grows it).
 """
 
 from __future__ import annotations
