@@ -109,27 +109,22 @@ class OptimalPaths:
     step: np.ndarray  # (h * w,) float cost of the first move
     width: int
 
-    def from_starts(self, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def from_starts(self, starts: np.ndarray, moves: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(offsets, cells, costs) of every (K, 2) start: path k is ``cells[offsets[k]:offsets[k + 1]]``,
-        empty with cost inf where the goal is unreachable; costs are ``terrain.path_cost`` of each path."""
+        empty with cost inf where the goal is unreachable; costs are ``terrain.path_cost`` of each path.
+
+        With ``moves``, each path is walked no further than its first ``moves`` moves (and costed that far).
+        """
         starts = np.ascontiguousarray(starts, dtype=np.int64).reshape(-1, 2)
         lengths = self.depth[starts[:, 0] * self.width + starts[:, 1]]
+        if moves is not None:
+            lengths = np.minimum(lengths, moves + 1)
         offsets = np.zeros(len(starts) + 1, dtype=np.int64)
         np.cumsum(lengths, out=offsets[1:])
         cells = np.empty((offsets[-1], 2), dtype=np.int64)
         costs = walk_canonical_paths(self.successor, self.rows, self.cols, self.step, self.width, starts, offsets, cells)
         costs[lengths == 0] = np.inf
         return offsets, cells, costs
-
-    def prefixes(self, starts: np.ndarray, moves: int) -> tuple[np.ndarray, np.ndarray]:
-        """(offsets, cells) of the first ``moves`` moves of every start's path: :meth:`from_starts` walked no further."""
-        starts = np.ascontiguousarray(starts, dtype=np.int64).reshape(-1, 2)
-        lengths = np.minimum(self.depth[starts[:, 0] * self.width + starts[:, 1]], moves + 1)
-        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
-        np.cumsum(lengths, out=offsets[1:])
-        cells = np.empty((offsets[-1], 2), dtype=np.int64)
-        walk_canonical_paths(self.successor, self.rows, self.cols, self.step, self.width, starts, offsets, cells)
-        return offsets, cells
 
 
 def cost_to_go(terrain: Terrain, goal: Cell, budget: Budget | None = None, *, queue: str = "auto") -> CostToGo:
@@ -213,7 +208,8 @@ class DijkstraPlanner(Planner):
 
     def solve_prefix(self, state: _Paths, starts: np.ndarray, moves: int, seeds: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """Each rover's first ``moves`` moves: after the backward search a path is read from its start onwards."""
-        return state.paths.prefixes(starts, moves)
+        offsets, cells, _ = state.paths.from_starts(starts, moves)
+        return offsets, cells
 
 
 @dataclass(frozen=True, eq=False)

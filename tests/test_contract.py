@@ -156,7 +156,7 @@ class LateStart(planners.planner_class("dijkstra")):
     name = "late-start"
 
     def solve_prefix(self, state, starts, moves, seeds):
-        offsets, cells = state.paths.prefixes(starts, moves + 1)
+        offsets, cells, _ = state.paths.from_starts(starts, moves + 1)
         keep = np.ones(len(cells), dtype=bool)
         keep[offsets[:-1][np.diff(offsets) > 0]] = False  # drop each path's first cell
         return np.concatenate([[0], np.cumsum(np.maximum(np.diff(offsets) - 1, 0))]), cells[keep]

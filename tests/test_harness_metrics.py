@@ -14,6 +14,7 @@ from compare.results.metrics import (
     MapContext,
     illegal_moves,
     length_and_turning,
+    optimum_flags,
     polyline_clearance,
     score_rover,
 )
@@ -123,6 +124,12 @@ def test_score_rover_judges_paths_on_the_ground_truth() -> None:
     assert failed.status == "collision" and failed.collisions == 1 and "hit a wall" in failed.message
 
 
+def _shorter(scored, optimum: float) -> bool:
+    """Whether a scored rover counts as shorter than the optimum, derived as the summary and the exports derive it."""
+    cost = np.nan if scored.cost is None else scored.cost
+    return bool(optimum_flags(np.array([scored.success]), np.array([cost]), np.array([optimum]))[1][0])
+
+
 def test_an_any_angle_path_below_the_grid_optimum_is_shorter_not_optimal() -> None:
     cost = np.ones((3, 4))
     context = MapContext.of(terrain.Terrain(cost))
@@ -130,15 +137,15 @@ def test_an_any_angle_path_below_the_grid_optimum_is_shorter_not_optimal() -> No
     optimum = 1.0 + math.sqrt(2.0)  # one diagonal and one straight move
     cells = np.array([[0, 0], [1, 1], [1, 2]])
     grid = score_rover(context, RoverPlan(start, Status.SOLVED, cells, optimum), goal, optimum, any_angle=False)
-    assert grid.optimal and not grid.shorter
+    assert grid.optimal and not _shorter(grid, optimum)
     line = np.array([[0.5, 0.5], [2.5, 1.5]])  # straight from centre to centre: sqrt(5) < 1 + sqrt(2)
     direct = score_rover(context, RoverPlan(start, Status.SOLVED, line, math.sqrt(5.0)), goal, optimum, any_angle=True)
-    assert direct.success and direct.shorter and not direct.optimal and direct.cost == pytest.approx(math.sqrt(5.0))
+    assert direct.success and _shorter(direct, optimum) and not direct.optimal and direct.cost == pytest.approx(math.sqrt(5.0))
     bent = np.array([[0.5, 0.5], [1.5, 1.5], [2.5, 1.5]])  # the grid path as waypoints: at the optimum, not below
     along = score_rover(context, RoverPlan(start, Status.SOLVED, bent, optimum), goal, optimum, any_angle=True)
-    assert along.optimal and not along.shorter
+    assert along.optimal and not _shorter(along, optimum)
     failed = score_rover(context, RoverPlan(start, Status.TIMEOUT, line), goal, optimum, any_angle=True)
-    assert not failed.shorter and not failed.optimal  # a path counts only when it succeeded
+    assert not _shorter(failed, optimum) and not failed.optimal  # a path counts only when it succeeded
 
 
 def test_optimal_means_equal_up_to_rounding_either_way() -> None:

@@ -201,10 +201,10 @@ def figure_goal(queries: list[GoalQueries]) -> int:
     return int(np.argmax(longest))
 
 
-def _sample_goals(queries: list[GoalQueries]) -> set[int]:
+def _sample_goals(queries: list[GoalQueries], drawn: int) -> set[int]:
     """Goals whose first rovers' paths are stored: every goal of a sampled suite (a few), only the drawn one of a
-    problem file (thousands of one-rover goals, whose paths would fill the store)."""
-    return set(range(len(queries))) if not queries or queries[0].stated is None else {figure_goal(queries)}
+    problem file (``drawn``, its :func:`figure_goal`: thousands of one-rover goals, whose paths would fill the store)."""
+    return set(range(len(queries))) if not queries or queries[0].stated is None else {drawn}
 
 
 def _sample_paths(result: TaskResult, key: TaskKey, goals: set[int]) -> dict[int, tuple[str, list]]:
@@ -353,8 +353,9 @@ class Runner:
             )
         else:
             queries = self.store.queries(map_index)
-        value_goal = figure_goal(queries) if map_index < SAMPLE_MAPS else -1
-        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks, _sample_goals(queries) if figured else set(), value_goal)
+        drawn = figure_goal(queries)
+        value_goal = drawn if map_index < SAMPLE_MAPS else -1
+        work = _MapWork(truth, seen, MapContext.of(truth), queries, tasks, _sample_goals(queries, drawn) if figured else set(), value_goal)
         outcome.prepare_s += time.perf_counter() - started
         return work
 

@@ -258,7 +258,6 @@ class QueryMetrics:
     expansions: int
     samples: int
     message: str
-    shorter: bool  # below the 8-connected optimum (not stored: read back from cost and optimum)
 
 
 @dataclass(frozen=True, eq=False)
@@ -283,7 +282,6 @@ class ScoredRovers:
     expansions: np.ndarray
     samples: np.ndarray
     message: list[str]
-    shorter: np.ndarray  # not a column of ``results``: readers derive it from cost and optimum (optimum_flags)
 
     def __len__(self) -> int:
         return len(self.status)
@@ -328,7 +326,7 @@ def _nullable(values: np.ndarray) -> list[float | None]:
 def failed_rovers(status: str, message: str, count: int) -> ScoredRovers:
     """The metrics of ``count`` rovers whose task produced no plan."""
     nan, zero, no = np.full(count, np.nan), np.zeros(count, dtype=np.int64), np.zeros(count, dtype=bool)
-    return ScoredRovers([status] * count, no, no, nan, nan, no, zero, nan, nan, nan, nan, zero, zero, [message] * count, no)
+    return ScoredRovers([status] * count, no, no, nan, nan, no, zero, nan, nan, nan, nan, zero, zero, [message] * count)
 
 
 def _batch_problem(batch: RoverBatch, any_angle: bool) -> str:
@@ -402,7 +400,7 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where((costs == 0) & (optima == 0), 1.0, costs / optima)  # a start on its goal is solved at the optimum
     metres = lengths * context.meters_per_cell if context.meters_per_cell else np.full(k, np.nan)
-    optimal, shorter = optimum_flags(success, costs, np.asarray(optima, dtype=np.float64))
+    optimal, _ = optimum_flags(success, costs, np.asarray(optima, dtype=np.float64))
     return ScoredRovers(
         status=_STATUS_TEXT[batch.codes].tolist(),
         success=success,
@@ -418,7 +416,6 @@ def score_plan(context: MapContext, plan: Plan, starts: np.ndarray, optima: np.n
         expansions=batch.expansions.astype(np.int64),
         samples=batch.samples.astype(np.int64),
         message=_messages(batch.messages, problems, k),
-        shorter=shorter,
     )
 
 
