@@ -4,7 +4,9 @@
 
 1. Epoch time: every network trains one epoch (the training pass only, the
    paper's ET) on the same 64x64 ``grid-rects-v1`` samples, same batch size,
-   same device; median over repeats, and the ratio to VIN.
+   same device, in fp32 and in bf16 autocast (VIN also by its textbook
+   recurrence, the path before this toolkit's faster one); median over
+   repeats, and each path's speed-up over the first.
 2. All-cells Q: ``planner.q_values`` on one 64x64 map (input channels built,
    one forward pass, Q copied back as numpy), median over repeats, CPU.
 3. With ``--dataset DIR``: every shipped model trained on that dataset, scored
@@ -33,6 +35,7 @@ import planners
 import terrain
 from learned.models import MODELS, model_config
 from learned.networks import build_network, memory_format, resolve_device
+from learned.precision import native_bf16
 from learned.training import Step, train_one_epoch
 from learned.trainset import from_maps
 
@@ -51,24 +54,42 @@ def make_samples(count: int, seed: int, starts: int = 8):
     return queries
 
 
-def epoch_times(samples, device: torch.device, repeats: int, batch_size: int, vin_iterations: int) -> dict[str, list[float]]:
+#: The timed training paths: the network's forward pass in fp32 or in bf16 autocast, and, for VIN, the
+#: recurrence as Tamar et al. write it (``VIN.forward_by_definition``: the fp32 path before the hoisted
+#: reward half and the im2col convolutions), the baseline of VIN's speed-up.
+VARIANTS = ("fp32", "bf16")
+VIN_BASELINE = "fp32-by-definition"
+
+
+def _variants(model: str) -> tuple[str, ...]:
+    return (VIN_BASELINE, *VARIANTS) if model == "vin" else VARIANTS
+
+
+def epoch_times(samples, device: torch.device, repeats: int, batch_size: int, vin_iterations: int) -> dict[str, dict[str, list[float]]]:
+    """model -> training path -> epoch seconds per repeat; repeats alternate between the paths, so drift hits all alike."""
     data = from_maps(samples)
     cells = data.action_mask != 0
-    times: dict[str, list[float]] = {}
+    times: dict[str, dict[str, list[float]]] = {}
     for model in MODELS:
         config = model_config(model, data.image_channels, data.cell_px, vin_iterations)
-        torch.manual_seed(0)
-        network = build_network(config).to(device, memory_format=memory_format(config))
-        step = Step(network, torch.optim.Adam(network.parameters(), lr=1e-3), config, device, 1e-5)
-        train_one_epoch(step, data.subset(slice(0, batch_size)), cells[:batch_size], np.arange(batch_size), batch_size)  # warm up
-        times[model] = []
+        steps = {}
+        for variant in _variants(model):
+            torch.manual_seed(0)
+            network = build_network(config).to(device, memory_format=memory_format(config))
+            if variant == VIN_BASELINE:
+                network.forward = network.forward_by_definition
+            precision = "bf16" if variant == "bf16" else "fp32"
+            steps[variant] = Step(network, torch.optim.Adam(network.parameters(), lr=1e-3), config, device, 1e-5, precision)
+            train_one_epoch(steps[variant], data.subset(slice(0, batch_size)), cells[:batch_size], np.arange(batch_size), batch_size)
+        times[model] = {variant: [] for variant in steps}
         for repeat in range(repeats):
             order = np.random.default_rng(repeat).permutation(len(data))
-            started = time.perf_counter()
-            train_one_epoch(step, data, cells, order, batch_size)
-            if device.type == "cuda":
-                torch.cuda.synchronize()
-            times[model].append(time.perf_counter() - started)
+            for variant, step in steps.items():
+                started = time.perf_counter()
+                train_one_epoch(step, data, cells, order, batch_size)
+                if device.type == "cuda":
+                    torch.cuda.synchronize()
+                times[model][variant].append(time.perf_counter() - started)
     return times
 
 
@@ -144,12 +165,14 @@ def main() -> None:
 
     samples = make_samples(args.maps, args.seed)
     epochs = epoch_times(samples, device, args.repeats, args.batch_size, args.vin_iterations)
-    vin = statistics.median(epochs["vin"])
-    print(
-        f"epoch time, {args.maps} samples of {MAP_SIZE}x{MAP_SIZE}, batch {args.batch_size}, {device}, K={args.vin_iterations} (median of {args.repeats}):"
-    )
-    for model, values in epochs.items():
-        print(f"  {model:16s} {statistics.median(values):8.2f} s   {statistics.median(values) / vin:5.2f} x VIN")
+    medians = {model: {variant: statistics.median(values) for variant, values in paths.items()} for model, paths in epochs.items()}
+    native = "has" if native_bf16(device) else "has no"
+    print(f"epoch time, {args.maps} samples of {MAP_SIZE}x{MAP_SIZE}, batch {args.batch_size}, {device} ({native} bf16 "
+          f"arithmetic), K={args.vin_iterations} (median of {args.repeats}; speed-up over the first path):")  # fmt: skip
+    for model, paths in medians.items():
+        first = next(iter(paths.values()))
+        cells = "   ".join(f"{variant} {seconds:6.2f} s ({first / seconds:4.2f}x)" for variant, seconds in paths.items())
+        print(f"  {model:16s} {cells}")
 
     world, goal, _ = make_samples(1, args.seed + 1)[0]
     queries = q_times(world, goal, max(args.repeats, 20))
@@ -172,6 +195,7 @@ def main() -> None:
                 "torch": torch.__version__,
                 "processor": platform.processor(),
                 "threads": args.threads,
+                "native_bf16": native_bf16(device),
             },
             "args": vars(args),
             "epoch_seconds": epochs,

@@ -18,9 +18,10 @@ import json
 import os
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,6 +31,9 @@ from compare.execution.selection import check_executor
 from learned.models import MODELS as LEARNED_MODELS
 from learned.progress import Progress
 from planners.plan import Status
+
+if TYPE_CHECKING:
+    from learned.training import TrainConfig
 
 #: Networks trained on each dataset, in the table's column order: every model of ``learned.models.MODELS``.
 MODELS = tuple(LEARNED_MODELS)
@@ -84,6 +88,20 @@ class Scale:
     #: training samples scored for Acc1/SR1 at the end (None: the whole split); Acc2/SR2 use the whole test split
     final_train_samples: int | None
     seed: int = 0
+    #: fraction of the training maps held out for validation, and early stopping's patience on it (None: train every epoch)
+    validation: float = 0.0
+    patience: int | None = None
+    #: per-model changes to the hyperparameters above (TrainConfig field -> value), e.g. VIN's optimiser
+    recipes: dict[str, dict] = field(default_factory=dict)
+
+    def train_config(self, model: str, device: str) -> TrainConfig:
+        """The training run of ``model`` at this scale."""
+        from learned.training import TrainConfig
+
+        settings = {"epochs": self.epochs, "batch_size": self.batch_size, "lr": self.lr, "lr_decay": self.lr_decay,
+                    "l2": self.l2, "seed": self.seed, "eval_maps": self.curve_samples,
+                    "vin_iterations": self.vin_iterations, "validation": self.validation, "patience": self.patience}  # fmt: skip
+        return TrainConfig(model=model, device=device, **(settings | self.recipes.get(model, {})))
 
     def dataset_preset(self, suite: str) -> tuple[str, int]:
         return (self.grid_preset, self.grid_maps) if suite == "grid" else (self.mars_preset, self.mars_maps)
@@ -93,7 +111,11 @@ SCALES: dict[str, Scale] = {
     "tiny": Scale("tiny", "tiny-grid16", "tiny-mars64", grid_maps=14, mars_maps=7, epochs=1, vin_iterations=10,
                   batch_size=8, lr=2e-3, lr_decay=1.0, l2=1e-5, curve_samples=4, final_train_samples=None),
     "small": Scale("small", "paper-grid64", "paper-mars128", grid_maps=1400, mars_maps=1400, epochs=8, vin_iterations=80,
-                   batch_size=8, lr=2e-3, lr_decay=0.93, l2=1e-5, curve_samples=128, final_train_samples=400),
+                   batch_size=8, lr=2e-3, lr_decay=0.93, l2=1e-5, curve_samples=128, final_train_samples=400,
+                   recipes={"vin": {"vin_init": "random"}}),
+    "medium": Scale("medium", "paper-grid64", "paper-mars128", grid_maps=4200, mars_maps=2800, epochs=80,
+                    vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
+                    final_train_samples=1000, validation=0.1, patience=8),
     "full": Scale("full", "paper-grid64", "paper-mars128", grid_maps=10_000, mars_maps=10_000, epochs=100,
                   vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
                   final_train_samples=2000),
@@ -136,7 +158,8 @@ def _check_record(out: Path, scale: Scale) -> None:
     record = {"format": "roverbench-reproduction", "paper": "DB-CNN, Table 4.1 / Figs. 4.1, 5.1, 5.2", "scale": asdict(scale)}
     if path.exists():
         found = json.loads(path.read_text()).get("scale")
-        if found != record["scale"]:
+        # a record from before a field was added lacks it: compare the fields it has
+        if not found or any(record["scale"].get(name, object()) != value for name, value in found.items()):
             raise ReproduceError(
                 f"{out}: holds a reproduction at another scale ({found.get('name') if found else '?'}); use another --out"
             )
@@ -168,13 +191,11 @@ def build_dataset_step(scale: Scale, suite: str, directory: Path, workers: int |
 
 
 def train_step(scale: Scale, model: str, dataset: Path, run: Path, device: str, progress: Progress | None = None) -> Path:
-    """Train (or continue training) one network to ``scale.epochs``; returns its weights sidecar."""
+    """Train (or continue training) one network to ``scale.epochs`` (or until its validation curve is flat); returns its weights sidecar."""
     from learned import checkpoint
-    from learned.training import TrainConfig, train
+    from learned.training import train
 
-    config = TrainConfig(model=model, epochs=scale.epochs, batch_size=scale.batch_size, lr=scale.lr, lr_decay=scale.lr_decay,
-                         l2=scale.l2, seed=scale.seed, eval_maps=scale.curve_samples, vin_iterations=scale.vin_iterations,
-                         device=device)  # fmt: skip
+    config = scale.train_config(model, device)
     resume = (run / checkpoint.STATE).exists()
     train(config, dataset, run, resume=resume, progress=progress, command=f"compare reproduce paper --scale {scale.name}")
     return run / "weights.json"
@@ -358,14 +379,19 @@ def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]]) -> str:
             f"{scores[suite][m]['epoch_seconds']:.2f} s" + (f" ({paper[m]['ET']:.1f} s)" if m in paper else "") for m in MODELS
         ]
         lines.append(f"| {SUITE_TITLES[suite]} | ET | " + " | ".join(cells) + " |")
-        for label, split, key in [("%Opt (test)", "test", "optimal"), ("strict Acc2", "test", "strict_accuracy")]:
-            cells = [_percent(scores[suite][m][split][key]) for m in MODELS]
+        extra = [("%Opt (test)", "optimal"), ("strict Acc2", "strict_accuracy"), ("Acc2, path cells", "path_accuracy"),
+                 ("strict Acc2, path cells", "path_strict_accuracy")]  # fmt: skip
+        for label, key in extra:
+            # evaluations from before the path-cell scores have no value for them
+            cells = [_percent(scores[suite][m]["test"][key]) if key in scores[suite][m]["test"] else "-" for m in MODELS]
             lines.append(f"| {SUITE_TITLES[suite]} | {label} | " + " | ".join(cells) + " |")
     devices = sorted({scores[s][m]["device"] for s in SUITES for m in MODELS})
     epochs = sorted({scores[s][m]["epochs"] for s in SUITES for m in MODELS})
     lines += ["", f"Trained for {', '.join(map(str, epochs))} epoch(s) on {', '.join(devices)}; "
               f"Acc1/SR1 on {'all' if scale.final_train_samples is None else f'the first {scale.final_train_samples}'} "
-              "training samples, Acc2/SR2 on the whole test split; accuracy counts every tied optimal action.", ""]  # fmt: skip
+              "training samples, Acc2/SR2 on the whole test split; accuracy counts every tied optimal action at every "
+              "labelled cell, the path-cell rows only at the cells of the expert paths from the stored starts (the "
+              "paper's sampling).", ""]  # fmt: skip
     return "\n".join(lines)
 
 

@@ -1,7 +1,8 @@
 """Training checkpoints without pickle: tensors in ``checkpoint.safetensors``, the rest in ``checkpoint.json``.
 
 The tensor file holds the model (``model.*``), the optimizer's per-parameter
-state (``optimizer.<index>.<key>``) and torch's RNG state (``rng.*``); the
+state (``optimizer.<index>.<key>``), torch's RNG state (``rng.*``) and any
+extra tensors the trainer keeps (``best.*``: the best epoch's weights); the
 JSON holds the epoch reached, the run configuration, the metrics history,
 the optimizer's hyperparameters, numpy's RNG state and the sha256 of the
 tensor file.  Both are written to temporary names and renamed, tensors
@@ -34,9 +35,24 @@ def _replace(path: Path, data: bytes) -> None:
     os.replace(temporary, path)
 
 
-def save_checkpoint(directory: Path, network: torch.nn.Module, optimizer: torch.optim.Optimizer, state: dict[str, Any]) -> None:
-    """Write the model, optimizer and RNG state plus the JSON ``state`` (epoch, run, history, numpy RNG)."""
+def save_checkpoint(
+    directory: Path,
+    network: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    state: dict[str, Any],
+    extra: dict[str, torch.Tensor] | None = None,
+) -> None:
+    """Write the model, optimizer and RNG state plus the JSON ``state`` (epoch, run, history, numpy RNG).
+
+    ``extra`` tensors (such as the best epoch's weights) are stored under their
+    own names, which must not start with ``model.``, ``optimizer.`` or ``rng.``.
+    """
+    extra = extra or {}
+    reserved = sorted(name for name in extra if name.split(".", 1)[0] in ("model", "optimizer", "rng"))
+    if reserved:
+        raise ValueError(f"extra checkpoint tensors may not use the reserved names {reserved}")
     tensors = {f"model.{name}": tensor.detach().cpu().contiguous() for name, tensor in network.state_dict().items()}
+    tensors.update({name: tensor.detach().cpu().contiguous() for name, tensor in extra.items()})
     optimizer_state = optimizer.state_dict()
     for index, per_param in optimizer_state["state"].items():
         for key, value in per_param.items():

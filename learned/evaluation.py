@@ -1,4 +1,9 @@
-"""Score a network on a TrainingSet: accuracy (ties), strict accuracy, success rate and %Opt of greedy rollouts."""
+"""Score a network on a TrainingSet: accuracy (ties), strict accuracy, success rate and %Opt of greedy rollouts.
+
+Accuracy is over every labelled cell (docs/models.md); ``path_accuracy`` and
+``path_strict_accuracy`` are the same two scores over only the cells of the
+expert paths from the stored starts, the paper's sampling of cells.
+"""
 
 from __future__ import annotations
 
@@ -35,6 +40,9 @@ def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
     """Accuracy, strict accuracy, success rate and %Opt of given action maps on ``data``."""
     hit, labelled = policy_scores.accuracy_counts(actions, data.action_mask)
     strict_hit, strict_labelled = policy_scores.strict_counts(actions, data.label)
+    on_path = data.expert_path_cells()
+    path_hit, path_cells = policy_scores.accuracy_counts(actions[on_path], data.action_mask[on_path])
+    path_strict_hit, _ = policy_scores.strict_counts(actions[on_path], data.label[on_path])
     solved = optimal = rollouts = 0
     for i in range(len(data)):
         result = rollout(data.cost[i], actions[i], tuple(data.goals[i]), data.starts[i], paths=False)
@@ -44,6 +52,8 @@ def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
     return {
         "accuracy": hit / max(labelled, 1),
         "strict_accuracy": strict_hit / max(strict_labelled, 1),
+        "path_accuracy": path_hit / max(path_cells, 1),
+        "path_strict_accuracy": path_strict_hit / max(path_cells, 1),
         "success": solved / max(rollouts, 1),
         "optimal": optimal / max(rollouts, 1),
         "rollouts": rollouts,

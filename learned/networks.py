@@ -16,7 +16,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from terrain.moves import N_ACTIONS
+from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS, N_ACTIONS
 
 from .models import NetworkConfig
 from .weights import WeightsFile, load_state
@@ -206,13 +206,81 @@ class VIN(nn.Module):
         self.policy = nn.Conv2d(config.vin_q_channels, N_ACTIONS, 1, bias=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # Measured on the CPU (benchmarks/learned_planners.py): with gradients the
+        # rearranged recurrence trains 3x faster; without them the textbook one
+        # runs about 2x faster (oneDNN's two-channel convolution, amax).  Both
+        # compute the same Q (tests/test_learned_networks.py).
+        if torch.is_grad_enabled():
+            return self.forward_for_training(x)
+        return self.forward_by_definition(x)
+
+    def forward_for_training(self, x: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward_by_definition` rearranged for a fast backward pass on the CPU."""
+        r = self.r(self.downsample(_vin_conv(x, self.h.weight, self.h.bias, padding=1)))
+        # q = conv([r, v]) is conv_r(r) + conv_v(v): the reward half is the same
+        # in every iteration, so it is computed once, and v starts at 0.  max
+        # (not amax) keeps the backward pass a scatter to the winning channel.
+        reward_weight, value_weight = self.q.weight[:, :1], self.q.weight[:, 1:].contiguous()
+        reward_q = _vin_conv(r, reward_weight, None, padding=1)
+        q = reward_q
+        for _ in range(self.iterations - 1):
+            v = q.max(dim=1, keepdim=True).values
+            q = reward_q + _vin_conv(v, value_weight, None, padding=1)
+        return self.policy(q)
+
+    def forward_by_definition(self, x: torch.Tensor) -> torch.Tensor:
+        """Q as Tamar et al. write VIN: K times q = conv3x3([r, v]), v = max over q's
+        channels.  The inference path, and the check and speed baseline of
+        :meth:`forward_for_training`."""
         r = self.r(self.downsample(self.h(x)))
         v = torch.zeros_like(r)
-        q = r
         for _ in range(self.iterations):
             q = self.q(torch.cat([r, v], dim=1))
             v = q.amax(dim=1, keepdim=True)
         return self.policy(q)
+
+
+def bellman_init(vin: VIN, noise: float = 0.01) -> None:
+    """Start VIN's recurrence as value iteration on the 8-connected grid; only the reward is left to learn.
+
+    Channel a of q reads, at the neighbour one move a away, its reward times
+    the move's length plus its value: q_a(s) = len_a * r(s + d_a) + v(s + d_a),
+    so v = max_a q_a is one Bellman backup.  The two spare q channels copy
+    the first two (an all-zero channel would floor v at 0), and the policy
+    reads Q_a = q_a.  Gaussian noise of ``noise`` breaks the symmetry.  With
+    a random start, value reaches a cell from the goal only once training has
+    found this structure itself, which at 64 x 64 with K = 80 it did not.
+    """
+    if vin.q.out_channels < N_ACTIONS:
+        raise ValueError(f"bellman_init needs at least {N_ACTIONS} q channels; this VIN has {vin.q.out_channels}")
+    with torch.no_grad():
+        q = torch.zeros_like(vin.q.weight)  # (channels, [r, v], 3, 3)
+        for action, ((d_row, d_col), length) in enumerate(zip(ACTION_DELTAS.tolist(), ACTION_LENGTHS.tolist())):
+            q[action, 0, 1 + d_row, 1 + d_col] = length
+            q[action, 1, 1 + d_row, 1 + d_col] = 1.0
+        spare = vin.q.out_channels - N_ACTIONS
+        q[N_ACTIONS:] = q[torch.arange(spare) % N_ACTIONS]
+        policy = torch.zeros_like(vin.policy.weight)  # (8, channels, 1, 1)
+        policy[torch.arange(N_ACTIONS), torch.arange(N_ACTIONS)] = 1.0
+        vin.q.weight.copy_(q + noise * torch.randn_like(q))
+        vin.policy.weight.copy_(policy + noise * torch.randn_like(policy))
+
+
+def _vin_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, padding: int) -> torch.Tensor:
+    """A stride-1 convolution for VIN's few-channel layers, on the CPU by the plain im2col kernel.
+
+    oneDNN's per-call overhead dominates convolutions of 1-2 input channels:
+    K = 80 of them forward and backward ran 2.5x faster through
+    ``aten.thnn_conv2d`` here (benchmarks/learned_planners.py).  Elsewhere
+    (CUDA) the usual ``conv2d`` picks cuDNN.
+    """
+    if x.device.type != "cpu":
+        return F.conv2d(x, weight, bias, padding=padding)
+    if torch.is_autocast_enabled("cpu"):  # autocast does not know this op: cast as it would for conv2d
+        x = x.to(torch.get_autocast_dtype("cpu"))
+    weight, bias = weight.to(x.dtype), None if bias is None else bias.to(x.dtype)
+    size = tuple(weight.shape[-2:])
+    return torch.ops.aten.thnn_conv2d(x, weight, size, bias, (1, 1), (padding, padding))
 
 
 def build_network(config: NetworkConfig) -> nn.Module:

@@ -7,30 +7,39 @@ from pathlib import Path
 import numpy as np
 
 
-def plot_history(history: list[dict], path: str | Path) -> None:
-    """Loss, accuracy, success rate and epoch time per epoch, train and test, as one PNG."""
+def plot_history(history: list[dict], path: str | Path, best_epoch: int | None = None) -> None:
+    """Loss, accuracy, success rate and epoch time per epoch, for every scored split, as one PNG.
+
+    ``best_epoch``, when given, is marked in every panel: the validation
+    epoch whose weights the run keeps (early stopping's choice).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
     epochs = [row["epoch"] for row in history]
+    splits = [split for split in ("train", "validation", "test") if history[0].get(f"{split}_accuracy") is not None]
     figure, axes = plt.subplots(2, 2, figsize=(9, 6.5), constrained_layout=True)
     panels = [
         (axes[0, 0], "loss", [("loss", "train loss")]),
-        (axes[0, 1], "accuracy (ties count)", [("train_accuracy", "train"), ("test_accuracy", "test")]),
-        (axes[1, 0], "success rate", [("train_success", "train"), ("test_success", "test")]),
+        (axes[0, 1], "accuracy (ties count)", [(f"{split}_accuracy", split) for split in splits]),
+        (axes[1, 0], "success rate", [(f"{split}_success", split) for split in splits]),
         (axes[1, 1], "epoch time (s)", [("epoch_seconds", "training pass")]),
     ]
     for axis, title, series in panels:
         for key, label in series:
             axis.plot(epochs, [row[key] for row in history], marker="o", markersize=3, label=label)
+        if best_epoch is not None:
+            axis.axvline(best_epoch, color="gray", linestyle="--", linewidth=1, label=f"weights kept (epoch {best_epoch})")
         axis.set_title(title)
         axis.set_xlabel("epoch")
         axis.grid(alpha=0.3)
-        axis.legend()
+        axis.legend(fontsize=8)
     for axis in (axes[0, 1], axes[1, 0]):
         axis.set_ylim(0.0, 1.02)
+    last = history[-1]["epoch"]
+    figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation accuracy)" if best_epoch else ""))
     figure.savefig(path, dpi=110)
     plt.close(figure)
 

@@ -8,14 +8,26 @@ label.  The loss is the mean over the labelled cells of the batch (all
 reachable free cells but the goal, or with ``cells="path"`` only those on the
 expert paths from the stored starts), plus ``l2 * sum(w**2)`` over the
 weight tensors (biases excluded): the L2 term of Eq. 7, squared as usual.
-Optimiser: Adam, learning rate ``lr * lr_decay ** epoch``.  Training flushes
+Optimiser: Adam (or RMSProp, the VIN paper's), learning rate
+``lr * lr_decay ** epoch``, gradients optionally clipped to a total L2 norm
+of ``grad_clip`` (VIN's 80 recurrent steps can produce rare huge ones).  Training flushes
 subnormal floats to zero (``torch.set_flush_denormal``), which keeps late
-epochs as fast as early ones on the CPU.
+epochs as fast as early ones on the CPU.  ``precision`` (:mod:`learned.precision`)
+runs the forward pass in bf16 autocast where the hardware has bf16; the loss
+and Adam stay in fp32.
+
+Validation: :func:`train` holds out the last ``validation`` fraction of the
+training split's maps (whole maps, so no map is on both sides); they are
+scored after every epoch and never trained on.  With ``patience=N`` training
+stops once the best validation accuracy has gained less than
+:data:`MIN_GAIN` over the last N epochs, and the saved weights are those of
+the best validation epoch (without a validation set: the last epoch's).
 
 A run directory holds ``checkpoint.safetensors`` + ``checkpoint.json``
 (written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
-(one row per epoch: epoch time, loss, train/test accuracy, strict accuracy,
-success rate, %Opt) and, at the end, ``weights.safetensors`` + ``weights.json``.
+(one row per epoch: epoch time, loss, train/validation/test accuracy, strict
+accuracy, success rate, %Opt) and, at the end, ``weights.safetensors`` +
+``weights.json``.
 ``resume=True`` continues from the last checkpoint; on the CPU with the same
 seed the resumed run is bit-for-bit the uninterrupted one (data order comes
 from a numpy generator whose state is checkpointed; nothing else is random
@@ -41,26 +53,24 @@ from .datasets import open_dataset
 from .evaluation import evaluate, to_device
 from .inputs import batch_inputs
 from .models import MODELS, NetworkConfig, model_config
-from .networks import build_network, memory_format, parameter_count, resolve_device
+from .networks import bellman_init, build_network, memory_format, parameter_count, resolve_device
+from .precision import PRECISIONS, PrecisionError, autocast, resolve_precision
 from .progress import Progress
-from .trainset import TrainingSet, from_dataset
+from .trainset import TrainingSet, training_splits
 from .weights import find, load_into, save_weights
 
 CELL_CHOICES = ("all", "path")
-HISTORY_FIELDS = (
-    "epoch",
-    "epoch_seconds",
-    "eval_seconds",
-    "loss",
-    "train_accuracy",
-    "test_accuracy",
-    "train_strict_accuracy",
-    "test_strict_accuracy",
-    "train_success",
-    "test_success",
-    "train_optimal",
-    "test_optimal",
-)
+OPTIMIZERS = ("adam", "rmsprop")
+VIN_INITS = ("bellman", "random")
+SPLITS = ("train", "validation", "test")
+METRICS = ("accuracy", "strict_accuracy", "success", "optimal")
+HISTORY_FIELDS = ("epoch", "epoch_seconds", "eval_seconds", "loss", *(f"{s}_{m}" for m in METRICS for s in SPLITS))
+#: Early stopping: the least gain in best validation accuracy (0.2 points) over ``patience`` epochs that continues a run.
+MIN_GAIN = 0.002
+#: Fields of :class:`TrainConfig` a resume may change: how long to train and on what, not what is trained.
+RESUMABLE_CHANGES = ("epochs", "device", "threads", "patience", "precision", "validation")
+#: What runs checkpointed before a field existed did, for every field added since (a resume compares with these).
+LEGACY_RUN_KEY = {"optimizer": "adam", "grad_clip": None, "vin_init": "random"}
 
 
 class TrainingError(ValueError):
@@ -69,7 +79,11 @@ class TrainingError(ValueError):
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Hyperparameters of one run; all but ``epochs``, ``device`` and ``threads`` must match on resume."""
+    """Hyperparameters of one run; all but :data:`RESUMABLE_CHANGES` must match on resume.
+
+    A resume keeps the run's precision (``auto`` adopts it; an explicit other
+    one is refused); ``validation`` enters through the data record.
+    """
 
     model: str
     epochs: int = 10
@@ -85,6 +99,12 @@ class TrainConfig:
     device: str = "auto"
     threads: int | None = None
     init: str | None = None
+    precision: str = "auto"
+    validation: float = 0.1
+    optimizer: str = "adam"
+    grad_clip: float | None = None
+    vin_init: str = "bellman"
+    patience: int | None = None
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -95,7 +115,7 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise TrainingError(f"{name} must be a positive integer; got {value!r}")
-        for name in ("max_maps", "threads"):
+        for name in ("max_maps", "threads", "patience"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise TrainingError(f"{name} must be a positive integer or None; got {value!r}")
@@ -107,10 +127,37 @@ class TrainConfig:
             raise TrainingError(f"seed must be a non-negative integer; got {self.seed!r}")
         if self.init is not None and (not isinstance(self.init, str) or not self.init):
             raise TrainingError(f"init must name weights (a shipped name or a file) or be None; got {self.init!r}")
+        if self.optimizer not in OPTIMIZERS:
+            raise TrainingError(f"optimizer must be one of {', '.join(OPTIMIZERS)}; got {self.optimizer!r}")
+        if self.grad_clip is not None and not (isinstance(self.grad_clip, (int, float)) and self.grad_clip > 0):
+            raise TrainingError(f"grad_clip must be a positive number or None; got {self.grad_clip!r}")
+        if self.vin_init not in VIN_INITS:
+            raise TrainingError(f"vin_init must be one of {', '.join(VIN_INITS)}; got {self.vin_init!r}")
+        if self.precision not in PRECISIONS:
+            raise TrainingError(f"precision must be one of {', '.join(PRECISIONS)}; got {self.precision!r}")
+        if isinstance(self.validation, bool) or not isinstance(self.validation, (int, float)) or not 0 <= self.validation < 1:
+            raise TrainingError(f"validation must be a fraction in [0, 1); got {self.validation!r}")
+        if self.patience is not None and self.validation == 0:
+            raise TrainingError("patience needs a validation split (validation > 0) to watch")
 
     def run_key(self) -> dict:
-        """The fields that define the run (a resume must not change them)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("epochs", "device", "threads")}
+        """The fields that define the run (a resume must not change them); ``vin_init`` only for VIN."""
+        key = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in RESUMABLE_CHANGES}
+        if self.model != "vin":
+            del key["vin_init"]
+        return key
+
+    def matches(self, stored_key: dict) -> bool:
+        """Whether a checkpoint's run key is this run's; keys written before a field existed mean its old behaviour."""
+        legacy = {name: value for name, value in LEGACY_RUN_KEY.items() if name != "vin_init" or self.model == "vin"}
+        return {**legacy, **stored_key} == self.run_key()
+
+
+def make_optimizer(config: TrainConfig, network: torch.nn.Module) -> torch.optim.Optimizer:
+    """Adam or RMSProp over every parameter at ``config.lr``."""
+    if config.optimizer == "rmsprop":
+        return torch.optim.RMSprop(network.parameters(), lr=config.lr)
+    return torch.optim.Adam(network.parameters(), lr=config.lr)
 
 
 def tie_loss(q: torch.Tensor, optimal: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
@@ -145,6 +192,8 @@ class Step:
     config: NetworkConfig
     device: torch.device
     l2: float
+    precision: str = "fp32"
+    grad_clip: float | None = None
 
 
 def train_one_epoch(
@@ -169,11 +218,15 @@ def train_one_epoch(
         )
         optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
         labelled = torch.from_numpy(cells[rows]).to(step.device)
-        loss = tie_loss(step.network(x), optimal, labelled)
+        with autocast(step.precision, step.device):
+            q = step.network(x)
+        loss = tie_loss(q.float(), optimal, labelled)
         if step.l2:
             loss = loss + step.l2 * l2_penalty(step.network)
         step.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        if step.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(step.network.parameters(), step.grad_clip)
         step.optimizer.step()
         total += float(loss.detach())
         if after_step is not None:
@@ -195,7 +248,21 @@ def start_from(network: torch.nn.Module, source: str) -> dict:
     }
 
 
-def _write_history(out: Path, history: list[dict], plot: bool) -> None:
+def stop_reason(history: list[dict], patience: int | None) -> str | None:
+    """``"patience"`` once the best validation accuracy gained less than :data:`MIN_GAIN` over the last ``patience`` epochs."""
+    if patience is None or len(history) <= patience:
+        return None
+    scores = [row["validation_accuracy"] for row in history]
+    return "patience" if max(scores) - max(scores[:-patience]) < MIN_GAIN else None
+
+
+def best_epoch(history: list[dict]) -> int:
+    """The (1-based) epoch of the highest validation accuracy, the earliest on a tie."""
+    scores = [row["validation_accuracy"] for row in history]
+    return int(np.argmax(scores)) + 1
+
+
+def _write_history(out: Path, history: list[dict], plot: bool, marked: int | None) -> None:
     with (out / "metrics.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=HISTORY_FIELDS)
         writer.writeheader()
@@ -204,11 +271,43 @@ def _write_history(out: Path, history: list[dict], plot: bool) -> None:
     if plot:
         from .plots import plot_history
 
-        plot_history(history, out / "metrics.png")
+        plot_history(history, out / "metrics.png", best_epoch=marked)
 
 
 def _ignore(label: str, done: int, total: int, note: str) -> None:
     """The progress callback of a run that reports to no one."""
+
+
+def _check_samples(splits: dict[str, TrainingSet]) -> None:
+    layouts = {(data.image_channels, data.cell_px) for data in splits.values()}
+    if len(layouts) > 1:
+        raise TrainingError(f"the {', '.join(splits)} samples differ in image channels or cell_px")
+
+
+def _precision(config: TrainConfig, device: torch.device, resuming: Path | None) -> str:
+    """The precision to train in; ``auto`` continues a resumed run in the precision it began in."""
+    if config.precision == "auto" and resuming is not None and (resuming / checkpoint.STATE).is_file():
+        try:
+            return json.loads((resuming / checkpoint.STATE).read_text()).get("precision", "fp32")
+        except ValueError:
+            pass  # a damaged checkpoint: read_checkpoint says so below
+    try:
+        return resolve_precision(config.precision, device)
+    except PrecisionError as error:
+        raise TrainingError(str(error)) from None
+
+
+def _epoch_row(epoch: int, epoch_seconds: float, eval_seconds: float, loss: float, scores: dict[str, dict]) -> dict:
+    row = {"epoch": epoch, "epoch_seconds": round(epoch_seconds, 3), "eval_seconds": round(eval_seconds, 3), "loss": loss}
+    for split in SPLITS:
+        for metric in METRICS:
+            row[f"{split}_{metric}"] = scores[split][metric] if split in scores else None
+    return row
+
+
+def _scores_note(row: dict) -> str:
+    split = "validation" if row["validation_accuracy"] is not None else "test"
+    return f"loss {row['loss']:.4f}, {split} acc {row[f'{split}_accuracy']:.3f}, {split} success {row[f'{split}_success']:.3f}"
 
 
 def fit(
@@ -217,16 +316,19 @@ def fit(
     test_set: TrainingSet,
     out: str | Path,
     *,
+    validation_set: TrainingSet | None = None,
     resume: bool = False,
     progress: Progress | None = None,
     callback: Callable[[int, int, int], None] | None = None,
     command: str | None = None,
     plot: bool = True,
 ) -> dict:
-    """Train ``config.model`` on ``train_set``, scoring on both sets every epoch; returns the weights sidecar.
+    """Train ``config.model`` on ``train_set``, scoring every split every epoch; returns the weights sidecar.
 
-    ``progress`` (:data:`learned.progress.Progress`) is told, per epoch, the
-    optimiser steps done with the running loss, then the scores;
+    ``validation_set`` (never trained on) is what ``config.patience`` watches
+    and what picks the saved weights; ``progress``
+    (:data:`learned.progress.Progress`) is told, per epoch, the optimiser
+    steps done with the running loss, then the scores;
     ``callback(epoch, batch, batches)`` runs after every optimiser step;
     ``plot=False`` skips redrawing metrics.png after each epoch.
     """
@@ -235,8 +337,11 @@ def fit(
         raise TrainingError(
             f"{out}: already holds a run; pass resume=True (--resume) to continue it or choose another output directory"
         )
-    if (train_set.image_channels, train_set.cell_px) != (test_set.image_channels, test_set.cell_px):
-        raise TrainingError("train and test samples differ in image channels or cell_px")
+    splits = {"train": train_set, "validation": validation_set, "test": test_set}
+    splits = {name: data for name, data in splits.items() if data is not None}
+    _check_samples(splits)
+    if config.patience is not None and validation_set is None:
+        raise TrainingError("patience needs a validation set to watch")
     if config.threads is not None:
         torch.set_num_threads(config.threads)
     # Weights that L2 drives towards zero turn subnormal, and CPU arithmetic on
@@ -246,31 +351,43 @@ def fit(
         device = resolve_device(config.device)
     except ValueError as error:
         raise TrainingError(str(error)) from None
+    precision = _precision(config, device, out if resume else None)
     net_config = model_config(config.model, train_set.image_channels, train_set.cell_px, config.vin_iterations)
     torch.manual_seed(config.seed)
-    network = build_network(net_config).to(device, memory_format=memory_format(net_config))
+    network = build_network(net_config)
+    if net_config.arch == "vin" and config.vin_init == "bellman":
+        bellman_init(network)
+    network = network.to(device, memory_format=memory_format(net_config))
     init = start_from(network, config.init) if config.init is not None and not resume else None
-    optimizer = torch.optim.Adam(network.parameters(), lr=config.lr)
+    optimizer = make_optimizer(config, network)
     rng = np.random.default_rng(config.seed)
-    data_key = {"train": train_set.source, "test": test_set.source}
+    data_key = {name: data.source for name, data in splits.items()}
     history: list[dict] = []
+    best: dict[str, torch.Tensor] | None = None
     first_epoch = 0
     if resume:
         tensors, document = checkpoint.read_checkpoint(out)
-        if document.get("run") != config.run_key() or document.get("data") != data_key:
+        if not config.matches(document.get("run") or {}) or document.get("data") != data_key:
             raise TrainingError(
                 f"{out}: the checkpoint is of another run (different hyperparameters or dataset); use a new --out"
             )
+        trained_in = document.get("precision", "fp32")  # runs from before the precision option were fp32
+        if trained_in != precision:
+            raise TrainingError(f"{out}: the run trained in {trained_in}, this resume would use {precision}; "
+                                f"pass --precision {trained_in} to continue it")  # fmt: skip
         checkpoint.restore(network, optimizer, tensors, document)
         rng.bit_generator.state = document["numpy_rng"]
         history, first_epoch = document["history"], int(document["epoch"])
         init = document.get("init")
+        best = {name[len("best.") :]: t for name, t in tensors.items() if name.startswith("best.")} or None
     cells = train_set.action_mask != 0 if config.cells == "all" else train_set.expert_path_cells()
-    train_eval = train_set.subset(slice(0, config.eval_maps))
-    test_eval = test_set.subset(slice(0, config.eval_maps))
+    scored = {name: data if name == "validation" else data.subset(slice(0, config.eval_maps)) for name, data in splits.items()}
     batches = -(-len(train_set) // config.batch_size)
     report = progress or _ignore
+    step = Step(network, optimizer, net_config, device, config.l2, precision, config.grad_clip)
     for epoch in range(first_epoch, config.epochs):
+        if stop_reason(history, config.patience):
+            break
         order = rng.permutation(len(train_set))
         for group in optimizer.param_groups:
             group["lr"] = config.lr * config.lr_decay**epoch
@@ -283,45 +400,42 @@ def fit(
                 callback(epoch, batch, batches)
 
         started = time.perf_counter()
-        step = Step(network, optimizer, net_config, device, config.l2)
         total_loss = train_one_epoch(step, train_set, cells, order, config.batch_size, after_step)
         epoch_seconds = time.perf_counter() - started
         report(label, batches, batches, f"loss {total_loss / batches:.4f}, evaluating")
         started = time.perf_counter()
-        scores = {
-            "train": evaluate(network, net_config, train_eval, device),
-            "test": evaluate(network, net_config, test_eval, device),
-        }
-        row = {
-            "epoch": epoch + 1,
-            "epoch_seconds": round(epoch_seconds, 3),
-            "eval_seconds": round(time.perf_counter() - started, 3),
-        }
-        row["loss"] = total_loss / batches
-        for split in ("train", "test"):
-            for metric in ("accuracy", "strict_accuracy", "success", "optimal"):
-                row[f"{split}_{metric}"] = scores[split][metric]
+        scores = {name: evaluate(network, net_config, data, device) for name, data in scored.items()}
+        row = _epoch_row(epoch + 1, epoch_seconds, time.perf_counter() - started, total_loss / batches, scores)
         history.append(row)
-        report(label, batches, batches,
-               f"loss {row['loss']:.4f}, test acc {row['test_accuracy']:.3f}, test success {row['test_success']:.3f}")  # fmt: skip
+        report(label, batches, batches, _scores_note(row))
+        if validation_set is not None and best_epoch(history) == epoch + 1:
+            best = {name: tensor.detach().cpu().clone() for name, tensor in network.state_dict().items()}
         state = {
             "epoch": epoch + 1,
             "model": config.model,
             "network": net_config.to_json(),
             "run": config.run_key(),
             "data": data_key,
+            "precision": precision,
             "history": history,
             "numpy_rng": rng.bit_generator.state,
             "init": init,
         }
-        checkpoint.save_checkpoint(out, network, optimizer, state)
-        _write_history(out, history, plot)
+        extra = {f"best.{name}": tensor for name, tensor in (best or {}).items()}
+        checkpoint.save_checkpoint(out, network, optimizer, state, extra)
+        _write_history(out, history, plot, best_epoch(history) if validation_set is not None else None)
+    chosen = best_epoch(history) if validation_set is not None and history else len(history)
+    weights = best if validation_set is not None and best is not None else network.state_dict()
     info = {
         "dataset": train_set.source,
+        "validation_dataset": validation_set.source if validation_set is not None else None,
         "test_dataset": test_set.source,
         "training": {
             **asdict(config),
             "epochs_done": len(history),
+            "weights_epoch": chosen,
+            "stopped_by": stop_reason(history, config.patience) or "epochs",
+            "precision_used": precision,
             "train_seconds": round(sum(r["epoch_seconds"] for r in history), 3),
             "eval_seconds": round(sum(r["eval_seconds"] for r in history), 3),
             "device": str(device),
@@ -329,17 +443,16 @@ def fit(
             "command": command,
             "init": init,
             "loss": "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)",
-            "optimizer": "Adam",
         },
-        "metrics": history[-1] if history else {},
+        "metrics": history[chosen - 1] if history else {},
         "parameters_total": parameter_count(network),
         "roverbench_version": roverbench_version(),
         "torch_version": torch.__version__,
     }
-    return save_weights(out / "weights", network.state_dict(), config.model, net_config, info).sidecar
+    return save_weights(out / "weights", weights, config.model, net_config, info).sidecar
 
 
 def train(config: TrainConfig, dataset: str | Path, out: str | Path, **kwargs) -> dict:
-    """:func:`fit` on the train and test splits of the expert dataset in directory ``dataset``."""
-    data = open_dataset(dataset)
-    return fit(config, from_dataset(data, "train", config.max_maps), from_dataset(data, "test"), out, **kwargs)
+    """:func:`fit` on the expert dataset in directory ``dataset``: its train split less the validation maps, and its test split."""
+    splits = training_splits(open_dataset(dataset), config.validation, config.max_maps)
+    return fit(config, splits["train"], splits["test"], out, validation_set=splits.get("validation"), **kwargs)

@@ -82,6 +82,36 @@ def from_dataset(dataset: Dataset, split: str, max_maps: int | None = None) -> T
     maps = dataset.indices(split)
     if max_maps is not None:
         maps = maps[:max_maps]
+    return _samples_of_maps(dataset, maps, split)
+
+
+def validation_count(maps: int, fraction: float) -> int:
+    """Maps held out for validation: ``round(fraction * maps)``, at least 1 when ``fraction > 0``, always leaving 1 to train on."""
+    if fraction <= 0 or maps < 2:
+        return 0
+    return min(max(1, round(fraction * maps)), maps - 1)
+
+
+def training_splits(dataset: Dataset, validation: float, max_maps: int | None = None) -> dict[str, TrainingSet]:
+    """``train``, ``validation`` (when ``validation > 0``) and ``test`` samples of an expert dataset.
+
+    Validation is the last ``validation`` fraction of the (first ``max_maps``)
+    training-split maps: whole maps, drawn from the same distribution as the
+    training maps and, like the test maps, never trained on.
+    """
+    maps = dataset.indices("train")
+    if max_maps is not None:
+        maps = maps[:max_maps]
+    held_out = validation_count(len(maps), validation)
+    splits = {"train": _samples_of_maps(dataset, maps[: len(maps) - held_out], "train")}
+    if held_out:
+        splits["validation"] = _samples_of_maps(dataset, maps[len(maps) - held_out :], "validation")
+    splits["test"] = from_dataset(dataset, "test")
+    return splits
+
+
+def _samples_of_maps(dataset: Dataset, maps: np.ndarray, split: str) -> TrainingSet:
+    """Every (map, goal) sample of the dataset maps ``maps`` (increasing indices), labelled ``split`` in its source."""
     if len(maps) == 0:
         raise ValueError(f"{dataset.directory}: the {split} split has no maps")
     store = dataset.store

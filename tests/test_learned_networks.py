@@ -8,9 +8,10 @@ import torch
 
 from learned.inputs import COORD_SCALE, batch_inputs, input_channels
 from learned.models import MODELS, NetworkConfig, model_config
-from learned.networks import build_network, network_from_weights, parameter_count, pool_strides
+from learned.networks import bellman_init, build_network, network_from_weights, parameter_count, pool_strides
 from learned.training import start_from
 from learned.weights import WeightsError, find
+from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS
 
 SIZES = [(16, 16), (9, 23), (14, 11), (1, 12), (5, 31)]
 
@@ -98,6 +99,36 @@ def test_vin_sees_about_k_cells():
     change = _q_change(vin, image, (5, 0), (5, 1), False)
     assert change[:, 20:].max() == 0.0  # 19+ cells away: untouched
     assert change[:, :5].max() > 0.0
+
+
+def test_vin_forward_and_gradients_match_the_textbook_recurrence():
+    """The hoisted reward half and the im2col convolutions compute the same Q and the same weight gradients."""
+    torch.manual_seed(3)
+    vin = build_network(NetworkConfig("vin", vin_iterations=12))
+    x = torch.from_numpy(batch_inputs(np.random.default_rng(0).random((2, 1, 13, 17)), np.array([[3, 4], [10, 2]]), 1, False))
+    fast, reference = vin.forward_for_training(x), vin.forward_by_definition(x)
+    torch.testing.assert_close(fast, reference, rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(vin(x), fast)  # with gradients, the training path runs
+    fast_grad = torch.autograd.grad(fast.square().sum(), vin.q.weight)[0]
+    reference_grad = torch.autograd.grad(vin.forward_by_definition(x).square().sum(), vin.q.weight)[0]
+    torch.testing.assert_close(fast_grad, reference_grad, rtol=1e-4, atol=1e-5)
+
+
+def test_bellman_init_makes_each_iteration_a_bellman_backup():
+    """q_a(s) = len_a * r(s + d_a) + v(s + d_a) (0 off the map), v = max_a q_a, and Q_a = q_a."""
+    torch.manual_seed(0)
+    vin = build_network(NetworkConfig("vin", vin_iterations=3))
+    bellman_init(vin, noise=0.0)
+    rng = np.random.default_rng(1)
+    r, v = rng.normal(size=(5, 7)), rng.normal(size=(5, 7))
+    with torch.no_grad():
+        q = vin.q(torch.tensor(np.stack([r, v])[None], dtype=torch.float32))[0].numpy()
+    padded_r, padded_v = np.pad(r, 1), np.pad(v, 1)
+    for action, ((d_row, d_col), length) in enumerate(zip(ACTION_DELTAS, ACTION_LENGTHS)):
+        neighbour = np.s_[1 + d_row : 6 + d_row, 1 + d_col : 8 + d_col]
+        np.testing.assert_allclose(q[action], length * padded_r[neighbour] + padded_v[neighbour], rtol=1e-6, atol=1e-6)
+    assert np.all(q[8:].max(axis=0) <= q[:8].max(axis=0) + 1e-6)  # the spare channels never win over a move
+    np.testing.assert_array_equal(vin.policy.weight[:, :8, 0, 0].detach().numpy(), np.eye(8))
 
 
 def test_coordinate_channels_are_goal_relative():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,9 +12,10 @@ from click.testing import CliRunner
 from safetensors.torch import load_file
 
 from compare.cli.main import cli
-from learned.datasets import build_dataset, preset
+from learned.datasets import build_dataset, open_dataset, preset
+from learned.precision import PrecisionError, resolve_precision
 from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
-from learned.trainset import from_dataset
+from learned.trainset import from_dataset, training_splits
 
 TIME_FIELDS = ("epoch_seconds", "eval_seconds")
 
@@ -143,9 +145,87 @@ def test_train_reads_the_dataset_splits(tiny, tmp_path):
     sidecar = train(
         TrainConfig("dcnn", epochs=1, max_maps=5, eval_maps=2, threads=1), directory, tmp_path / "r", plot=False
     )
-    assert sidecar["dataset"]["maps"] == 5 and sidecar["dataset"]["split"] == "train"
+    # of the first 5 training maps, round(0.1 * 5) -> at least 1 is held out for validation
+    assert sidecar["dataset"]["maps"] == 4 and sidecar["dataset"]["split"] == "train"
+    assert sidecar["validation_dataset"]["maps"] == 1 and sidecar["validation_dataset"]["split"] == "validation"
     assert sidecar["test_dataset"]["maps"] == test_set.source["maps"] == 6  # 1/7 of the 42 maps
     assert len(train_set) == 36 * 2  # two goals per map
+
+
+def test_validation_maps_are_whole_training_maps_never_trained_on(tiny):
+    directory, train_set, _ = tiny
+    splits = training_splits(open_dataset(directory), validation=0.25)
+    fitted, held_out = splits["train"], splits["validation"]
+    assert held_out.source["maps"] == 9 and fitted.source["maps"] == 27  # round(0.25 * 36)
+    assert len(fitted) + len(held_out) == len(train_set)
+    fitted_maps = {image.tobytes() for image in fitted.images}
+    assert not any(image.tobytes() in fitted_maps for image in held_out.images)
+    assert "validation" not in training_splits(open_dataset(directory), validation=0.0)
+
+
+def test_patience_stops_a_flat_run_and_keeps_the_best_validation_epoch(tiny, tmp_path):
+    directory, _, _ = tiny
+    # a learning rate this small leaves validation accuracy flat, so patience 2 ends the run after epoch 3
+    config = TrainConfig("dcnn", epochs=8, lr=1e-9, l2=0.0, batch_size=32, threads=1, eval_maps=2, patience=2)
+    sidecar = train(config, directory, tmp_path / "flat", plot=False)
+    history = json.loads((tmp_path / "flat" / "metrics.json").read_text())
+    scores = [row["validation_accuracy"] for row in history]
+    assert len(history) == 3 and sidecar["training"]["stopped_by"] == "patience"
+    assert max(scores) - scores[0] < 0.002
+    assert sidecar["training"]["weights_epoch"] == scores.index(max(scores)) + 1
+    assert sidecar["metrics"] == history[sidecar["training"]["weights_epoch"] - 1]
+    again = train(config, directory, tmp_path / "flat", resume=True, plot=False)  # a stopped run stays stopped
+    assert again["training"]["epochs_done"] == 3
+
+    learning = TrainConfig("dcnn", epochs=3, lr=3e-3, batch_size=8, threads=1, eval_maps=2, patience=50)
+    assert train(learning, directory, tmp_path / "learns", plot=False)["training"]["stopped_by"] == "epochs"
+
+
+def test_the_saved_weights_are_the_best_validation_epoch(tiny, tmp_path):
+    directory, _, _ = tiny
+    config = TrainConfig("dcnn", epochs=4, lr=2e-2, batch_size=8, threads=1, eval_maps=2, validation=0.3)
+    sidecar = train(config, directory, tmp_path / "run", plot=False)
+    history = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    chosen = sidecar["training"]["weights_epoch"]
+    scores = [row["validation_accuracy"] for row in history]
+    assert chosen == scores.index(max(scores)) + 1
+    checkpoint_tensors = load_file(tmp_path / "run" / "checkpoint.safetensors")
+    weights = load_file(tmp_path / "run" / "weights.safetensors")
+    assert all(torch.equal(weights[name], checkpoint_tensors[f"best.{name}"]) for name in weights)
+    if chosen < len(history):  # then the kept weights are not the last epoch's
+        assert not all(torch.equal(weights[name], checkpoint_tensors[f"model.{name}"]) for name in weights)
+
+
+def test_precision_is_recorded_and_a_resume_in_another_precision_is_refused(tiny, tmp_path):
+    directory, _, _ = tiny
+    config = TrainConfig("dcnn", epochs=1, batch_size=32, threads=1, eval_maps=2, precision="bf16")
+    sidecar = train(config, directory, tmp_path / "bf16", plot=False)
+    assert sidecar["training"]["precision_used"] == "bf16" and sidecar["training"]["precision"] == "bf16"
+    assert json.loads((tmp_path / "bf16" / "checkpoint.json").read_text())["precision"] == "bf16"
+    assert np.isfinite(sidecar["metrics"]["loss"])
+    with pytest.raises(TrainingError, match="trained in bf16.*--precision bf16"):
+        train(replace(config, epochs=2, precision="fp32"), directory, tmp_path / "bf16", resume=True, plot=False)
+    resumed = train(replace(config, epochs=2), directory, tmp_path / "bf16", resume=True, plot=False)
+    assert resumed["training"]["epochs_done"] == 2
+
+
+def test_auto_precision_is_bf16_exactly_where_the_hardware_has_it():
+    cpu = torch.device("cpu")
+    capabilities = torch.cpu.get_capabilities()
+    native = bool(capabilities.get("amx_bf16") or capabilities.get("avx512_bf16"))
+    assert resolve_precision("auto", cpu) == ("bf16" if native else "fp32")
+    assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
+    with pytest.raises(PrecisionError, match="unknown precision"):
+        resolve_precision("fp16", cpu)
+
+
+def test_train_options_that_cannot_work_are_refused(tiny, tmp_path):
+    directory, _, _ = tiny
+    args = ["train", "--model", "dcnn", "--dataset", str(directory), "--no-progress", "--threads", "1"]
+    for extra, message in ((["--patience", "2", "--validation", "0"], "patience needs a validation"),
+                           (["--precision", "fp16"], "fp16"), (["--validation", "1"], "validation")):  # fmt: skip
+        result = CliRunner().invoke(cli, [*args, "--out", str(tmp_path / "x"), *extra])
+        assert result.exit_code == 2 and message in result.output and "Traceback" not in result.output, result.output
 
 
 def test_init_fine_tunes_from_weights_records_them_and_resumes(tiny, tmp_path):

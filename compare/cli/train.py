@@ -20,9 +20,13 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
     if config.max_maps is not None:
         words += ["--max-maps", str(config.max_maps)]
     if config.model == "vin":
-        words += ["--vin-iterations", str(config.vin_iterations)]
+        words += ["--vin-iterations", str(config.vin_iterations), "--vin-init", config.vin_init]
     if config.init is not None:
         words += ["--init", config.init]
+    words += ["--optimizer", config.optimizer] + (["--grad-clip", repr(config.grad_clip)] if config.grad_clip else [])
+    words += ["--validation", repr(config.validation), "--precision", config.precision]
+    if config.patience is not None:
+        words += ["--patience", str(config.patience)]
     words += ["--device", config.device] + (["--threads", str(config.threads)] if config.threads else [])
     return shlex.join(words + (["--resume"] if resume else []))
 
@@ -37,11 +41,48 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
     help="Expert dataset directory (compare dataset build).",
 )
 @click.option("--out", "out", default=None, type=click.Path(file_okay=False), help="Run directory [default: runs/<model>].")
-@click.option("--epochs", default=10, show_default=True, type=click.IntRange(min=1), help="Total epochs (also with --resume).")
+@click.option(
+    "--epochs",
+    "--max-epochs",
+    "epochs",
+    default=10,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="Total epochs (also with --resume); with --patience, the most.",
+)
+@click.option(
+    "--patience",
+    default=None,
+    type=click.IntRange(min=1),
+    help="Stop once the best validation accuracy gained < 0.2 points over the last N epochs; keep the best epoch's weights.",
+)
+@click.option(
+    "--validation",
+    default=0.1,
+    show_default=True,
+    type=FiniteFloat(0, 1, max_open=True),
+    help="Fraction of the training maps held out for validation (0: none).",
+)
+@click.option(
+    "--precision",
+    default="auto",
+    show_default=True,
+    type=click.Choice(["auto", "fp32", "bf16"]),
+    help="Forward pass in bf16 autocast or fp32; auto: bf16 where the CPU or GPU has bf16 arithmetic.",
+)
 @click.option(
     "--batch-size", default=16, show_default=True, type=click.IntRange(min=1), help="Maps (map, goal samples) per step."
 )
-@click.option("--lr", default=1e-3, show_default=True, type=FiniteFloat(0, 10, min_open=True), help="Adam learning rate.")
+@click.option("--lr", default=1e-3, show_default=True, type=FiniteFloat(0, 10, min_open=True), help="Learning rate.")
+@click.option(
+    "--optimizer", default="adam", show_default=True, type=click.Choice(["adam", "rmsprop"]), help="Optimiser."
+)
+@click.option(
+    "--grad-clip",
+    default=None,
+    type=FiniteFloat(0, 1e6, min_open=True),
+    help="Clip the gradients' total L2 norm to this [default: no clipping].",
+)
 @click.option(
     "--lr-decay",
     default=1.0,
@@ -65,6 +106,13 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
     "--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples per split scored after each epoch."
 )
 @click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN.")
+@click.option(
+    "--vin-init",
+    default="bellman",
+    show_default=True,
+    type=click.Choice(["bellman", "random"]),
+    help="VIN's start: its recurrence as value iteration (only the reward to learn), or torch's random one.",
+)
 @click.option("--device", default="auto", show_default=True, help="auto (CUDA if present), cpu, cuda, cuda:1 ...")
 @click.option("--threads", default=None, type=click.IntRange(min=1), help="torch CPU threads [default: torch's choice].")
 @click.option(
@@ -81,8 +129,13 @@ def train_command(
     dataset,
     out,
     epochs,
+    patience,
+    validation,
+    precision,
     batch_size,
     lr,
+    optimizer,
+    grad_clip,
     lr_decay,
     l2,
     seed,
@@ -90,6 +143,7 @@ def train_command(
     max_maps,
     eval_maps,
     vin_iterations,
+    vin_init,
     device,
     threads,
     init,
@@ -109,6 +163,8 @@ def train_command(
             epochs=epochs,
             batch_size=batch_size,
             lr=lr,
+            optimizer=optimizer,
+            grad_clip=grad_clip,
             lr_decay=lr_decay,
             l2=l2,
             seed=seed,
@@ -116,9 +172,13 @@ def train_command(
             max_maps=max_maps,
             eval_maps=eval_maps,
             vin_iterations=vin_iterations,
+            vin_init=vin_init,
             device=device,
             threads=threads,
             init=init,
+            precision=precision,
+            validation=validation,
+            patience=patience,
         )
         command = _command_line(config, dataset, out, resume)
         with progress_bars(progress) as bars:
