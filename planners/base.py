@@ -34,12 +34,13 @@ from .seeds import rover_seeds
 #: What a planner may declare about itself.  `check_planner` tests the promises of ``optimal``,
 #: ``any_angle``, ``uniform_costs`` and ``path_prefix``; it runs ``stochastic`` planners under a
 #: count budget, and relaxes its checks for ``learned``, ``batched`` and ``ignores_budget`` ones;
-#: ``incremental`` (the planner's own tests cover it) and ``needs_weights`` it does not check
-#: (docs/contract.md, "Tags").  Every planner honours the Budget (seconds and count) unless it
+#: ``incremental`` (the planner's own tests cover it), ``needs_weights`` and ``out_of_process``
+#: (its work runs in other processes, so the harness records no CPU time for it) it does not
+#: check (docs/contract.md, "Tags").  Every planner honours the Budget (seconds and count) unless it
 #: declares ``ignores_budget`` (docs/contract.md, "Budgets").
 KNOWN_TAGS = frozenset(
     {"optimal", "any_angle", "incremental", "learned", "stochastic", "batched", "needs_weights", "ignores_budget", "uniform_costs",
-     "path_prefix"}
+     "path_prefix", "out_of_process"}
 )  # fmt: skip
 #: Moves of the path prefix a ``path_prefix`` planner is timed on (the 20-step time of the GPPC grid competition).
 PREFIX_MOVES = 20

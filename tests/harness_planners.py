@@ -91,3 +91,26 @@ class KillHostPlanner(DijkstraPlanner):
             host = int(handle.read().rsplit(")", 1)[1].split()[1])  # field 4, the fork server's parent
         os.kill(host, signal.SIGKILL)
         time.sleep(60)
+
+
+class IdlePlanner(DijkstraPlanner):
+    """Waits 0.2 s without using the CPU in every timed call, as a planner starved of a CPU would."""
+
+    name = "idle"
+
+    def setup(self, terrain, goal, budget, seed):
+        time.sleep(0.2)
+        return super().setup(terrain, goal, budget, seed)
+
+
+class TorchThreadsPlanner(DijkstraPlanner):
+    """Imports torch and reports, in every rover's message, how many threads torch would use."""
+
+    name = "torch_threads"
+
+    def plan(self, terrain, goal, starts, budget=None, seed=0, **kwargs):
+        import torch
+
+        plan = super().plan(terrain, goal, starts, budget, seed, **kwargs)
+        threads = f"torch threads {torch.get_num_threads()}"
+        return replace(plan, batch=replace(plan.batch, messages={i: threads for i in range(len(starts))}))

@@ -27,6 +27,7 @@ from reference import networkx_costs_to
 import planners
 import terrain
 from compare.cli.main import cli
+from compare.results.summary import CONTENTION_FACTOR
 from compare.suites.registry import get_suite
 from planners import registry
 from planners.child_processes import usable_cpus
@@ -421,3 +422,33 @@ def test_bulk_insert_stores_every_row_in_order(tmp_path, count):
     rows = [(i, i / 3 if i % 5 else None, f"r{i}") for i in range(count)]
     _insert_rows(db, "t", 3, iter(rows))
     assert db.execute("SELECT i, x, s FROM t ORDER BY rowid").fetchall() == rows
+
+
+def test_every_planner_gets_the_stated_thread_budget_and_torch_obeys_it(tmp_path: Path) -> None:
+    _register("torch_threads", "TorchThreadsPlanner")
+    for threads in (1, 2):
+        out = tmp_path / f"threads{threads}"
+        _run("--suite", SUITE, "--maps", "1", "--rovers", "2", "--planners", "torch_threads", "--workers", "1",
+             "--threads", str(threads), "--out", str(out))  # fmt: skip
+        db = out / "results.sqlite"
+        assert {m for (m,) in _rows(db, "SELECT message FROM results")} == {f"torch threads {threads}"}
+        assert _rows(db, "SELECT workers, threads FROM invocations") == [(1, threads)]
+
+
+def test_tasks_that_waited_for_a_cpu_are_measured_and_flagged(tmp_path: Path) -> None:
+    _register("idle", "IdlePlanner")
+    out = tmp_path / "idle"
+    result = _run("--suite", SUITE, "--maps", "2", "--rovers", "3", "--planners", "dijkstra,idle", "--out", str(out))
+    rows = _rows(out / "results.sqlite", "SELECT p.label, r.call_s, r.cpu_s, r.setup_s, r.planning_s FROM runs r"
+                                         " JOIN planners p ON p.id = r.planner_id")  # fmt: skip
+    assert {row[0] for row in rows} == {"dijkstra", "idle"}
+    for label, call, cpu, setup, planning in rows:
+        assert call >= setup + planning > 0 and 0 <= cpu <= call + 0.01  # one thread cannot use more CPU than wall time
+        if label == "idle":
+            assert call >= 0.2 and cpu < call / CONTENTION_FACTOR
+    assert "idle K=3: 100 % of its tasks took over 2 x their CPU time" in result.output
+    assert CliRunner().invoke(cli, ["report", str(out)]).exit_code == 0
+    markdown = (out / "report.md").read_text()
+    assert "| waited for CPU % |" in markdown and "thread budget per worker: 1 thread." in markdown
+    idle_row = next(line for line in markdown.splitlines() if line.startswith("| idle | 3 |") and "ms" not in line[:12])
+    assert "| 100.0" in idle_row, idle_row

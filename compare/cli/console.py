@@ -6,7 +6,7 @@ from rich.console import Console
 from rich.table import Table
 
 from compare.presentation import formats
-from compare.results.summary import ALL, Summary
+from compare.results.summary import ALL, CONTENTION_FACTOR, Summary
 
 
 def _two_lines(text: str) -> str:
@@ -93,6 +93,7 @@ def print_summary(console: Console, summary: Summary) -> None:
         for family in summary.families:
             console.print(quality_table(summary, family))
     console.print(timing_table(summary))
+    _print_contention(console, summary)
     for label, reasons in summary.failures.items():
         for status, message, count in reasons[:3]:
             console.print(f"[red]{label}[/red]: {count} task(s) {status}: {message}", highlight=False, soft_wrap=True)
@@ -101,6 +102,19 @@ def print_summary(console: Console, summary: Summary) -> None:
             f"[red]data error[/red]: {summary.data_errors} scenario problem(s) state an optimal length that differs from the exact "
             "optimum (paths are scored against the exact one); compare report lists them", highlight=False, soft_wrap=True,
         )  # fmt: skip
+
+
+def _print_contention(console: Console, summary: Summary) -> None:
+    """Flag the planners some of whose tasks waited for a CPU: their times measure the machine's load."""
+    for label in summary.planners:
+        for k in summary.ks:
+            contended = summary.get(label, k, "contended_rate")
+            if contended is not None and contended.value > 0:
+                console.print(
+                    f"[yellow]{label}[/yellow] K={k}: {100 * contended.value:.0f} % of its tasks took over "
+                    f"{CONTENTION_FACTOR:g} x their CPU time (they waited for a CPU: the machine was busy)",
+                    highlight=False, soft_wrap=True,
+                )  # fmt: skip
 
 
 def suites_table() -> Table:

@@ -157,6 +157,9 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Tasks at once: worker processes, or Ray workers of one CPU each [default: half the CPUs; "
                    "with --ray-address, every CPU of the cluster].")  # fmt: skip
+@click.option("--threads", type=click.IntRange(1, 1024), default=1, show_default=True,
+              help="Threads each worker's planner may use (torch, numba, OpenMP), the same for every planner; "
+                   "recorded with the run.")  # fmt: skip
 @executor_options
 @click.option("--device", default=None, help="Device for planners that take one (cpu, cuda, cuda:N).")
 @click.option("--map", "map_mode", type=click.Choice(MAP_MODES), default=None,
@@ -170,7 +173,7 @@ def _sigterm_interrupts() -> Iterator[None]:
               help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
 def run_command(planner_list: str, suite_name: str, buckets: Buckets | None, max_problems: int | None, maps: int | None,
                 rovers: tuple[int, ...] | None, seed: int | None, budget: float, budget_count: int | None, workers: int | None,
-                executor: str, ray_address: str | None, device: str | None, map_mode: str | None, baseline: str | None,
+                threads: int, executor: str, ray_address: str | None, device: str | None, map_mode: str | None, baseline: str | None,
                 task_timeout: float | None, retry_failed: bool, out: Path | None) -> None:  # fmt: skip
     """Plan the suite's queries with every planner and score them; re-running the same command resumes."""
     from compare.cli.console import print_summary
@@ -183,7 +186,7 @@ def run_command(planner_list: str, suite_name: str, buckets: Buckets | None, max
     console = Console()
     if not console.is_terminal:
         console = Console(width=160)  # a log or a pipe: keep table rows on one line
-    outcome = _execute(config, retry_failed, executor, ray_address, workers)
+    outcome = _execute(config, retry_failed, executor, ray_address, workers, threads)
     summary = summarize(outcome.store, baseline)
     outcome.store.close()
     print_summary(console, summary)
@@ -255,7 +258,8 @@ def _selected(suite: Suite, suite_name: str, buckets: Buckets | None, max_proble
     return suite, words
 
 
-def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: str | None, workers: int | None) -> RunOutcome:
+def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: str | None, workers: int | None,
+             threads: int = 1) -> RunOutcome:  # fmt: skip
     """Run the configuration with a progress bar; input problems found on the way end as one-line errors."""
     from dataclasses import replace
 
@@ -275,12 +279,12 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
     if executor == "ray" and any(device.startswith("cuda") for device in devices):
         fail("--executor ray runs planners on CPUs (each Ray worker holds one CPU and no GPU); use --executor local for CUDA")
     try:
-        pool = open_executor(executor, workers, ray_address)
+        pool = open_executor(executor, workers, ray_address, threads)
     except ClusterError as error:
         fail(str(error))
     except KeyboardInterrupt:
         sys.exit(INTERRUPTED)
-    config = replace(config, workers=pool.workers)
+    config = replace(config, workers=pool.workers, threads=threads)
     try:
         with pool, task_bar(errors) as bar:
             progress = bar.add_task("compare", total=None, note="")

@@ -38,7 +38,6 @@ from typing import Protocol
 
 from compare.execution.tasks import CRASHED, TIME_LIMIT, Task, TaskResult
 from compare.execution.worker import serve
-from planners.child_processes import usable_cpus
 
 
 class Executor(Protocol):
@@ -139,12 +138,12 @@ class _Lookahead:
 class LocalProcessExecutor:
     """At most ``workers`` tasks at once, each in a worker process of its planner, with time limits."""
 
-    def __init__(self, workers: int, threads: int | None = None) -> None:
-        if workers < 1:
-            raise ValueError(f"workers must be >= 1; got {workers}")
+    def __init__(self, workers: int, threads: int = 1) -> None:
+        if workers < 1 or threads < 1:
+            raise ValueError(f"workers and threads must be >= 1; got {workers} and {threads}")
         self.workers = workers
-        #: Threads each worker's planner may use: by default the CPUs shared out between the workers.
-        self.threads = threads or max(1, usable_cpus() // workers)
+        #: Threads each worker's planner may use: the same budget for every planner (1 unless asked).
+        self.threads = threads
         self._context = _context()
         self._pool: list[_Worker] = []
         self._again: deque[Task] = deque()  # tasks whose worker died with the fork server, to run alone

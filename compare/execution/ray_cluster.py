@@ -70,11 +70,12 @@ def cluster_cpus() -> int:
     return int(import_ray().cluster_resources().get("CPU", 0))
 
 
-def check_cpus(workers: int) -> None:
-    """Refuse more workers than the cluster has CPUs (each holds one; the rest would wait forever)."""
+def check_cpus(workers: int, threads: int = 1) -> None:
+    """Refuse more workers than the cluster has CPUs for (each holds ``threads``; the rest would wait forever)."""
     cpus = cluster_cpus()
-    if workers > cpus:
-        raise ClusterError(f"--workers {workers}: the Ray cluster has {cpus} CPUs")
+    if workers * threads > cpus:
+        need = f"--workers {workers}" + (f" x --threads {threads}" if threads > 1 else "")
+        raise ClusterError(f"{need}: the Ray cluster has {cpus} CPUs")
 
 
 @contextlib.contextmanager

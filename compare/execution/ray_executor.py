@@ -34,12 +34,12 @@ class SlotWorker:
 
     The executor keeps one worker process per planner configuration this
     actor has served (idle ones wait, as in a local run) and runs one task at
-    a time, with one thread for the planner: the actor holds one CPU.
+    a time, with ``threads`` threads for the planner: the actor holds that many CPUs.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, threads: int = 1) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C, and then kills this actor
-        self.executor = LocalProcessExecutor(1, threads=1)
+        self.executor = LocalProcessExecutor(1, threads=threads)
 
     def run(self, task: Task) -> TaskResult:
         [(_, result)] = self.executor.run([task])
@@ -75,19 +75,20 @@ class RayExecutor:
     trip to the driver; a task waiting in a lost actor's queue is handed out again.
     """
 
-    def __init__(self, workers: int | None, address: str | None = None) -> None:
+    def __init__(self, workers: int | None, address: str | None = None, threads: int = 1) -> None:
         if workers is not None and workers < 1:
             raise ValueError(f"workers must be >= 1; got {workers}")
         self._ray = import_ray()
-        self._started = connect(address, workers)
+        self._started = connect(address, workers * threads if workers else None)
         try:
-            self.workers = workers or cluster_cpus()
-            check_cpus(self.workers)
+            self.workers = workers or max(1, cluster_cpus() // threads)
+            check_cpus(self.workers, threads)
         except BaseException:
             self._disconnect()
             raise
-        self._actor_class = self._ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(SlotWorker)
-        self._slots = [_Slot(self._actor_class.remote()) for _ in range(self.workers)]
+        self.threads = threads
+        self._actor_class = self._ray.remote(num_cpus=threads, max_restarts=0, max_task_retries=0)(SlotWorker)
+        self._slots = [_Slot(self._actor_class.remote(threads)) for _ in range(self.workers)]
         self._running: dict[object, tuple[_Slot, Task]] = {}  # every task handed to an actor and not yet collected
         self._again: list[Task] = []  # tasks a lost actor never started
 
@@ -146,7 +147,7 @@ class RayExecutor:
         running, *queued = (self._running.pop(ref)[1] for ref in slot.queue)
         self._again[:0] = queued
         self._ray.kill(slot.actor, no_restart=True)
-        slot.actor, slot.planners, slot.queue = self._actor_class.remote(), set(), []
+        slot.actor, slot.planners, slot.queue = self._actor_class.remote(self.threads), set(), []
         return running, TaskResult(CRASHED, message=_died(error), detail=str(error))
 
     def _disconnect(self) -> None:

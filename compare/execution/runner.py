@@ -66,6 +66,8 @@ class RunConfig:
     device: str | None = None
     #: the count budget of each rover query (``planners.Budget.expansions``), the reproducible one; None: no count
     budget_count: int | None = None
+    #: threads each worker's planner may use (the same for every planner); recorded with the invocation
+    threads: int = 1
 
     def __post_init__(self) -> None:
         for name in ("budget_s", "task_timeout"):
@@ -318,7 +320,7 @@ class Runner:
     def __init__(self, config: RunConfig, executor: Executor | None = None, on_task: Callable[[TaskKey, str], None] | None = None):
         check_limits(config)
         self.config = config
-        self.executor = executor or LocalProcessExecutor(config.workers)
+        self.executor = executor or LocalProcessExecutor(config.workers, config.threads)
         self.on_task = on_task or (lambda key, status: None)
         self.versions, self.host = versions(), host()
         self.store = Store.create_or_open(config.out, config.key(), config.command, self.versions, self.host)
@@ -403,7 +405,9 @@ class Runner:
         started = time.perf_counter()
         todo, total = self.pending()
         outcome = RunOutcome(self.store, total - len(todo))
-        invocation = self.store.begin_invocation(self.config.command, self.config.workers, self.versions, self.host)
+        invocation = self.store.begin_invocation(
+            self.config.command, self.config.workers, self.versions, self.host, self.config.threads
+        )
         status = "failed"  # an error of the harness itself (e.g. a map that changed under its id)
         try:
             for task, result in self.executor.run(self._tasks(todo, outcome)):

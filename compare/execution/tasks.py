@@ -61,4 +61,7 @@ class TaskResult:
     cuda_peak_bytes: int | None = None
     worker_pid: int = 0
     worker_seconds: float = 0.0
+    #: wall time of the timed ``plan`` call, and the worker's CPU time during it (None: the planner works out of process)
+    call_seconds: float | None = None
+    cpu_seconds: float | None = None
     value_map: np.ndarray | None = None

@@ -6,6 +6,15 @@ task's map (one rover).  That first call absorbs importing, weight loading, JIT 
 and CUDA context creation; it is reported as the task's ``init_seconds`` and
 kept out of setup and planning times.
 
+Every planner gets the same thread budget (``threads``, 1 by default): the
+environment caps OpenMP and BLAS, numba is told directly, and torch, which
+may have read the environment before the cap (a planner imported it), gets
+``torch.set_num_threads`` once its planner is built.  The CPU time of the
+planner's call (all threads of the worker) is measured beside its wall
+time, so that a task that waited for a CPU shows: its wall time is far
+above its CPU time.  Planners tagged ``out_of_process`` work in other
+processes, whose CPU time the worker cannot see; theirs is not recorded.
+
 Peak memory is the process's resident set high-water mark, reset at the
 start of each task where Linux allows it (``/proc/self/clear_refs``), else the
 lifetime peak; the CUDA peak comes from torch when the planner used CUDA.
@@ -152,7 +161,14 @@ def _plain_messages(plan: Plan) -> Plan:
     return replace(plan, batch=replace(plan.batch, messages=messages))
 
 
-def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
+def match_torch_threads(threads: int) -> None:
+    """Give torch the worker's thread budget, if a planner has imported it (its default is one thread per core)."""
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
+
+
+def run_task(task: Task, planners_built: dict[str, Planner], threads: int = 1) -> TaskResult:
     """Run one task; an exception from the planner becomes an ERROR result with its traceback."""
     started = time.perf_counter()
     world = _read_only(task.terrain)
@@ -162,6 +178,7 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
         if planner is None:
             began = time.perf_counter()
             planner = task.spec.build(task.device)
+            match_torch_threads(threads)
             planner.plan(world, task.goal, task.starts[:1], task.budget, task.seed)
             init_seconds = time.perf_counter() - began
             planners_built[task.spec.label] = planner
@@ -171,7 +188,10 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
             cuda.reset_peak_memory_stats()
         # Only a path_prefix planner is asked to time its first moves (a plugin's own plan() may not take the keyword).
         timing = {"prefix_moves": PREFIX_MOVES} if "path_prefix" in planner.tags else {}
+        call_started, cpu_started = time.perf_counter(), time.process_time()
         plan = planner.plan(world, task.goal, task.starts, task.budget, task.seed, **timing)
+        cpu_seconds = None if "out_of_process" in planner.tags else time.process_time() - cpu_started
+        call_seconds = time.perf_counter() - call_started
         peak = _peak_rss(method)
         problem = plan_problem(plan, len(task.starts))
         if problem:
@@ -199,6 +219,8 @@ def run_task(task: Task, planners_built: dict[str, Planner]) -> TaskResult:
         cuda_peak_bytes=cuda_peak,
         worker_pid=os.getpid(),
         worker_seconds=time.perf_counter() - started,
+        call_seconds=call_seconds,
+        cpu_seconds=cpu_seconds,
         value_map=values,
     )
 
@@ -242,7 +264,7 @@ def serve(connection: Connection, threads: int) -> None:
             return
         if task is None:
             return
-        result = run_task(task, planners_built)
+        result = run_task(task, planners_built, threads)
         try:
             connection.send(result)
         except OSError:

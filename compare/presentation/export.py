@@ -64,7 +64,8 @@ _RUNS_SQL = """
 SELECT p.label AS planner, r.k, r.map_index, m.family, r.goal_index, r.status, r.message, r.seed, r.setup_s,
        r.planning_s, {prefix} AS prefix_s, (r.setup_s + r.planning_s) / r.k AS query_s,
        r.setup_s + COALESCE({prefix}, r.planning_s) AS first20_s, r.init_s, r.setup_expansions, r.expansions, r.samples,
-       r.peak_rss_bytes, r.rss_method, r.cuda_peak_bytes, r.device, r.worker_pid, r.worker_s, r.invocation_id, r.finished_at
+       r.peak_rss_bytes, r.rss_method, r.cuda_peak_bytes, r.device, r.worker_pid, r.worker_s, r.invocation_id, r.finished_at,
+       {call} AS call_s, {cpu} AS cpu_s
 FROM runs r JOIN planners p ON p.id = r.planner_id JOIN maps m ON m.map_index = r.map_index
 ORDER BY p.position, r.k, r.map_index, r.goal_index
 """
@@ -118,7 +119,8 @@ def export_csv(store: Store, summary: Summary, out: Path) -> list[Path]:
     """
     out.mkdir(parents=True, exist_ok=True)
     _write_csv(out / "queries.csv", *_query_table(store.db.execute(_queries_sql(store))))
-    cursor = store.db.execute(_RUNS_SQL.format(prefix=store.prefix_column()))
+    added = {name: store.column_or_null("runs", f"{name}_s", "r") for name in ("call", "cpu")}
+    cursor = store.db.execute(_RUNS_SQL.format(prefix=store.prefix_column(), **added))
     _write_csv(out / "runs.csv", [d[0] for d in cursor.description], cursor)
     written = [out / "queries.csv", out / "runs.csv"]
     _write_csv(out / "aggregates.csv", _AGGREGATE_COLUMNS, _table_rows(aggregate_rows(summary), (0, 1, 2, 3)))

@@ -88,3 +88,12 @@ def first_moves_text(summary: Summary, label: str, k: int) -> str:
     """The time to the first moves, marked ``(whole)`` where the planner gives whole paths only (it is then its total time)."""
     text = timing(summary.get(label, k, "first20_ms"), ci=False)
     return text if label in summary.prefix_planners or text == MISSING else f"{text} (whole)"
+
+
+def threads_text(threads: list[int]) -> str:
+    """The thread budget of a run's invocations, in words."""
+    if not threads:
+        return "not recorded (the run is older than the record)"
+    if len(threads) == 1:
+        return f"{threads[0]} thread{'s' if threads[0] > 1 else ''}"
+    return f"{', '.join(map(str, threads))} threads in different invocations (their times are not comparable)"

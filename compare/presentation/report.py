@@ -23,6 +23,7 @@ from compare.presentation.site_overview import overview
 from compare.results.store import Store
 from compare.results.summary import (
     ALL,
+    CONTENTION_FACTOR,
     OVERRUN_TOLERANCE,
     PAIRED_METRICS,
     QUERY_METRICS,
@@ -63,13 +64,14 @@ def _experiment_blocks(store: Store, summary: Summary) -> list[Block]:
         ["versions", ", ".join(f"{k} {v}" for k, v in e.versions.items() if v)],
         ["host", f"{e.host.get('hostname')}: {e.host.get('cpu')}, {e.host.get('cpus')} CPUs, {e.host.get('platform')}"],
     ]  # fmt: skip
-    invocations = [[str(i["id"]), f"`{i['command']}`", i["started_at"], i["finished_at"] or "-", i["outcome"], str(i["tasks_run"])] for i in store.invocations()]
+    invocations = [[str(i["id"]), f"`{i['command']}`", i["started_at"], i["finished_at"] or "-", i["outcome"], str(i["tasks_run"]),
+                    str(i["workers"]), str(i["threads"] or "-")] for i in store.invocations()]  # fmt: skip
     planners = [[p["label"], p["name"], json.dumps(p["params"]), p["tags"] or "-", p["description"]] for p in store.planners()]
     return [
         Block("h2", "Experiment"),
         _table(["", ""], facts),
         Block("p", "Invocations of this experiment (a re-run of the same command resumes it):"),
-        _table(["#", "command", "started", "finished", "outcome", "tasks run"], invocations),
+        _table(["#", "command", "started", "finished", "outcome", "tasks run", "workers", "threads each"], invocations),
         Block("h2", "Planners"),
         _table(["label", "planner", "parameters", "tags", "description"], planners),
     ]
@@ -166,6 +168,8 @@ def _timing_blocks(summary: Summary) -> list[Block]:
                 formats.timing(summary.get(label, k, "expansions_per_task"), ci=False),
                 formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
                 formats.timing(summary.get(label, k, "cuda_peak_mb"), ci=False),
+                formats.fixed(summary.get(label, k, "cpu_share"), 2),
+                formats.percent(summary.get(label, k, "contended_rate")),
                 summary.devices.get(label, "-"), ", ".join(f"{n} {s}" for s, n in sorted(counts.items())),
             ])  # fmt: skip
     shape = []
@@ -175,12 +179,14 @@ def _timing_blocks(summary: Summary) -> list[Block]:
                 continue
             shape.append([label, str(k), *(formats.fixed(summary.get(label, k, m), 2) for m in SHAPE_METRICS)])
     header = ["planner", "K", "setup ms", "planning ms (K rovers)", "total ms", "per rover ms", "per query ms"]
-    header += ["first 20 moves ms", "init s", "expansions", "peak RSS MB", "CUDA MB", "device", "tasks"]
+    header += ["first 20 moves ms", "init s", "expansions", "peak RSS MB", "CUDA MB", "CPU / wall", "waited for CPU %"]
+    header += ["device", "tasks"]
     return [
         Block("h2", "Time and memory (per (map, goal) task)"),
         Block("p", "Medians over the tasks that returned a plan; init is paid once per fresh worker "
                    "(import, construction, weights, JIT, one warm-up call) and kept out of setup and planning."),  # fmt: skip
         Block("p", _TIMES_PER_QUERY),
+        Block("p", _CONTENTION.format(threads=formats.threads_text(summary.threads))),
         _table(header, rows),
         Block("h2", "Path shape (solved queries only)"),
         Block("p", "These exist only for paths that reached the goal, so they are averaged over each planner's solved queries."),
@@ -193,6 +199,13 @@ _TIMES_PER_QUERY = (
     f"of the task had its first {PREFIX_MOVES} moves (for K = 1 the grid competition's 20-step time): setup + the timed "
     "path prefix for planners tagged `path_prefix`; marked (whole) for the planners that return only whole paths, for "
     "which it is their total time, measured, not estimated."
+)
+_CONTENTION = (
+    "Every planner had the same thread budget per worker: {threads}. CPU / wall is the median, over tasks, of the CPU time "
+    "the worker used during the planner's timed call over that call's wall time; waited for CPU % counts the tasks "
+    f"whose wall time exceeded {CONTENTION_FACTOR:g} x their CPU time: the planner waited for a CPU, so their times "
+    "measure the machine's load more than the planner. Planners tagged `out_of_process` (OMPL) work in other "
+    "processes, whose CPU time is not seen: '-'."
 )
 _SCENARIO_SCORING = (
     "problems sharing a goal are one task. Each path is scored against the exact optimum computed here; the optimal "

@@ -10,7 +10,8 @@ documented in docs/results-schema.md; arrays are stored as raw little-endian
 bytes next to their dtype and shape, so nothing needs pickle to read back.
 
 Schema versions only ever add: version 2 added ``runs.prefix_s`` and the
-table ``scenario_queries``.  A file of an older version is read as it is (what
+table ``scenario_queries``; version 3 added ``runs.call_s``, ``runs.cpu_s``
+(the wall and CPU time of the timed call) and ``invocations.threads``.  A file of an older version is read as it is (what
 it lacks reads as NULL or no rows, so its results read back unchanged) and is
 brought up to date, in one transaction, only when a run opens it to write.
 """
@@ -36,9 +37,9 @@ from compare.suites.queries import GoalQueries, StatedProblems
 from planners import PlannerSpec
 
 FORMAT = "roverbench-results"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: Versions this code reads; older ones are migrated when a run writes to them (see the module docstring).
-READABLE_VERSIONS = (1, 2)
+READABLE_VERSIONS = (1, 2, 3)
 DB_NAME = "results.sqlite"
 #: Held (flock) by the run that has the directory open; the kernel drops it when that process dies.
 LOCK_NAME = "results.lock"
@@ -53,7 +54,7 @@ CREATE TABLE IF NOT EXISTS experiment (
 CREATE TABLE IF NOT EXISTS invocations (
     id INTEGER PRIMARY KEY, command TEXT NOT NULL, started_at TEXT NOT NULL, finished_at TEXT,
     outcome TEXT NOT NULL, workers INTEGER NOT NULL, tasks_run INTEGER NOT NULL DEFAULT 0,
-    versions_json TEXT NOT NULL, host_json TEXT NOT NULL) STRICT;
+    versions_json TEXT NOT NULL, host_json TEXT NOT NULL, threads INTEGER) STRICT;
 CREATE TABLE IF NOT EXISTS planners (
     id INTEGER PRIMARY KEY, label TEXT NOT NULL UNIQUE, name TEXT NOT NULL, params_json TEXT NOT NULL,
     target TEXT NOT NULL, tags TEXT NOT NULL, description TEXT NOT NULL, position INTEGER NOT NULL) STRICT;
@@ -74,7 +75,7 @@ CREATE TABLE IF NOT EXISTS runs (
     seed INTEGER NOT NULL, setup_s REAL, planning_s REAL, init_s REAL NOT NULL, setup_expansions INTEGER,
     expansions INTEGER, samples INTEGER, peak_rss_bytes INTEGER, rss_method TEXT NOT NULL, cuda_peak_bytes INTEGER,
     device TEXT, worker_pid INTEGER NOT NULL, worker_s REAL NOT NULL, invocation_id INTEGER NOT NULL,
-    finished_at TEXT NOT NULL, prefix_s REAL, UNIQUE (planner_id, map_index, goal_index, k)) STRICT;
+    finished_at TEXT NOT NULL, prefix_s REAL, call_s REAL, cpu_s REAL, UNIQUE (planner_id, map_index, goal_index, k)) STRICT;
 CREATE TABLE IF NOT EXISTS results (
     run_id INTEGER NOT NULL REFERENCES runs(id), rover_index INTEGER NOT NULL, status TEXT NOT NULL,
     success INTEGER NOT NULL, valid INTEGER NOT NULL, cost REAL, ratio REAL, optimal INTEGER NOT NULL,
@@ -308,12 +309,16 @@ class Store:
             raise StoreError(f"{self.path} has results schema {meta.get('schema_version')}; this roverbench reads {readable}")
 
     def _migrate(self) -> None:
-        """Bring a file of schema 1 up to date (a run is about to write to it); one transaction, nothing rewritten."""
-        if self._schema_version() == SCHEMA_VERSION:
+        """Bring a file of an older schema up to date (a run is about to write to it); one transaction, nothing rewritten."""
+        version = self._schema_version()
+        if version == SCHEMA_VERSION:
             return
         with self.transaction():
-            self.db.execute("ALTER TABLE runs ADD COLUMN prefix_s REAL")
-            self.db.execute(_SCENARIO_TABLE)
+            if version < 2:
+                self.db.execute("ALTER TABLE runs ADD COLUMN prefix_s REAL")
+                self.db.execute(_SCENARIO_TABLE)
+            for table, column in (("runs", "call_s REAL"), ("runs", "cpu_s REAL"), ("invocations", "threads INTEGER")):
+                self.db.execute(f"ALTER TABLE {table} ADD COLUMN {column}")  # noqa: S608 (fixed names)
             self.db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
 
     def _schema_version(self) -> int:
@@ -323,10 +328,14 @@ class Store:
         found = self.db.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?", (name,)).fetchone()
         return found is not None
 
+    def column_or_null(self, table: str, column: str, alias: str) -> str:
+        """The SQL of a column added in a later schema: ``alias.column``, or NULL in an older file, which did not measure it."""
+        columns = {row[1] for row in self.db.execute(f"PRAGMA table_info({table})")}  # noqa: S608 (fixed names)
+        return f"{alias}.{column}" if column in columns else "NULL"
+
     def prefix_column(self, alias: str = "r") -> str:
-        """The SQL of ``runs.prefix_s``: the column, or NULL in a file of schema 1, which did not measure it."""
-        columns = {row[1] for row in self.db.execute("PRAGMA table_info(runs)")}
-        return f"{alias}.prefix_s" if "prefix_s" in columns else "NULL"
+        """The SQL of ``runs.prefix_s`` (schema 2)."""
+        return self.column_or_null("runs", "prefix_s", alias)
 
     def _check_writable(self) -> None:
         """Fail now, not at the run's first write, where the file is read-only."""
@@ -374,12 +383,12 @@ class Store:
             json.loads(row[9]), json.loads(row[10]), json.loads(row[11]).get("budget_count"),
         )  # fmt: skip
 
-    def begin_invocation(self, command: str, workers: int, versions: dict, host: dict) -> int:
+    def begin_invocation(self, command: str, workers: int, versions: dict, host: dict, threads: int | None = None) -> int:
         with self.transaction():
             cursor = self.db.execute(
-                "INSERT INTO invocations (command, started_at, outcome, workers, versions_json, host_json)"
-                " VALUES (?, ?, 'running', ?, ?, ?)",
-                (command, now(), workers, json.dumps(versions), json.dumps(host)),
+                "INSERT INTO invocations (command, started_at, outcome, workers, versions_json, host_json, threads)"
+                " VALUES (?, ?, 'running', ?, ?, ?, ?)",
+                (command, now(), workers, json.dumps(versions), json.dumps(host), threads),
             )
         return int(cursor.lastrowid)
 
@@ -391,8 +400,11 @@ class Store:
             )
 
     def invocations(self) -> list[dict]:
-        rows = self.db.execute("SELECT id, command, started_at, finished_at, outcome, workers, tasks_run FROM invocations ORDER BY id")
-        names = ("id", "command", "started_at", "finished_at", "outcome", "workers", "tasks_run")
+        threads = self.column_or_null("invocations", "threads", "i")
+        rows = self.db.execute(
+            f"SELECT id, command, started_at, finished_at, outcome, workers, tasks_run, {threads} FROM invocations i ORDER BY id"
+        )
+        names = ("id", "command", "started_at", "finished_at", "outcome", "workers", "tasks_run", "threads")
         return [dict(zip(names, row)) for row in rows]
 
     # -- planners, maps, queries -----------------------------------------------------------
@@ -535,8 +547,8 @@ class Store:
             run_id = self.db.execute(
                 "INSERT INTO runs (planner_id, map_index, goal_index, k, status, message, detail, seed, setup_s, planning_s,"
                 " init_s, setup_expansions, expansions, samples, peak_rss_bytes, rss_method, cuda_peak_bytes, device,"
-                " worker_pid, worker_s, invocation_id, finished_at, prefix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?,"
-                " ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                " worker_pid, worker_s, invocation_id, finished_at, prefix_s, call_s, cpu_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?,"
+                " ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
                 (
                     planner_id, key.map_index, key.goal_index, key.k, result.status, result.message, result.detail, seed,
                     plan.setup_seconds if plan else None, plan.planning_seconds if plan else None, result.init_seconds,
@@ -545,6 +557,7 @@ class Store:
                     int(scored.samples.sum()) if plan else None,
                     result.peak_rss_bytes, result.rss_method, result.cuda_peak_bytes, plan.device if plan else None,
                     result.worker_pid, result.worker_seconds, invocation, now(), plan.prefix_seconds if plan else None,
+                    result.call_seconds, result.cpu_seconds,
                 ),
             ).fetchone()[0]  # fmt: skip
             _insert_rows(self.db, "results", 16, scored.rows(run_id))
@@ -575,13 +588,15 @@ class Store:
         """Every task, one entry per column."""
         columns = (
             "p.label", "r.k", "r.map_index", "r.goal_index", "m.family", "r.status", "r.setup_s", "r.planning_s", "r.init_s",
-            "r.expansions", "r.samples", "r.peak_rss_bytes", "r.cuda_peak_bytes", "r.device", "r.message", self.prefix_column(),
+            "r.expansions", "r.samples", "r.peak_rss_bytes", "r.cuda_peak_bytes", "r.device", "r.message",
         )  # fmt: skip
+        added = ("prefix_s", "call_s", "cpu_s")  # later schemas' columns: NULL in older files
+        columns += tuple(self.column_or_null("runs", name, "r") for name in added)
         sql = (
             f"SELECT {', '.join(columns)} FROM runs r JOIN planners p ON p.id = r.planner_id JOIN maps m ON"
             " m.map_index = r.map_index ORDER BY p.position, r.k, r.map_index, r.goal_index"
         )
-        names = [c.split(".")[1] for c in columns[:-1]] + ["prefix_s"]
+        names = [c.split(".")[1] for c in columns[: -len(added)]] + list(added)
         return _columns(self.db.execute(sql).fetchall(), names, text={"label", "family", "status", "device", "message"})
 
     def sample_paths(self, map_index: int, goal_index: int) -> dict[tuple[str, int], dict[int, tuple[str, np.ndarray]]]:

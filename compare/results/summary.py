@@ -29,6 +29,8 @@ ALL = "all"
 #: A task is over its time budget when setup + planning exceeds (K + 1) x budget_s by more than this factor
 #: (docs/contract.md: each rover gets the budget, the shared setup one more; the margin absorbs clock and start-up noise).
 OVERRUN_TOLERANCE = 1.1
+#: A task waited for a CPU when the wall time of its planner's call exceeds this many times the CPU time it used.
+CONTENTION_FACTOR = 2.0
 
 #: name -> (statistic, what it is, unit); the order is the order of tables.
 QUERY_METRICS = {
@@ -62,6 +64,10 @@ TASK_METRICS = {
     "expansions_per_task": ("mean", "expansions of setup and all rovers of a task", ""),
     "peak_rss_mb": ("max", "peak resident memory of a worker during a task", "MB"),
     "cuda_peak_mb": ("max", "peak CUDA memory allocated during a task", "MB"),
+    "cpu_share": ("median", "CPU time over wall time of the planner's timed call (about 1 for one busy thread; "
+                  "far below 1: it waited for a CPU)", ""),  # fmt: skip
+    "contended_rate": ("mean", f"fraction of tasks whose timed call took over {CONTENTION_FACTOR:g} x its CPU time "
+                       "(the planner waited for a CPU: its times measure the machine's load)", ""),  # fmt: skip
     "budget_use": ("median", "setup + planning over the task's time budget, (K + 1) x budget (above 1: over it)", ""),
     "over_budget_rate": ("mean", f"fraction of tasks over (K + 1) x budget by more than {OVERRUN_TOLERANCE - 1:.0%}", ""),
 }
@@ -95,6 +101,8 @@ class Summary:
     prefix_planners: set[str] = field(default_factory=set)
     #: the queries read from problem files, with the files' optima and data-error flags (Store.scenario_rows)
     scenarios: dict[str, np.ndarray] = field(default_factory=dict)
+    #: threads per worker of the invocations that recorded it (older files did not)
+    threads: list[int] = field(default_factory=list)
 
     @property
     def data_errors(self) -> int:
@@ -146,6 +154,8 @@ def _task_values(r: dict[str, np.ndarray], budget_s: float | None) -> dict[str, 
         "expansions_per_task": r["expansions"],
         "peak_rss_mb": r["peak_rss_bytes"] / 2**20,
         "cuda_peak_mb": r["cuda_peak_bytes"] / 2**20,
+        "cpu_share": r["cpu_s"] / r["call_s"],
+        "contended_rate": np.where(np.isnan(r["cpu_s"]), np.nan, r["call_s"] > CONTENTION_FACTOR * r["cpu_s"]),
         "budget_use": used,
         "over_budget_rate": np.where(np.isnan(used), np.nan, used > OVERRUN_TOLERANCE),
     }
@@ -194,6 +204,7 @@ def summarize(store: Store, baseline: str | None = None, save: bool = True) -> S
     ks = sorted({int(k) for k in runs["k"]}) if len(runs["k"]) else list(experiment.rovers)
     chosen = baseline if baseline is not None else (labels[0] if labels else "")
     summary = Summary(experiment, labels, ks, families, chosen, scenarios=store.scenario_rows())
+    summary.threads = sorted({i["threads"] for i in store.invocations() if i["threads"] is not None})
     summary.map_seen = {p["label"]: map_seen(experiment.map_mode, p["tags"].split(",")) for p in records}
     groups = [(ALL, [m["map_index"] for m in maps])]
     if len(families) > 1:

@@ -77,7 +77,7 @@ class _Query:
 class OMPLPlanner(Planner):
     """Shared machinery of the OMPL planners; subclasses name the OMPL class and its settings."""
 
-    tags = frozenset({"any_angle", "stochastic"})
+    tags = frozenset({"any_angle", "stochastic", "out_of_process"})
     ompl_class: ClassVar[str] = ""
     #: What one unit of ``Budget.expansions`` (and of ``iterations``) counts.
     count_unit: ClassVar[str] = "iterations"
