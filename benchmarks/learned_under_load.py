@@ -6,9 +6,9 @@ Runs ``compare run --planners PLANNER --suite SUITE --rovers 1 --workers 1
 --threads T`` ``--repeats`` times on the quiet machine, then as many times
 with ``--busy`` processes spinning on the CPU meanwhile (each a Python loop
 that never sleeps), every run into a fresh directory.  For each run it reads
-the store: the median setup time (for a learned planner, one forward pass),
-the median CPU / wall share of the timed calls and the share of tasks the
-harness flagged as having waited for a CPU.  It prints the median of the
+the store: the median setup time (for a learned planner, one forward pass), the median
+CPU time of the timed calls (setup + planning), their median CPU / wall
+share and the share of tasks the harness flagged as having waited for a CPU.  It prints the median of the
 quiet runs' medians, each loaded run's, and their ratio.
 """
 
@@ -56,6 +56,7 @@ def one_run(args: argparse.Namespace, out: Path) -> dict[str, float]:
     share = [r[2] / r[1] for r in rows if r[2] is not None]
     return {
         "setup_ms": 1e3 * statistics.median(setup),
+        "cpu_ms": 1e3 * statistics.median(r[2] for r in rows if r[2] is not None),
         "cpu_share": statistics.median(share),
         "waited_rate": sum(r[1] > 2 * r[2] for r in rows if r[2] is not None) / len(rows),
         "tasks": len(rows),
@@ -80,14 +81,18 @@ def main() -> None:
             for repeat in range(args.repeats):
                 runs["loaded"].append(one_run(args, Path(scratch) / f"loaded{repeat}"))
     quiet = statistics.median(r["setup_ms"] for r in runs["quiet"])
+    quiet_cpu = statistics.median(r["cpu_ms"] for r in runs["quiet"])
     print(f"{args.planner} on {args.suite}, {args.maps} maps, K = 1, 1 worker, {args.threads} thread(s); "
           f"{multiprocessing.cpu_count()} CPUs, {args.busy} busy processes in the loaded runs")  # fmt: skip
     for kind, results in runs.items():
         for r in results:
             print(f"  {kind:6s} setup median {r['setup_ms']:7.2f} ms ({r['setup_ms'] / quiet:4.2f} x quiet)   "
+                  f"call CPU median {r['cpu_ms']:7.2f} ms ({r['cpu_ms'] / quiet_cpu:4.2f} x quiet)   "
                   f"CPU/wall {r['cpu_share']:4.2f}   waited for CPU {100 * r['waited_rate']:5.1f} % of {r['tasks']} tasks")
     loaded = statistics.median(r["setup_ms"] for r in runs["loaded"])
-    print(f"median of the runs' medians: quiet {quiet:.2f} ms, loaded {loaded:.2f} ms, ratio {loaded / quiet:.2f}")
+    loaded_cpu = statistics.median(r["cpu_ms"] for r in runs["loaded"])
+    print(f"median of the runs' medians: setup (wall) quiet {quiet:.2f} ms, loaded {loaded:.2f} ms, ratio {loaded / quiet:.2f}; "
+          f"call CPU time quiet {quiet_cpu:.2f} ms, loaded {loaded_cpu:.2f} ms, ratio {loaded_cpu / quiet_cpu:.2f}")
     if args.json:
         record = {"machine": {"python": platform.python_version(), "cpus": multiprocessing.cpu_count()}, "args": vars(args),
                   "runs": runs}  # fmt: skip

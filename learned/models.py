@@ -14,6 +14,11 @@ all come from it.  A new model is one :class:`Model` row here, plus its line
 in ``[project.entry-points."roverbench.planners"]`` of pyproject.toml
 (entry points are static; a test checks the two agree).
 ``NetworkConfig`` is what a weights file records to rebuild the network exactly.
+
+:data:`PERCEPTION` is the one learned model that is not a policy: it maps an
+image to a cost grid for an exact planner (:mod:`learned.perception`), is
+trained by the same trainer on the same datasets, and serves the planner
+``astar-learned-map`` rather than giving a planner of its own name.
 """
 
 from __future__ import annotations
@@ -23,7 +28,9 @@ from dataclasses import asdict, dataclass
 
 from .inputs import input_channels
 
-ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn")
+ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn", "perception")
+#: The perception model's id (and architecture): image -> obstacle and cost estimate per cell.
+PERCEPTION = "perception"
 #: Where the planner classes made from :data:`MODELS` live (the module their entry points name).
 PLANNER_MODULE = "learned.planners"
 
@@ -113,6 +120,9 @@ class NetworkConfig:
 
     @property
     def in_channels(self) -> int:
+        """What the network reads: the image, plus the goal (and coordinate) channels for a policy."""
+        if self.arch == PERCEPTION:
+            return self.image_channels
         return input_channels(self.image_channels, self.coords)
 
     def to_json(self) -> dict:
@@ -128,7 +138,14 @@ class NetworkConfig:
         return cls(**data)
 
 
+def trainable() -> tuple[str, ...]:
+    """Every model ``compare train`` trains: the policies of :data:`MODELS` and :data:`PERCEPTION`."""
+    return (*MODELS, PERCEPTION)
+
+
 def model_config(model: str, image_channels: int, cell_px: int, vin_iterations: int = 80) -> NetworkConfig:
     """The network configuration of a model id for images of ``image_channels`` channels and ``cell_px``."""
+    if model == PERCEPTION:
+        return NetworkConfig(PERCEPTION, image_channels=image_channels, cell_px=cell_px)
     row = get_model(model)
     return NetworkConfig(row.arch, image_channels=image_channels, cell_px=cell_px, coords=row.coords, vin_iterations=vin_iterations)

@@ -283,8 +283,34 @@ def _vin_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None, 
     return torch.ops.aten.thnn_conv2d(x, weight, size, bias, (1, 1), (padding, padding))
 
 
+class PerceptionCNN(nn.Module):
+    """Image -> (obstacle logit, log cost) per planning cell: the learned perception model.
+
+    DB-CNN's reprocessing layers shrink the image to the grid; a 32-channel
+    3x3 convolution and four residual layers (receptive field 21 cells at
+    grid resolution, the reprocessing's pixels aside) see a crater wall and
+    its shadow together; a 1x1 convolution gives the two outputs.  No goal:
+    the map it estimates serves every goal.  Each image channel is first
+    standardised over the image (zero mean, unit deviation): exposure and sun
+    elevation change from image to image, and ``terrain.perceive`` divides
+    by the image's spread for the same reason.
+    """
+
+    def __init__(self, config: NetworkConfig, channels: int = 32, layers: int = 4) -> None:
+        super().__init__()
+        self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
+        self.features = nn.Sequential(ConvReLU(12, channels, 3), *[Residual(channels) for _ in range(layers)])
+        self.out = nn.Conv2d(channels, 2, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = F.instance_norm(x, eps=1e-3)
+        return self.out(self.features(self.reprocessing(x)))
+
+
 def build_network(config: NetworkConfig) -> nn.Module:
     """A freshly initialised network for ``config`` (seed torch first for repeatable weights)."""
+    if config.arch == "perception":
+        return PerceptionCNN(config)
     if config.arch in ("dbcnn", "dbcnn-ctx"):
         return DBCNN(config)
     if config.arch == "vin":

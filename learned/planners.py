@@ -1,7 +1,8 @@
 """The learned planners: one forward pass per (map, goal), then greedy rollouts for every rover at once.
 
 There is one planner class per row of :data:`learned.models.MODELS`, made
-here from that row; they join the registry through the
+here from that row, and :class:`AStarLearnedMapPlanner`, which plans with
+A* on the learned perception model's map; they join the registry through the
 ``roverbench.planners`` entry points, like any plugin.  Importing this module does not import torch (listing
 planners stays fast); the network is built and its weights loaded, checked,
 on the first ``plan`` and kept for later calls.
@@ -22,12 +23,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from planners.base import Planner
-from planners.plan import Budget, Plan, RoverBatch
+from planners.base import Planner, with_unplanned
+from planners.plan import CODE, Budget, Plan, RoverBatch, Status
 from terrain import Cell, Terrain
+from terrain.moves import action_between, cells_free, move_allowed, path_cost
 
 from .inputs import terrain_input
-from .models import MODELS, Model
+from .models import MODELS, PERCEPTION, Model
 from .rollout import failure_messages, greedy_actions, rollout
 from .weights import LoadedNetwork, load_network, verify
 
@@ -157,3 +159,113 @@ def _planner_class(model: Model) -> type[LearnedPlanner]:
 #: One planner class per learned model, by model id; each is also a name of this module (its entry point's target).
 PLANNER_CLASSES: dict[str, type[LearnedPlanner]] = {model.id: _planner_class(model) for model in MODELS.values()}
 globals().update({cls.__name__: cls for cls in PLANNER_CLASSES.values()})
+
+
+@dataclass(frozen=True, eq=False)
+class _Estimated:
+    """What setup leaves: the true map (driven on, never planned on), the estimated one (goal free) and A*'s state on it."""
+
+    truth: Terrain
+    terrain: Terrain
+    inner: Any
+
+
+class AStarLearnedMapPlanner(Planner):
+    """Perceive, then plan: exact A* on the cost grid the learned perception model estimates from the image.
+
+    The network (:mod:`learned.perception`) sees only the image, like the
+    policies; A* plans on its estimate with the goal marked free.  Like the
+    policies' rollouts, each planned path is then driven on the true map: a
+    path that enters a true obstacle, or cuts its corner, ends there as a
+    COLLISION, and a path that arrives has its true cost.  A start the
+    estimate blocks, or one it cuts off from the goal, gets NO_PLAN.
+    """
+
+    name = "astar-learned-map"
+    description = "exact A* on the cost grid a learned perception network estimates from the image (perceive, then plan)"
+    tags = frozenset({"learned", "needs_weights"})
+
+    def __init__(self, *, weights: str = "auto", device: str = "auto") -> None:
+        from planners.astar import AStarPlanner
+
+        if str(weights) != "auto":
+            verify(weights, PERCEPTION)
+        check_device(device)
+        self.weights = weights
+        self._device = device
+        self._astar = AStarPlanner()
+        self._networks: dict[tuple[int, int], LoadedNetwork] = {}
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_networks": {}}
+
+    @property
+    def device(self) -> str:
+        return self._device
+
+    def estimated_costs(self, terrain: Terrain) -> np.ndarray:
+        """The cost grid the network estimates from ``terrain``'s image alone (its costs are never read)."""
+        from .perception import estimate_costs
+
+        key = (int(terrain.image.shape[0]), int(terrain.cell_px))
+        if key not in self._networks:
+            self._networks[key] = load_network(self.weights, PERCEPTION, *key, device=self.device)
+        network, config, device = self._networks[key]
+        return estimate_costs(network, config, terrain.image[None], device)[0]
+
+    def estimated_map(self, terrain: Terrain, cost: np.ndarray | None = None) -> Terrain:
+        """``terrain``'s image with the estimated cost grid (``cost``, or the network's estimate)."""
+        cost = self.estimated_costs(terrain) if cost is None else cost
+        return Terrain(cost, terrain.image, terrain.cell_px, terrain.meters_per_cell, {"estimated_by": PERCEPTION})
+
+    def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Estimated:
+        from .perception import with_free_goal
+
+        estimate = self.estimated_map(terrain, with_free_goal(self.estimated_costs(terrain), goal))
+        return _Estimated(terrain, estimate, self._astar.setup(estimate, goal, budget, seed))
+
+    def solve_batch(self, state: _Estimated, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
+        planned = cells_free(state.terrain.cost, starts)
+        chosen_seeds = None if seeds is None else seeds[planned]
+        solved = drive(state.truth.cost, self._astar.solve_batch(state.inner, starts[planned], budget, chosen_seeds))
+        if planned.all():
+            return solved
+        return with_unplanned(starts, planned, solved, Status.NO_PLAN,
+                              lambda r, c: f"the learned map marks the start {(r, c)} as an obstacle")  # fmt: skip
+
+
+def drive(cost: np.ndarray, batch: RoverBatch) -> RoverBatch:
+    """The batch of a plan on an estimated map, driven on the true map ``cost``: solved paths are cut before the
+    first step that breaks the move rule there (COLLISION) or get their true cost; NO_PATH, a fact of the
+    estimate only, becomes NO_PLAN."""
+    codes, costs, messages = batch.codes.copy(), batch.costs.copy(), dict(batch.messages)
+    kept = []
+    for k in range(len(codes)):
+        path = batch.points[batch.offsets[k] : batch.offsets[k + 1]]
+        if codes[k] == CODE[Status.NO_PATH]:
+            codes[k], messages[k] = CODE[Status.NO_PLAN], "the learned map shows no path to the goal"
+        elif codes[k] == CODE[Status.SOLVED]:
+            legal = drivable_cells(cost, path)
+            if legal < len(path):
+                codes[k], costs[k] = CODE[Status.COLLISION], np.inf
+                messages[k] = f"the path planned on the learned map is blocked at {tuple(int(v) for v in path[legal])}"
+                path = path[:legal]
+            else:
+                costs[k] = path_cost(cost, path)
+        kept.append(path)
+    lengths = np.array([len(path) for path in kept], dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(lengths)])
+    points = np.concatenate(kept) if kept else batch.points[:0]
+    return RoverBatch.build(batch.starts, codes, costs, offsets, points, batch.expansions, batch.samples, messages=messages)
+
+
+def drivable_cells(cost: np.ndarray, path: np.ndarray) -> int:
+    """How many leading cells of a cell path a rover can drive on ``cost``: up to, not including, its first illegal step."""
+    if len(path) == 0 or not np.isfinite(cost[int(path[0, 0]), int(path[0, 1])]):
+        return 0
+    for i in range(1, len(path)):
+        u, v = (int(path[i - 1, 0]), int(path[i - 1, 1])), (int(path[i, 0]), int(path[i, 1]))
+        action = action_between(u, v)
+        if action < 0 or not np.isfinite(cost[v]) or not move_allowed(cost, u[0], u[1], action):
+            return i
+    return len(path)

@@ -52,8 +52,9 @@ from . import checkpoint
 from .datasets import open_dataset
 from .evaluation import evaluate, to_device
 from .inputs import batch_inputs
-from .models import MODELS, NetworkConfig, model_config
+from .models import PERCEPTION, NetworkConfig, model_config, trainable
 from .networks import bellman_init, build_network, memory_format, parameter_count, resolve_device
+from .perception import evaluate_perception, perception_loss
 from .precision import PRECISIONS, PrecisionError, autocast, resolve_precision
 from .progress import Progress
 from .trainset import TrainingSet, training_splits
@@ -65,6 +66,9 @@ VIN_INITS = ("bellman", "random")
 SPLITS = ("train", "validation", "test")
 METRICS = ("accuracy", "strict_accuracy", "success", "optimal")
 HISTORY_FIELDS = ("epoch", "epoch_seconds", "eval_seconds", "loss", *(f"{s}_{m}" for m in METRICS for s in SPLITS))
+POLICY_LOSS = "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)"
+PERCEPTION_LOSS = ("mean over cells of the obstacle logit's binary cross-entropy + mean over free cells of "
+                   "(log cost - estimate)**2 + l2 * sum(weights**2)")  # fmt: skip
 #: Early stopping: the least gain in best validation accuracy (0.2 points) over ``patience`` epochs that continues a run.
 MIN_GAIN = 0.002
 #: Fields of :class:`TrainConfig` a resume may change: how long to train and on what, not what is trained.
@@ -107,8 +111,10 @@ class TrainConfig:
     patience: int | None = None
 
     def __post_init__(self) -> None:
-        if self.model not in MODELS:
-            raise TrainingError(f"unknown model {self.model!r}; known: {', '.join(MODELS)}")
+        if self.model not in trainable():
+            raise TrainingError(f"unknown model {self.model!r}; known: {', '.join(trainable())}")
+        if self.model == PERCEPTION and self.cells != "all":
+            raise TrainingError("perception learns the cost of every cell; cells='path' applies to the policies only")
         if self.cells not in CELL_CHOICES:
             raise TrainingError(f"cells must be one of {CELL_CHOICES}; got {self.cells!r}")
         for name in ("epochs", "batch_size", "eval_maps", "vin_iterations"):
@@ -213,14 +219,9 @@ def train_one_epoch(
     total = 0.0
     for batch, begin in enumerate(range(0, len(order), batch_size)):
         rows = order[begin : begin + batch_size]
-        x = to_device(
-            batch_inputs(data.images[rows], data.goals[rows], data.cell_px, step.config.coords), step.device, step.config
-        )
-        optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
-        labelled = torch.from_numpy(cells[rows]).to(step.device)
         with autocast(step.precision, step.device):
-            q = step.network(x)
-        loss = tie_loss(q.float(), optimal, labelled)
+            output = step.network(to_device(network_inputs(data, rows, step.config), step.device, step.config))
+        loss = batch_loss(output.float(), data, rows, cells, step)
         if step.l2:
             loss = loss + step.l2 * l2_penalty(step.network)
         step.optimizer.zero_grad(set_to_none=True)
@@ -232,6 +233,21 @@ def train_one_epoch(
         if after_step is not None:
             after_step(batch, total / (batch + 1))
     return total
+
+
+def network_inputs(data: TrainingSet, rows: np.ndarray, config: NetworkConfig) -> np.ndarray:
+    """What the network reads for these samples: the image (perception) or image, goal and coordinates (a policy)."""
+    if config.arch == PERCEPTION:
+        return np.ascontiguousarray(data.images[rows], dtype=np.float32)
+    return batch_inputs(data.images[rows], data.goals[rows], data.cell_px, config.coords)
+
+
+def batch_loss(output: torch.Tensor, data: TrainingSet, rows: np.ndarray, cells: np.ndarray, step: Step) -> torch.Tensor:
+    """The tie-aware policy loss on the ``cells`` of these samples, or the perception loss on their true costs."""
+    if step.config.arch == PERCEPTION:
+        return perception_loss(output, torch.from_numpy(data.cost[rows]).to(step.device))
+    optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
+    return tie_loss(output, optimal, torch.from_numpy(cells[rows]).to(step.device))
 
 
 def start_from(network: torch.nn.Module, source: str) -> dict:
@@ -404,7 +420,8 @@ def fit(
         epoch_seconds = time.perf_counter() - started
         report(label, batches, batches, f"loss {total_loss / batches:.4f}, evaluating")
         started = time.perf_counter()
-        scores = {name: evaluate(network, net_config, data, device) for name, data in scored.items()}
+        scorer = evaluate_perception if net_config.arch == PERCEPTION else evaluate
+        scores = {name: scorer(network, net_config, data, device) for name, data in scored.items()}
         row = _epoch_row(epoch + 1, epoch_seconds, time.perf_counter() - started, total_loss / batches, scores)
         history.append(row)
         report(label, batches, batches, _scores_note(row))
@@ -442,7 +459,7 @@ def fit(
             "threads": torch.get_num_threads(),
             "command": command,
             "init": init,
-            "loss": "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)",
+            "loss": PERCEPTION_LOSS if net_config.arch == PERCEPTION else POLICY_LOSS,
         },
         "metrics": history[chosen - 1] if history else {},
         "parameters_total": parameter_count(network),

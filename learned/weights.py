@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from .inputs import INPUT_VERSION
-from .models import MODELS, NetworkConfig
+from .models import NetworkConfig, trainable
 
 FORMAT = "roverbench-weights"
 FORMAT_VERSION = 1
@@ -85,8 +85,8 @@ def save_weights(
     """Write ``state`` (name -> torch tensor) as ``stem.safetensors`` with its ``stem.json`` sidecar (negligible weights zeroed)."""
     from safetensors.torch import save
 
-    if model not in MODELS:
-        raise WeightsError(f"unknown model {model!r}; known: {', '.join(MODELS)}")
+    if model not in trainable():
+        raise WeightsError(f"unknown model {model!r}; known: {', '.join(trainable())}")
     stem = Path(stem)
     if stem.suffix in (".safetensors", ".json"):
         stem = stem.with_suffix("")

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -200,25 +200,35 @@ def _all_with_status(cells: np.ndarray, status: Status, message: str, any_angle:
 
 def _with_invalid_starts(terrain: Terrain, cells: np.ndarray, valid: np.ndarray, solved: RoverBatch) -> RoverBatch:
     """The batch of every start: ``solved`` for the valid ones, INVALID (no path) for the others."""
+    h, w = terrain.shape
+
+    def where(r: int, c: int) -> str:
+        return "on an obstacle" if (0 <= r < h and 0 <= c < w) else "outside the map"
+
+    return with_unplanned(cells, valid, solved, Status.INVALID, lambda r, c: f"start {(r, c)} is {where(r, c)}")
+
+
+def with_unplanned(
+    cells: np.ndarray, planned: np.ndarray, solved: RoverBatch, status: Status, message: Callable[[int, int], str]
+) -> RoverBatch:
+    """The batch of every start of ``cells``: ``solved`` for the ``planned`` ones (in order), ``status`` and no path for
+    the others, each with ``message(row, col)``."""
     k = len(cells)
-    index = np.flatnonzero(valid)
-    codes = np.full(k, CODE[Status.INVALID])
+    index = np.flatnonzero(planned)
+    codes = np.full(k, CODE[status])
     codes[index] = solved.codes
     costs = np.full(k, np.inf)
     costs[index] = solved.costs
     lengths = np.zeros(k, dtype=np.int64)
     lengths[index] = solved.lengths
     offsets = np.zeros(k + 1, dtype=np.int64)
-    np.cumsum(lengths, out=offsets[1:])  # invalid rovers add no points, so the solved points stay as they are
+    np.cumsum(lengths, out=offsets[1:])  # unplanned rovers add no points, so the solved points stay as they are
     counters = []
     for solved_counts in (solved.expansions, solved.samples):
         counts = np.zeros(k, dtype=np.int64)
         counts[index] = solved_counts
         counters.append(counts)
-    h, w = terrain.shape
-    messages = {int(index[j]): message for j, message in solved.messages.items()}
-    for i in np.flatnonzero(~valid).tolist():
-        r, c = int(cells[i, 0]), int(cells[i, 1])
-        where = "on an obstacle" if (0 <= r < h and 0 <= c < w) else "outside the map"
-        messages[i] = f"start {(r, c)} is {where}"
+    messages = {int(index[j]): text for j, text in solved.messages.items()}
+    for i in np.flatnonzero(~planned).tolist():
+        messages[i] = message(int(cells[i, 0]), int(cells[i, 1]))
     return RoverBatch.build(cells, codes, costs, offsets, solved.points, *counters, messages=dict(sorted(messages.items())))

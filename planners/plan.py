@@ -22,6 +22,7 @@ class Status(enum.StrEnum):
     LOOP = "loop"  # a rollout revisited a cell
     STEP_LIMIT = "step_limit"  # a rollout ran out of steps
     INVALID = "invalid"  # the start itself is outside the map or on an obstacle
+    NO_PLAN = "no_plan"  # the planner's own estimate of the map has no path (no proof: the true map may have one)
 
 
 @dataclass(frozen=True)

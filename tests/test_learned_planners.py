@@ -13,8 +13,8 @@ import pytest
 
 import planners
 import terrain
-from learned.models import MODELS
-from learned.planners import PLANNER_CLASSES
+from learned.models import MODELS, PLANNER_MODULE
+from learned.planners import PLANNER_CLASSES, AStarLearnedMapPlanner
 from learned.weights import WeightsError
 from planners.plan import Status
 from planners.testing import parametrize_with_checks
@@ -35,6 +35,7 @@ def test_pyproject_entry_points_are_the_model_table():
     pyproject = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
     declared = pyproject["project"]["entry-points"]["roverbench.planners"]
     expected = {model.id: model.entry_point for model in MODELS.values()}
+    expected[AStarLearnedMapPlanner.name] = f"{PLANNER_MODULE}:{AStarLearnedMapPlanner.__name__}"
     lines = "\n".join(f'{name} = "{target}"' for name, target in expected.items())
     assert declared == expected, f"pyproject.toml's roverbench.planners entry points must be, one per learned model:\n{lines}"
 

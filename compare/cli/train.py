@@ -8,7 +8,7 @@ import click
 
 from compare.cli.progress import progress_bars
 from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageError
-from learned.models import MODELS
+from learned.models import trainable
 
 
 def _command_line(config, dataset: str, out: str, resume: bool) -> str:
@@ -32,7 +32,8 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
 
 
 @click.command("train", cls=OneLineCommand)
-@click.option("--model", required=True, type=click.Choice(list(MODELS)), help="Network to train.")
+@click.option("--model", required=True, type=click.Choice(list(trainable())),
+              help="Network to train: a policy, or perception (the cost-grid estimate astar-learned-map plans on).")  # fmt: skip
 @click.option(
     "--dataset",
     "dataset",

@@ -44,7 +44,8 @@ from compare.results.metrics import optimum_flags
 from compare.results.store import Store
 from compare.results.summary import Summary, aggregate_rows, paired_rows
 
-STATUSES = ("solved", "no_path", "timeout", "collision", "loop", "step_limit", "invalid", "error", "crashed", "time_limit")
+STATUSES = ("solved", "no_path", "timeout", "collision", "loop", "step_limit", "invalid", "no_plan", "error", "crashed",
+            "time_limit")  # fmt: skip
 
 #: ``suboptimality`` is ratio - 1; the scenario columns are empty for sampled suites (and in files of schema 1).
 _QUERIES_SQL = """

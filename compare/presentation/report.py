@@ -168,6 +168,7 @@ def _timing_blocks(summary: Summary) -> list[Block]:
                 formats.timing(summary.get(label, k, "expansions_per_task"), ci=False),
                 formats.timing(summary.get(label, k, "peak_rss_mb"), ci=False),
                 formats.timing(summary.get(label, k, "cuda_peak_mb"), ci=False),
+                formats.timing(summary.get(label, k, "cpu_ms"), ci=False),
                 formats.fixed(summary.get(label, k, "cpu_share"), 2),
                 formats.percent(summary.get(label, k, "contended_rate")),
                 summary.devices.get(label, "-"), ", ".join(f"{n} {s}" for s, n in sorted(counts.items())),
@@ -179,7 +180,7 @@ def _timing_blocks(summary: Summary) -> list[Block]:
                 continue
             shape.append([label, str(k), *(formats.fixed(summary.get(label, k, m), 2) for m in SHAPE_METRICS)])
     header = ["planner", "K", "setup ms", "planning ms (K rovers)", "total ms", "per rover ms", "per query ms"]
-    header += ["first 20 moves ms", "init s", "expansions", "peak RSS MB", "CUDA MB", "CPU / wall", "waited for CPU %"]
+    header += ["first 20 moves ms", "init s", "expansions", "peak RSS MB", "CUDA MB", "CPU ms", "CPU / wall", "waited for CPU %"]
     header += ["device", "tasks"]
     return [
         Block("h2", "Time and memory (per (map, goal) task)"),
@@ -201,8 +202,9 @@ _TIMES_PER_QUERY = (
     "which it is their total time, measured, not estimated."
 )
 _CONTENTION = (
-    "Every planner had the same thread budget per worker: {threads}. CPU / wall is the median, over tasks, of the CPU time "
-    "the worker used during the planner's timed call over that call's wall time; waited for CPU % counts the tasks "
+    "Every planner had the same thread budget per worker: {threads}. CPU ms is the median CPU time the worker used during "
+    "the planner's timed call (setup + planning); CPU / wall is the median of that over the call's wall time; waited for "
+    "CPU % counts the tasks "
     f"whose wall time exceeded {CONTENTION_FACTOR:g} x their CPU time: the planner waited for a CPU, so their times "
     "measure the machine's load more than the planner. Planners tagged `out_of_process` (OMPL) work in other "
     "processes, whose CPU time is not seen: '-'."

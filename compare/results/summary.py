@@ -64,6 +64,8 @@ TASK_METRICS = {
     "expansions_per_task": ("mean", "expansions of setup and all rovers of a task", ""),
     "peak_rss_mb": ("max", "peak resident memory of a worker during a task", "MB"),
     "cuda_peak_mb": ("max", "peak CUDA memory allocated during a task", "MB"),
+    "cpu_ms": ("median", "CPU time of the planner's timed call (setup + planning, every thread of its worker): unlike "
+               "the wall time it hardly grows when other processes compete for the CPU", "ms"),  # fmt: skip
     "cpu_share": ("median", "CPU time over wall time of the planner's timed call (about 1 for one busy thread; "
                   "far below 1: it waited for a CPU)", ""),  # fmt: skip
     "contended_rate": ("mean", f"fraction of tasks whose timed call took over {CONTENTION_FACTOR:g} x its CPU time "
@@ -154,6 +156,7 @@ def _task_values(r: dict[str, np.ndarray], budget_s: float | None) -> dict[str, 
         "expansions_per_task": r["expansions"],
         "peak_rss_mb": r["peak_rss_bytes"] / 2**20,
         "cuda_peak_mb": r["cuda_peak_bytes"] / 2**20,
+        "cpu_ms": r["cpu_s"] * 1e3,
         "cpu_share": r["cpu_s"] / r["call_s"],
         "contended_rate": np.where(np.isnan(r["cpu_s"]), np.nan, r["call_s"] > CONTENTION_FACTOR * r["cpu_s"]),
         "budget_use": used,

@@ -1,0 +1,67 @@
+"""Perceive, then plan: terrain.perceive against the learned perception model, on a dataset's held-out test split.
+
+    python benchmarks/perception.py --dataset data/paper-mars128-m --weights auto --json perception.json
+
+For every test sample, each estimate of the cost grid from the image alone
+(``terrain.perceive``'s, the learned model's; and the true map as the
+ceiling) is planned on exactly, with the goal marked free, and the plan is
+driven on the true map from every stored start (``learned.perception.
+score_estimate``): accuracy of its first moves over every labelled cell,
+success, %Opt, and the estimate's obstacle precision, recall and F1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+import terrain
+from learned.datasets import open_dataset
+from learned.models import PERCEPTION
+from learned.perception import estimate_costs, score_estimate
+from learned.trainset import from_dataset
+from learned.weights import load_network
+
+
+def classical_estimates(data, max_slope_deg: float | None) -> np.ndarray:
+    limit = {"max_slope_deg": max_slope_deg} if max_slope_deg else {}
+    return np.stack([terrain.perceive(image, cell_px=data.cell_px, **limit).cost for image in data.images])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--dataset", required=True)
+    parser.add_argument("--weights", default="auto", help="perception weights: auto (shipped), a name or a file")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    dataset = open_dataset(args.dataset)
+    data = from_dataset(dataset, "test")
+    max_slope = dataset.manifest["generator"].get("params", {}).get("max_slope_deg")
+    network, config, device = load_network(args.weights, PERCEPTION, data.image_channels, data.cell_px, "cpu")
+    estimates = {
+        "true map": data.cost,
+        "terrain.perceive": classical_estimates(data, max_slope),
+        "learned perception": estimate_costs(network, config, data.images, device),
+    }
+    rows = {}
+    print(f"{args.dataset}: {len(data)} test samples, {data.starts.shape[1]} starts each")
+    print(f"  {'map planned on':20s} {'accuracy':>9s} {'success':>8s} {'%Opt':>6s} {'obst. P':>8s} {'obst. R':>8s} {'F1':>6s} {'s':>6s}")
+    for name, costs in estimates.items():
+        started = time.perf_counter()
+        rows[name] = score_estimate(costs, data)
+        r = rows[name]
+        print(f"  {name:20s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
+              f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f} {time.perf_counter() - started:6.1f}")  # fmt: skip
+    if args.json:
+        with open(args.json, "w") as handle:
+            json.dump({"args": vars(args), "scores": rows}, handle, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,135 @@
+"""Learned perception: a cost grid estimated from the image by a network, for an exact planner to plan on.
+
+The learned policies read only the image, so the fair classical competitor
+is "perceive, then plan".  :func:`terrain.perceive` is the hand-made
+perception; this is the learned one, trained on the same expert datasets'
+true cost grids: per planning cell, an obstacle logit and the log of the
+traversal cost (:class:`learned.networks.PerceptionCNN`).  The estimate is an
+obstacle where the logit is positive, else ``max(1, exp(log cost))``.
+
+The goal cell is always marked free in the estimate: a rover is sent to a
+goal known to be reachable, and a planner handed a blocked goal could only
+refuse.  A start the estimate blocks gets no path (the plan fails there).
+
+Scores (:func:`evaluate_perception`) are those of the policies (accuracy,
+strict accuracy, success, %Opt; :mod:`learned.evaluation`) for the policy
+"follow an optimal path on the estimated map", walked on the true map, plus
+the obstacle precision, recall and F1 of the estimate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from planners.dijkstra import cost_to_go
+from terrain import Terrain
+
+from . import policy_scores
+from .models import NetworkConfig
+from .networks import memory_format
+from .rollout import SOLVED, rollout
+from .trainset import TrainingSet
+
+#: The cost of a flat free cell; no estimate is cheaper.
+MIN_COST = 1.0
+#: Per labelled cell of a start the estimate cannot reach: no action (the rollout is not even tried).
+NO_ACTION = -1
+
+
+def perception_loss(output: torch.Tensor, cost: torch.Tensor) -> torch.Tensor:
+    """Binary cross-entropy of the obstacle logit over all cells plus the squared error of log cost over free ones.
+
+    ``output`` (B, 2, h, w); ``cost`` (B, h, w) true costs, inf on obstacles.
+    """
+    free = torch.isfinite(cost)
+    obstacle_loss = F.binary_cross_entropy_with_logits(output[:, 0], (~free).to(output.dtype))
+    log_cost = torch.log(torch.where(free, cost, torch.ones_like(cost)))
+    cost_loss = (output[:, 1] - log_cost).square()[free].mean() if free.any() else output.sum() * 0
+    return obstacle_loss + cost_loss
+
+
+def costs_from_output(output: np.ndarray) -> np.ndarray:
+    """(N, h, w) estimated cost grids from (N, 2, h, w) network outputs."""
+    output = np.asarray(output, dtype=np.float64)
+    with np.errstate(over="ignore"):
+        free_cost = np.maximum(MIN_COST, np.exp(output[:, 1]))
+    return np.where(output[:, 0] > 0, np.inf, free_cost)
+
+
+@torch.inference_mode()
+def estimate_costs(
+    network: torch.nn.Module, config: NetworkConfig, images: np.ndarray, device: torch.device, batch_size: int = 32
+) -> np.ndarray:
+    """(N, h, w) estimated cost grids of N images (N, C, H, W)."""
+    was_training = network.training
+    network.eval()
+    try:
+        out = []
+        for begin in range(0, len(images), batch_size):
+            x = torch.from_numpy(np.array(images[begin : begin + batch_size], dtype=np.float32))
+            x = x.to(device).contiguous(memory_format=memory_format(config))
+            out.append(network(x).float().cpu().numpy())
+        return costs_from_output(np.concatenate(out))
+    finally:
+        network.train(was_training)
+
+
+def with_free_goal(cost: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+    """The estimate with the goal cell free (its estimated cost, or 1 where the estimate blocked it)."""
+    cost = cost.copy()
+    if not np.isfinite(cost[goal]):
+        cost[goal] = MIN_COST
+    return cost
+
+
+def planned_actions(costs: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """(N, h, w) the first move of an optimal path to each sample's goal on its estimated map; :data:`NO_ACTION` where none."""
+    actions = np.empty(costs.shape, dtype=np.int64)
+    for i, (cost, goal) in enumerate(zip(costs, goals)):
+        goal = (int(goal[0]), int(goal[1]))
+        actions[i] = cost_to_go(Terrain(with_free_goal(cost, goal)), goal).canonical_action
+    return actions
+
+
+def evaluate_perception(network: torch.nn.Module, config: NetworkConfig, data: TrainingSet, device: torch.device) -> dict:
+    """:func:`score_estimate` of the network's estimates of ``data``'s images."""
+    return score_estimate(estimate_costs(network, config, data.images, device), data)
+
+
+def score_estimate(costs: np.ndarray, data: TrainingSet) -> dict:
+    """The policy scores of "plan on the estimated map ``costs``" on ``data``, and the estimate's obstacle precision/recall/F1.
+
+    Any estimate is scored alike: the network's, or :func:`terrain.perceive`'s.
+    """
+    actions = planned_actions(costs, data.goals)
+    planned = actions != NO_ACTION
+    moves = np.where(planned, actions, 0)  # a placeholder where there is no plan: those cells count as wrong
+    hit_cells = ((data.action_mask.astype(np.int64) >> moves) & 1).astype(bool) & planned
+    labelled = data.action_mask != 0
+    strict = (moves == data.label) & planned & (data.label >= 0)
+    solved = optimal = rollouts = 0
+    for i in range(len(data)):
+        starts = data.starts[i]
+        reachable = planned[i][starts[:, 0], starts[:, 1]]
+        result = rollout(data.cost[i], moves[i], tuple(data.goals[i]), starts, paths=False)
+        success = (result.codes == SOLVED) & reachable
+        solved += int(success.sum())
+        optimal += policy_scores.optimal_counts(np.where(success, result.costs, np.inf), data.optimal[i])[0]
+        rollouts += len(starts)
+    truth, estimate = ~np.isfinite(data.cost), ~np.isfinite(costs)
+    true_positive = int(np.sum(truth & estimate))
+    precision = true_positive / max(int(estimate.sum()), 1)
+    recall = true_positive / max(int(truth.sum()), 1)
+    return {
+        "accuracy": int(hit_cells[labelled].sum()) / max(int(labelled.sum()), 1),
+        "strict_accuracy": int(strict.sum()) / max(int((data.label >= 0).sum()), 1),
+        "success": solved / max(rollouts, 1),
+        "optimal": optimal / max(rollouts, 1),
+        "obstacle_precision": precision,
+        "obstacle_recall": recall,
+        "obstacle_f1": 2 * precision * recall / max(precision + recall, 1e-12),
+        "rollouts": rollouts,
+        "samples": len(data),
+    }
