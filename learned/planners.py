@@ -57,23 +57,18 @@ class _Forward:
     actions: np.ndarray  # (h, w) int64
 
 
-class LearnedPlanner(Planner):
-    """Base of the learned planners; one subclass per model of the table (below) names its ``model``."""
+class NetworkPlanner(Planner):
+    """A planner that runs the network of ``model``: its weights and device, the network loaded once per image layout."""
 
     model: ClassVar[str] = ""
-    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says; a rollout makes its path move by move.
-    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget", "path_prefix"})
 
-    def __init__(self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None) -> None:
+    def __init__(self, *, weights: str = "auto", device: str = "auto") -> None:
         # Checked here, so that a bad value stops a run before any work rather than failing every task.
         if str(weights) != "auto":
             verify(weights, self.model)
         check_device(device)
-        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 0):
-            raise ValueError(f"max_steps must be a non-negative integer or None; got {max_steps!r}")
         self.weights = weights
         self._device = device
-        self.max_steps = max_steps
         self._networks: dict[tuple[int, int], LoadedNetwork] = {}
 
     # A planner must pickle (worker processes): drop the loaded networks, they reload on demand.
@@ -84,6 +79,26 @@ class LearnedPlanner(Planner):
     def device(self) -> str:
         """The ``device`` hyperparameter as given (``auto``, ``cpu``, ``cuda``...)."""
         return self._device
+
+    def _network(self, terrain: Terrain) -> LoadedNetwork:
+        """(network, config, torch device) for this map's image channels and cell_px, loaded once per planner."""
+        key = (int(terrain.image.shape[0]), int(terrain.cell_px))
+        if key not in self._networks:
+            self._networks[key] = load_network(self.weights, self.model, *key, device=self.device)
+        return self._networks[key]
+
+
+class LearnedPlanner(NetworkPlanner):
+    """Base of the learned policies; one subclass per model of the table (below) names its ``model``."""
+
+    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says; a rollout makes its path move by move.
+    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget", "path_prefix"})
+
+    def __init__(self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None) -> None:
+        super().__init__(weights=weights, device=device)
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 0):
+            raise ValueError(f"max_steps must be a non-negative integer or None; got {max_steps!r}")
+        self.max_steps = max_steps
 
     def plan(
         self,
@@ -99,13 +114,6 @@ class LearnedPlanner(Planner):
         result = super().plan(terrain, goal, starts, budget=budget, seed=seed, prefix_moves=prefix_moves)
         used = self._networks.get((int(terrain.image.shape[0]), int(terrain.cell_px)))
         return replace(result, device=str(used.device)) if used else result
-
-    def _network(self, terrain: Terrain) -> LoadedNetwork:
-        """(network, config, torch device) for this map's image channels and cell_px, loaded once per planner."""
-        key = (int(terrain.image.shape[0]), int(terrain.cell_px))
-        if key not in self._networks:
-            self._networks[key] = load_network(self.weights, self.model, *key, device=self.device)
-        return self._networks[key]
 
     def q_values(self, terrain: Terrain, goal: Cell) -> np.ndarray:
         """Q (8, h, w) for every action at every cell of ``terrain`` with this goal, from one forward pass."""
@@ -170,7 +178,7 @@ class _Estimated:
     inner: Any
 
 
-class AStarLearnedMapPlanner(Planner):
+class AStarLearnedMapPlanner(NetworkPlanner):
     """Perceive, then plan: exact A* on the cost grid the learned perception model estimates from the image.
 
     The network (:mod:`learned.perception`) sees only the image, like the
@@ -182,35 +190,21 @@ class AStarLearnedMapPlanner(Planner):
     """
 
     name = "astar-learned-map"
+    model = PERCEPTION
     description = "exact A* on the cost grid a learned perception network estimates from the image (perceive, then plan)"
     tags = frozenset({"learned", "needs_weights"})
 
     def __init__(self, *, weights: str = "auto", device: str = "auto") -> None:
         from planners.astar import AStarPlanner
 
-        if str(weights) != "auto":
-            verify(weights, PERCEPTION)
-        check_device(device)
-        self.weights = weights
-        self._device = device
+        super().__init__(weights=weights, device=device)
         self._astar = AStarPlanner()
-        self._networks: dict[tuple[int, int], LoadedNetwork] = {}
-
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "_networks": {}}
-
-    @property
-    def device(self) -> str:
-        return self._device
 
     def estimated_costs(self, terrain: Terrain) -> np.ndarray:
         """The cost grid the network estimates from ``terrain``'s image alone (its costs are never read)."""
         from .perception import estimate_costs
 
-        key = (int(terrain.image.shape[0]), int(terrain.cell_px))
-        if key not in self._networks:
-            self._networks[key] = load_network(self.weights, PERCEPTION, *key, device=self.device)
-        network, config, device = self._networks[key]
+        network, config, device = self._network(terrain)
         return estimate_costs(network, config, terrain.image[None], device)[0]
 
     def estimated_map(self, terrain: Terrain, cost: np.ndarray | None = None) -> Terrain:

@@ -203,8 +203,9 @@ _TIMES_PER_QUERY = (
 )
 _CONTENTION = (
     "Every planner had the same thread budget per worker: {threads}. CPU ms is the median CPU time the worker used during "
-    "the planner's timed call (setup + planning); CPU / wall is the median of that over the call's wall time; waited for "
-    "CPU % counts the tasks "
+    "the planner's whole plan call (setup, planning, and the call's own input checks and result assembly, which "
+    "dominate sub-millisecond tasks); CPU / wall is the median of that over the call's wall time; waited for CPU % "
+    "counts the tasks "
     f"whose wall time exceeded {CONTENTION_FACTOR:g} x their CPU time: the planner waited for a CPU, so their times "
     "measure the machine's load more than the planner. Planners tagged `out_of_process` (OMPL) work in other "
     "processes, whose CPU time is not seen: '-'."

@@ -64,8 +64,9 @@ TASK_METRICS = {
     "expansions_per_task": ("mean", "expansions of setup and all rovers of a task", ""),
     "peak_rss_mb": ("max", "peak resident memory of a worker during a task", "MB"),
     "cuda_peak_mb": ("max", "peak CUDA memory allocated during a task", "MB"),
-    "cpu_ms": ("median", "CPU time of the planner's timed call (setup + planning, every thread of its worker): unlike "
-               "the wall time it hardly grows when other processes compete for the CPU", "ms"),  # fmt: skip
+    "cpu_ms": ("median", "CPU time of the planner's whole plan call (every thread of its worker; setup, planning and "
+               "the call's own overhead): unlike wall time it hardly grows when other processes compete for the CPU",
+               "ms"),  # fmt: skip
     "cpu_share": ("median", "CPU time over wall time of the planner's timed call (about 1 for one busy thread; "
                   "far below 1: it waited for a CPU)", ""),  # fmt: skip
     "contended_rate": ("mean", f"fraction of tasks whose timed call took over {CONTENTION_FACTOR:g} x its CPU time "
