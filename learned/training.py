@@ -39,7 +39,7 @@ from __future__ import annotations
 import csv
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -57,7 +57,7 @@ from .networks import bellman_init, build_network, memory_format, parameter_coun
 from .perception import evaluate_perception, perception_loss
 from .precision import PRECISIONS, PrecisionError, autocast, resolve_precision
 from .progress import Progress
-from .trainset import TrainingSet, training_splits
+from .trainset import TrainingSet, concatenate, training_splits
 from .weights import find, load_into, save_weights
 
 CELL_CHOICES = ("all", "path")
@@ -469,7 +469,18 @@ def fit(
     return save_weights(out / "weights", weights, config.model, net_config, info).sidecar
 
 
-def train(config: TrainConfig, dataset: str | Path, out: str | Path, **kwargs) -> dict:
-    """:func:`fit` on the expert dataset in directory ``dataset``: its train split less the validation maps, and its test split."""
-    splits = training_splits(open_dataset(dataset), config.validation, config.max_maps)
+def train(config: TrainConfig, dataset: str | Path | Sequence[str | Path], out: str | Path, **kwargs) -> dict:
+    """:func:`fit` on the expert dataset in directory ``dataset``: its train split less the validation maps, and its test split.
+
+    Several directories train on their mixture: each split is the union of
+    the datasets' splits (``max_maps`` and ``validation`` apply to each).
+    """
+    directories = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
+    if not directories:
+        raise TrainingError("train needs at least one dataset directory")
+    each = [training_splits(open_dataset(directory), config.validation, config.max_maps) for directory in directories]
+    try:
+        splits = {name: concatenate([parts[name] for parts in each]) for name in each[0]}
+    except ValueError as error:
+        raise TrainingError(str(error)) from None
     return fit(config, splits["train"], splits["test"], out, validation_set=splits.get("validation"), **kwargs)

@@ -67,6 +67,25 @@ class TrainingSet:
         return on_path & (self.action_mask != 0)
 
 
+def concatenate(parts: Sequence[TrainingSet]) -> TrainingSet:
+    """One set of the samples of ``parts`` (same grid shape, channels and cell_px), in order: a mixture of datasets."""
+    if len(parts) == 1:
+        return parts[0]
+    layouts = {(data.grid_shape, data.images.shape[1:], data.cell_px) for data in parts}
+    if len(layouts) > 1:
+        raise ValueError(f"a mixture needs samples of one layout (grid shape, image shape, cell_px); got {sorted(layouts)}")
+    fields = ("images", "goals", "action_mask", "label", "cost", "starts", "optimal")
+    source = {
+        "id": "mixture",
+        "parts": [data.source for data in parts],
+        "split": parts[0].source.get("split"),
+        "maps": sum(data.source.get("maps", 0) for data in parts),
+        "samples": sum(len(data) for data in parts),
+    }
+    arrays = {name: np.concatenate([getattr(data, name) for data in parts]) for name in fields}
+    return TrainingSet(**arrays, cell_px=parts[0].cell_px, source=source)
+
+
 def dataset_hash(dataset: Dataset) -> str:
     """A content hash: sha256 over the name and sha256 of every array (build time and workers do not enter)."""
     arrays = dataset.manifest["arrays"]

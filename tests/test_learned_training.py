@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from safetensors.torch import load_file
 
 from compare.cli.main import cli
-from learned.datasets import build_dataset, open_dataset, preset
+from learned.datasets import DatasetConfig, build_dataset, open_dataset, preset
 from learned.precision import PrecisionError, resolve_precision
 from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
 from learned.trainset import from_dataset, training_splits
@@ -253,3 +253,19 @@ def test_init_fine_tunes_from_weights_records_them_and_resumes(tiny, tmp_path):
     args = ["train", "--model", "dbcnn", "--dataset", str(directory), "--out", str(tmp_path / "bad"), "--init", init]
     wrong = CliRunner().invoke(cli, [*args, "--epochs", "1", "--no-progress"])
     assert wrong.exit_code == 2 and "reprocessing.0.0.weight" in wrong.output and "Traceback" not in wrong.output
+
+
+def test_several_datasets_train_on_their_mixture(tiny, tmp_path):
+    directory, train_set, test_set = tiny
+    mazes = tmp_path / "maze16"
+    build_dataset(DatasetConfig("grid-maze-v1", {"size": 16}, maps=14, goals_per_map=1, starts_per_goal=4), mazes, workers=1)
+    config = TrainConfig("dcnn", epochs=1, batch_size=32, threads=1, eval_maps=4, validation=0.0)
+    sidecar = train(config, [directory, mazes], tmp_path / "mix", plot=False)
+    parts = sidecar["dataset"]["parts"]
+    assert sidecar["dataset"]["id"] == "mixture" and [p["id"] for p in parts] == ["tiny-grid16", "grid-maze-v1"]
+    assert sidecar["dataset"]["samples"] == len(train_set) + 12  # 12 of the 14 maze maps train
+    assert sidecar["test_dataset"]["samples"] == len(test_set) + 2
+    other = tmp_path / "maze20"
+    build_dataset(DatasetConfig("grid-maze-v1", {"size": 20}, maps=7, goals_per_map=1, starts_per_goal=4), other, workers=1)
+    with pytest.raises(TrainingError, match="one layout"):
+        train(config, [directory, other], tmp_path / "bad", plot=False)

@@ -11,9 +11,12 @@ from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageE
 from learned.models import trainable
 
 
-def _command_line(config, dataset: str, out: str, resume: bool) -> str:
+def _command_line(config, datasets: tuple[str, ...], out: str, resume: bool) -> str:
     """The full command that reproduces this run, every option spelled out (recorded in the weights)."""
-    words = ["compare", "train", "--model", config.model, "--dataset", str(dataset), "--out", str(out)]
+    words = ["compare", "train", "--model", config.model]
+    for dataset in datasets:
+        words += ["--dataset", str(dataset)]
+    words += ["--out", str(out)]
     words += ["--epochs", str(config.epochs), "--batch-size", str(config.batch_size), "--lr", repr(config.lr)]
     words += ["--lr-decay", repr(config.lr_decay), "--l2", repr(config.l2)]
     words += ["--seed", str(config.seed), "--cells", config.cells, "--eval-maps", str(config.eval_maps)]
@@ -38,8 +41,9 @@ def _command_line(config, dataset: str, out: str, resume: bool) -> str:
     "--dataset",
     "dataset",
     required=True,
+    multiple=True,
     type=click.Path(file_okay=False),
-    help="Expert dataset directory (compare dataset build).",
+    help="Expert dataset directory (compare dataset build); repeat it to train on the mixture of several.",
 )
 @click.option("--out", "out", default=None, type=click.Path(file_okay=False), help="Run directory [default: runs/<model>].")
 @click.option(
