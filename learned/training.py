@@ -264,6 +264,11 @@ def start_from(network: torch.nn.Module, source: str) -> dict:
     }
 
 
+def spread_rows(rows: int, count: int) -> np.ndarray:
+    """``count`` row indices spread evenly over ``rows`` (all of them if fewer): every part of a mixture is scored."""
+    return np.unique(np.linspace(0, rows - 1, min(count, rows)).round().astype(np.int64))
+
+
 def stop_reason(history: list[dict], patience: int | None) -> str | None:
     """``"patience"`` once the best validation accuracy gained less than :data:`MIN_GAIN` over the last ``patience`` epochs."""
     if patience is None or len(history) <= patience:
@@ -397,7 +402,7 @@ def fit(
         init = document.get("init")
         best = {name[len("best.") :]: t for name, t in tensors.items() if name.startswith("best.")} or None
     cells = train_set.action_mask != 0 if config.cells == "all" else train_set.expert_path_cells()
-    scored = {name: data if name == "validation" else data.subset(slice(0, config.eval_maps)) for name, data in splits.items()}
+    scored = {name: data if name == "validation" else data.subset(spread_rows(len(data), config.eval_maps)) for name, data in splits.items()}
     batches = -(-len(train_set) // config.batch_size)
     report = progress or _ignore
     step = Step(network, optimizer, net_config, device, config.l2, precision, config.grad_clip)
