@@ -1,6 +1,11 @@
 """Perceive, then plan: terrain.perceive against the learned perception model, on a dataset's held-out test split.
 
     python benchmarks/perception.py --dataset data/paper-mars128-m --weights auto --json perception.json
+    python benchmarks/perception.py --dataset data/paper-mars128-m --split validation --threshold 0.5 0.35 --risk 0 2 4
+
+The second form scores the learned estimate under each (threshold, risk)
+rule of ``astar-learned-map`` on the validation maps (10 % of the training
+split, never trained on), which is where its defaults were chosen.
 
 For every test sample, each estimate of the cost grid from the image alone
 (``terrain.perceive``'s, the learned model's; and the true map as the
@@ -22,8 +27,8 @@ import torch
 import terrain
 from learned.datasets import open_dataset
 from learned.models import PERCEPTION
-from learned.perception import estimate_costs, score_estimate
-from learned.trainset import from_dataset
+from learned.perception import costs_from_output, network_outputs, score_estimate
+from learned.trainset import from_dataset, training_splits
 from learned.weights import load_network
 
 
@@ -36,27 +41,30 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--dataset", required=True)
     parser.add_argument("--weights", default="auto", help="perception weights: auto (shipped), a name or a file")
+    parser.add_argument("--split", default="test", choices=["test", "validation"])
+    parser.add_argument("--threshold", type=float, nargs="+", default=[0.5], help="obstacle probability thresholds")
+    parser.add_argument("--risk", type=float, nargs="+", default=[0.0], help="risk weights")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     dataset = open_dataset(args.dataset)
-    data = from_dataset(dataset, "test")
+    data = from_dataset(dataset, "test") if args.split == "test" else training_splits(dataset, 0.1)["validation"]
     max_slope = dataset.manifest["generator"].get("params", {}).get("max_slope_deg")
     network, config, device = load_network(args.weights, PERCEPTION, data.image_channels, data.cell_px, "cpu")
-    estimates = {
-        "true map": data.cost,
-        "terrain.perceive": classical_estimates(data, max_slope),
-        "learned perception": estimate_costs(network, config, data.images, device),
-    }
+    output = network_outputs(network, config, data.images, device)
+    estimates = {"true map": data.cost, "terrain.perceive": classical_estimates(data, max_slope)}
+    for threshold in args.threshold:
+        for risk in args.risk:
+            estimates[f"learned, t={threshold:g} r={risk:g}"] = costs_from_output(output, threshold, risk)
     rows = {}
-    print(f"{args.dataset}: {len(data)} test samples, {data.starts.shape[1]} starts each")
-    print(f"  {'map planned on':20s} {'accuracy':>9s} {'success':>8s} {'%Opt':>6s} {'obst. P':>8s} {'obst. R':>8s} {'F1':>6s} {'s':>6s}")
+    print(f"{args.dataset}: {len(data)} {args.split} samples, {data.starts.shape[1]} starts each")
+    print(f"  {'map planned on':26s} {'accuracy':>9s} {'success':>8s} {'%Opt':>6s} {'obst. P':>8s} {'obst. R':>8s} {'F1':>6s} {'s':>6s}")
     for name, costs in estimates.items():
         started = time.perf_counter()
         rows[name] = score_estimate(costs, data)
         r = rows[name]
-        print(f"  {name:20s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
+        print(f"  {name:26s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
               f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f} {time.perf_counter() - started:6.1f}")  # fmt: skip
     if args.json:
         with open(args.json, "w") as handle:

@@ -4,8 +4,11 @@ The learned policies read only the image, so the fair classical competitor
 is "perceive, then plan".  :func:`terrain.perceive` is the hand-made
 perception; this is the learned one, trained on the same expert datasets'
 true cost grids: per planning cell, an obstacle logit and the log of the
-traversal cost (:class:`learned.networks.PerceptionCNN`).  The estimate is an
-obstacle where the logit is positive, else ``max(1, exp(log cost))``.
+traversal cost (:class:`learned.networks.PerceptionCNN`).  The estimate
+(:func:`costs_from_output`) is an obstacle where the obstacle probability p
+exceeds ``threshold``, else ``max(1, exp(log cost)) * (1 + risk * p)``: with
+``risk`` > 0 a planner pays for the doubt of a cell, and keeps away from
+cells that may be obstacles without giving them up.
 
 The goal cell is always marked free in the estimate: a rover is sent to a
 goal known to be reachable, and a planner handed a blocked goal could only
@@ -50,19 +53,34 @@ def perception_loss(output: torch.Tensor, cost: torch.Tensor) -> torch.Tensor:
     return obstacle_loss + cost_loss
 
 
-def costs_from_output(output: np.ndarray) -> np.ndarray:
-    """(N, h, w) estimated cost grids from (N, 2, h, w) network outputs."""
+def costs_from_output(output: np.ndarray, threshold: float = 0.5, risk: float = 0.0) -> np.ndarray:
+    """(N, h, w) estimated cost grids from (N, 2, h, w) network outputs (the module doc gives the rule)."""
+    if not 0 < threshold < 1 or not risk >= 0:
+        raise ValueError(f"need 0 < threshold < 1 and risk >= 0; got threshold={threshold!r}, risk={risk!r}")
     output = np.asarray(output, dtype=np.float64)
     with np.errstate(over="ignore"):
         free_cost = np.maximum(MIN_COST, np.exp(output[:, 1]))
-    return np.where(output[:, 0] > 0, np.inf, free_cost)
+        obstacle = 1.0 / (1.0 + np.exp(-output[:, 0]))
+    return np.where(obstacle > threshold, np.inf, free_cost * (1.0 + risk * obstacle))
+
+
+def estimate_costs(
+    network: torch.nn.Module,
+    config: NetworkConfig,
+    images: np.ndarray,
+    device: torch.device,
+    threshold: float = 0.5,
+    risk: float = 0.0,
+) -> np.ndarray:
+    """(N, h, w) estimated cost grids of N images (N, C, H, W)."""
+    return costs_from_output(network_outputs(network, config, images, device), threshold, risk)
 
 
 @torch.inference_mode()
-def estimate_costs(
+def network_outputs(
     network: torch.nn.Module, config: NetworkConfig, images: np.ndarray, device: torch.device, batch_size: int = 32
 ) -> np.ndarray:
-    """(N, h, w) estimated cost grids of N images (N, C, H, W)."""
+    """(N, 2, h, w) obstacle logits and log costs of N images (N, C, H, W)."""
     was_training = network.training
     network.eval()
     try:
@@ -71,7 +89,7 @@ def estimate_costs(
             x = torch.from_numpy(np.array(images[begin : begin + batch_size], dtype=np.float32))
             x = x.to(device).contiguous(memory_format=memory_format(config))
             out.append(network(x).float().cpu().numpy())
-        return costs_from_output(np.concatenate(out))
+        return np.concatenate(out)
     finally:
         network.train(was_training)
 

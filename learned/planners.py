@@ -182,7 +182,10 @@ class AStarLearnedMapPlanner(NetworkPlanner):
     """Perceive, then plan: exact A* on the cost grid the learned perception model estimates from the image.
 
     The network (:mod:`learned.perception`) sees only the image, like the
-    policies; A* plans on its estimate with the goal marked free.  Like the
+    policies; A* plans on its estimate with the goal marked free.  A cell is
+    an obstacle where the network's obstacle probability p exceeds
+    ``threshold``; elsewhere its estimated cost is multiplied by
+    ``1 + risk * p``.  Like the
     policies' rollouts, each planned path is then driven on the true map: a
     path that enters a true obstacle, or cuts its corner, ends there as a
     COLLISION, and a path that arrives has its true cost.  A start the
@@ -194,10 +197,17 @@ class AStarLearnedMapPlanner(NetworkPlanner):
     description = "exact A* on the cost grid a learned perception network estimates from the image (perceive, then plan)"
     tags = frozenset({"learned", "needs_weights"})
 
-    def __init__(self, *, weights: str = "auto", device: str = "auto") -> None:
+    def __init__(self, *, weights: str = "auto", device: str = "auto", threshold: float = 0.5, risk: float = 0.0) -> None:
         from planners.astar import AStarPlanner
 
         super().__init__(weights=weights, device=device)
+        for name, value in (("threshold", threshold), ("risk", risk)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                raise ValueError(f"{name} must be a finite number; got {value!r}")
+        if not 0 < threshold < 1 or risk < 0:
+            raise ValueError(f"need 0 < threshold < 1 and risk >= 0; got threshold={threshold!r}, risk={risk!r}")
+        self.threshold = threshold
+        self.risk = risk
         self._astar = AStarPlanner()
 
     def estimated_costs(self, terrain: Terrain) -> np.ndarray:
@@ -205,7 +215,7 @@ class AStarLearnedMapPlanner(NetworkPlanner):
         from .perception import estimate_costs
 
         network, config, device = self._network(terrain)
-        return estimate_costs(network, config, terrain.image[None], device)[0]
+        return estimate_costs(network, config, terrain.image[None], device, self.threshold, self.risk)[0]
 
     def estimated_map(self, terrain: Terrain, cost: np.ndarray | None = None) -> Terrain:
         """``terrain``'s image with the estimated cost grid (``cost``, or the network's estimate)."""

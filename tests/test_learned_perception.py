@@ -53,6 +53,11 @@ def test_loss_is_obstacle_cross_entropy_plus_log_cost_error_on_free_cells():
 def test_estimate_blocks_positive_logits_and_never_costs_below_one():
     output = np.array([[[[0.3, -2.0, -0.1]], [[5.0, np.log(2.5), -3.0]]]])  # (1, 2, 1, 3)
     np.testing.assert_array_equal(costs_from_output(output), [[[np.inf, 2.5, 1.0]]])
+    p = 1 / (1 + np.exp(-output[0, 0, 0]))  # with a higher threshold the first cell is free, and doubt costs extra
+    expected = np.maximum(1.0, np.exp(output[0, 1, 0])) * (1 + 3.0 * p)
+    np.testing.assert_allclose(costs_from_output(output, threshold=0.6, risk=3.0)[0, 0], expected, rtol=1e-12)
+    with pytest.raises(ValueError, match="threshold"):
+        costs_from_output(output, threshold=1.0)
 
 
 def test_planning_on_the_true_map_is_exact(tiny):
