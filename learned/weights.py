@@ -28,6 +28,9 @@ from .models import NetworkConfig, trainable
 FORMAT = "roverbench-weights"
 FORMAT_VERSION = 1
 SHIPPED_DIR = Path(__file__).with_name("weights")
+#: The suites whose shipped weights ``weights="auto"`` picks from (the paper's two datasets); others, such as the
+#: mixture-trained ``*-mix64``, are chosen by name.
+AUTO_SUITES = ("grid64", "mars128")
 
 
 class WeightsError(ValueError):
@@ -241,15 +244,17 @@ def load_into(network: Any, weights: WeightsFile) -> int:
 def resolve(source: str | Path, model: str, image_channels: int, cell_px: int) -> WeightsFile:
     """Find the weights ``source`` names for ``model`` on maps with these image channels and ``cell_px``.
 
-    ``source`` is ``"auto"`` (the shipped weights of this model that fit the
-    map), a shipped suite (``"grid64"``) or name (``"dbcnn-grid64"``), or a
+    ``source`` is ``"auto"`` (the shipped weights of this model, for one of
+    :data:`AUTO_SUITES`, that fit the map), a shipped suite (``"grid64"``) or name (``"dbcnn-grid64"``), or a
     path to a ``.safetensors`` / ``.json`` file or their stem.
     """
     if str(source) == "auto":
         fitting = [
             w
             for w in shipped().values()
-            if w.model == model and w.config.image_channels == image_channels and w.config.cell_px == cell_px
+            if w.model == model
+            and w.name.removeprefix(f"{model}-") in AUTO_SUITES
+            and (w.config.image_channels, w.config.cell_px) == (image_channels, cell_px)
         ]
         if not fitting:
             raise WeightsError(

@@ -137,3 +137,18 @@ def test_load_network_runs_each_network_in_its_memory_format_in_eval_mode():
         assert not network.training and device == torch.device("cpu") and config == resolve("grid64", model, 1, 1).config
         assert all(p.is_contiguous(memory_format=memory_format(config)) for p in kernels)
         assert any(not p.is_contiguous() for p in kernels) == (model != "vin")
+
+
+def test_auto_picks_the_paper_suites_weights_and_others_go_by_name(tmp_path, monkeypatch):
+    """A second shipped set for the same maps (a mixture's) never changes what ``weights="auto"`` loads."""
+    import shutil
+
+    from learned import weights as weights_module
+
+    shipped_copy = tmp_path / "weights"
+    shutil.copytree(weights_module.SHIPPED_DIR, shipped_copy)
+    for suffix in (".safetensors", ".json"):
+        shutil.copy(shipped_copy / f"dbcnn-coord-ctx-grid64{suffix}", shipped_copy / f"dbcnn-coord-ctx-aaa64{suffix}")
+    monkeypatch.setattr(weights_module, "SHIPPED_DIR", shipped_copy)
+    assert weights_module.resolve("auto", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-grid64"
+    assert weights_module.resolve("aaa64", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-aaa64"
