@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
@@ -69,6 +70,8 @@ HISTORY_FIELDS = ("epoch", "epoch_seconds", "eval_seconds", "loss", *(f"{s}_{m}"
 POLICY_LOSS = "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)"
 PERCEPTION_LOSS = ("mean over cells of the obstacle logit's binary cross-entropy + mean over free cells of "
                    "(log cost - estimate)**2 + l2 * sum(weights**2)")  # fmt: skip
+#: metrics.png is redrawn after an epoch at most this often (drawing it took 2-7 s here) and always at the end.
+PLOT_INTERVAL_S = 60.0
 #: Early stopping: the least gain in best validation accuracy (0.2 points) over ``patience`` epochs that continues a run.
 MIN_GAIN = 0.002
 #: Fields of :class:`TrainConfig` a resume may change: how long to train and on what, not what is trained.
@@ -406,6 +409,7 @@ def fit(
     batches = -(-len(train_set) // config.batch_size)
     report = progress or _ignore
     step = Step(network, optimizer, net_config, device, config.l2, precision, config.grad_clip)
+    last_plot = -math.inf
     for epoch in range(first_epoch, config.epochs):
         if stop_reason(history, config.patience):
             break
@@ -445,6 +449,10 @@ def fit(
         }
         extra = {f"best.{name}": tensor for name, tensor in (best or {}).items()}
         checkpoint.save_checkpoint(out, network, optimizer, state, extra)
+        redraw = plot and time.perf_counter() - last_plot >= PLOT_INTERVAL_S
+        _write_history(out, history, redraw, best_epoch(history) if validation_set is not None else None)
+        last_plot = time.perf_counter() if redraw else last_plot
+    if history:
         _write_history(out, history, plot, best_epoch(history) if validation_set is not None else None)
     chosen = best_epoch(history) if validation_set is not None and history else len(history)
     weights = best if validation_set is not None and best is not None else network.state_dict()
