@@ -354,7 +354,7 @@ def fit(
     (:data:`learned.progress.Progress`) is told, per epoch, the optimiser
     steps done with the running loss, then the scores;
     ``callback(epoch, batch, batches)`` runs after every optimiser step;
-    ``plot=False`` skips redrawing metrics.png after each epoch.
+    ``plot=False`` never draws metrics.png.
     """
     out = Path(out)
     if not resume and (out / checkpoint.STATE).exists():
