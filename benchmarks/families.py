@@ -6,7 +6,7 @@
 For every (weights, dataset) pair: accuracy (ties), strict accuracy, success
 and %Opt of greedy rollouts from every stored start of the dataset's whole
 test split (``learned.evaluation``), and whether the dataset was among the
-weights' training data ("in mixture": its test split is still held out;
+weights' training data ("trained on": its test split is still held out;
 "unseen": the family was never trained on).  Datasets of one generator and
 seed share their maps, so a dataset whose hash is not among the weights'
 training data may still share maps with it if it was built with the same
@@ -51,7 +51,7 @@ def main() -> None:
             data = from_dataset(dataset, "test")
             network, config, device = load_network(weights, args.model, data.image_channels, data.cell_px, "cpu")
             scores = evaluate(network, config, data, device)
-            seen = "in mixture" if dataset_hash(dataset) in trained_on(sidecar) else "unseen"
+            seen = "trained on" if dataset_hash(dataset) in trained_on(sidecar) else "unseen"
             rows.append({"weights": weights, "dataset": directory, "seen": seen, **scores})
             print(f"  {weights:28s} {directory:22s} {seen:10s} {scores['accuracy']:8.1%} {scores['strict_accuracy']:7.1%} "
                   f"{scores['success']:7.1%} {scores['optimal']:6.1%} {scores['rollouts']:9d}")  # fmt: skip
