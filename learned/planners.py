@@ -169,6 +169,12 @@ PLANNER_CLASSES: dict[str, type[LearnedPlanner]] = {model.id: _planner_class(mod
 globals().update({cls.__name__: cls for cls in PLANNER_CLASSES.values()})
 
 
+#: The estimate's rule, chosen on the validation maps of the shipped weights' dataset (docs/models.md): of
+#: thresholds 0.3-0.5 and risk weights 0-8, these gave 77.7 % success there, against 73.1 % for 0.5 and 0.
+DEFAULT_THRESHOLD = 0.4
+DEFAULT_RISK = 4.0
+
+
 @dataclass(frozen=True, eq=False)
 class _Estimated:
     """What setup leaves: the true map (driven on, never planned on), the estimated one (goal free) and A*'s state on it."""
@@ -197,7 +203,9 @@ class AStarLearnedMapPlanner(NetworkPlanner):
     description = "exact A* on the cost grid a learned perception network estimates from the image (perceive, then plan)"
     tags = frozenset({"learned", "needs_weights"})
 
-    def __init__(self, *, weights: str = "auto", device: str = "auto", threshold: float = 0.5, risk: float = 0.0) -> None:
+    def __init__(
+        self, *, weights: str = "auto", device: str = "auto", threshold: float = DEFAULT_THRESHOLD, risk: float = DEFAULT_RISK
+    ) -> None:
         from planners.astar import AStarPlanner
 
         super().__init__(weights=weights, device=device)
