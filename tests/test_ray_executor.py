@@ -37,10 +37,10 @@ TESTS = Path(__file__).parent
 DETERMINISTIC = "dijkstra,astar,dstar_lite,theta_star,dbcnn-coord-ctx,prmstar:iterations=300"
 #: Columns that measure how a run went rather than what it found: timings, memory, processes, clocks, row ids.
 NOT_RESULTS = {"id", "created_at", "started_at", "finished_at", "setup_s", "planning_s", "prefix_s", "init_s", "worker_s",
-               "peak_rss_bytes", "rss_method", "cuda_peak_bytes", "worker_pid", "invocation_id"}  # fmt: skip
+               "peak_rss_bytes", "rss_method", "cuda_peak_bytes", "worker_pid", "invocation_id", "call_s", "cpu_s"}  # fmt: skip
 SECONDS = re.compile(r"\b\d+(\.\d+)? s\b")
 TIMING_METRICS = {"init_s", "peak_rss_mb", "per_rover_ms", "planning_ms", "setup_ms", "total_ms", "query_ms", "first20_ms",
-                  "total_time_ratio"}  # fmt: skip
+                  "total_time_ratio", "cpu_ms", "cpu_share", "contended_rate"}  # fmt: skip
 
 
 #: The broken planners registered here must not outlive the test that needs them.

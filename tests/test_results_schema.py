@@ -69,10 +69,10 @@ def test_a_schema_1_file_reads_back_as_it_was_written(stored: Path, tmp_path: Pa
     for a, b in zip(then["runs"], now["runs"], strict=True):
         assert {k: v for k, v in a.items() if k not in derived} == {k: v for k, v in b.items() if k not in derived}
         assert a["prefix_s"] == "" and float(a["first20_s"]) == float(a["setup_s"]) + float(a["planning_s"])
-    later = {"first20_ms", "cpu_share", "contended_rate"}
+    later = {"first20_ms", "cpu_ms", "cpu_share", "contended_rate"}
     same = [(a["metric"], a["value"]) for a in then["aggregates"] if a["metric"] not in later]
     assert same == [(b["metric"], b["value"]) for b in now["aggregates"] if b["metric"] not in later]
-    assert {"cpu_share", "contended_rate"} & {a["metric"] for a in then["aggregates"]} == set()  # not measured then
+    assert {"cpu_ms", "cpu_share", "contended_rate"} & {a["metric"] for a in then["aggregates"]} == set()  # not measured then
     assert CliRunner().invoke(cli, ["report", str(old), "--to", str(tmp_path / "report")]).exit_code == 0
     store = Store.open_existing(old)
     try:
