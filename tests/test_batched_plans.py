@@ -196,7 +196,8 @@ def test_judged_lengths_turns_and_clearances_are_those_of_each_path() -> None:
 def test_learned_failure_messages_are_made_when_read() -> None:
     world = terrain.make("grid-rects-v1", size=32, seed=8)
     free = np.argwhere(world.free)
-    plan = planners.make("vin").plan(world, tuple(free[0]), free[1::9])
+    # rollouts of at most 3 steps: the rovers farther than that from the goal fail, whatever the weights
+    plan = planners.make("vin", max_steps=3).plan(world, tuple(free[0]), free[1::9])
     failed = [k for k, status in enumerate(plan.statuses) if status is not Status.SOLVED]
     assert failed and sorted(plan.batch.messages) == failed and not isinstance(plan.batch.messages, dict)
     assert all(plan.rovers[k].message for k in failed)
