@@ -110,11 +110,11 @@ def _print_contention(console: Console, summary: Summary) -> None:
         for k in summary.ks:
             contended = summary.get(label, k, "contended_rate")
             if contended is not None and contended.value > 0:
-                cpu, wall = summary.get(label, k, "cpu_ms"), summary.get(label, k, "total_ms")
+                share = summary.get(label, k, "cpu_share")
                 console.print(
                     f"[yellow]{label}[/yellow] K={k}: {100 * contended.value:.0f} % of its tasks took over "
                     f"{CONTENTION_FACTOR:g} x their CPU time (they waited for a CPU: the machine was busy); "
-                    f"median CPU time {cpu.value:.3g} ms against {wall.value:.3g} ms wall",
+                    f"median CPU / wall of its calls {share.value:.2f}",
                     highlight=False, soft_wrap=True,
                 )  # fmt: skip
 
