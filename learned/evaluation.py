@@ -37,7 +37,11 @@ def greedy_action_maps(
 
 
 def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
-    """Accuracy, strict accuracy, success rate and %Opt of given action maps on ``data``."""
+    """Accuracy, strict accuracy, success rate and %Opt of given action maps on ``data``.
+
+    A cell whose action is ``policy_scores.NO_ACTION`` counts as wrong, and a
+    rover starting there fails without a rollout.
+    """
     hit, labelled = policy_scores.accuracy_counts(actions, data.action_mask)
     strict_hit, strict_labelled = policy_scores.strict_counts(actions, data.label)
     on_path = data.expert_path_cells()
@@ -45,10 +49,13 @@ def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
     path_strict_hit, _ = policy_scores.strict_counts(actions[on_path], data.label[on_path])
     solved = optimal = rollouts = 0
     for i in range(len(data)):
-        result = rollout(data.cost[i], actions[i], tuple(data.goals[i]), data.starts[i], paths=False)
-        solved += int(np.sum(result.codes == SOLVED))
-        optimal += policy_scores.optimal_counts(result.costs, data.optimal[i])[0]
-        rollouts += len(result.codes)
+        starts = data.starts[i]
+        # a rover without an action at its start is failed; on the way no NO_ACTION cell is met (a plan reaches every cell it passes)
+        result = rollout(data.cost[i], np.maximum(actions[i], 0), tuple(data.goals[i]), starts, paths=False)
+        success = (result.codes == SOLVED) & (actions[i][starts[:, 0], starts[:, 1]] != policy_scores.NO_ACTION)
+        solved += int(success.sum())
+        optimal += policy_scores.optimal_counts(np.where(success, result.costs, np.inf), data.optimal[i])[0]
+        rollouts += len(starts)
     return {
         "accuracy": hit / max(labelled, 1),
         "strict_accuracy": strict_hit / max(strict_labelled, 1),

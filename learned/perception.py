@@ -28,17 +28,15 @@ from torch.nn import functional as F
 
 from planners.dijkstra import cost_to_go
 from terrain import Terrain
+from terrain.perception import obstacle_recovery
 
-from . import policy_scores
+from .evaluation import score_actions
 from .models import NetworkConfig
 from .networks import memory_format
-from .rollout import SOLVED, rollout
 from .trainset import TrainingSet
 
 #: The cost of a flat free cell; no estimate is cheaper.
 MIN_COST = 1.0
-#: Per labelled cell of a start the estimate cannot reach: no action (the rollout is not even tried).
-NO_ACTION = -1
 
 
 def perception_loss(output: torch.Tensor, cost: torch.Tensor) -> torch.Tensor:
@@ -103,7 +101,7 @@ def with_free_goal(cost: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
 
 
 def planned_actions(costs: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """(N, h, w) the first move of an optimal path to each sample's goal on its estimated map; :data:`NO_ACTION` where none."""
+    """(N, h, w) the first move of an optimal path to each sample's goal on its estimated map; ``NO_ACTION`` (-1) where none."""
     actions = np.empty(costs.shape, dtype=np.int64)
     for i, (cost, goal) in enumerate(zip(costs, goals)):
         goal = (int(goal[0]), int(goal[1]))
@@ -121,33 +119,6 @@ def score_estimate(costs: np.ndarray, data: TrainingSet) -> dict:
 
     Any estimate is scored alike: the network's, or :func:`terrain.perceive`'s.
     """
-    actions = planned_actions(costs, data.goals)
-    planned = actions != NO_ACTION
-    moves = np.where(planned, actions, 0)  # a placeholder where there is no plan: those cells count as wrong
-    hit_cells = ((data.action_mask.astype(np.int64) >> moves) & 1).astype(bool) & planned
-    labelled = data.action_mask != 0
-    strict = (moves == data.label) & planned & (data.label >= 0)
-    solved = optimal = rollouts = 0
-    for i in range(len(data)):
-        starts = data.starts[i]
-        reachable = planned[i][starts[:, 0], starts[:, 1]]
-        result = rollout(data.cost[i], moves[i], tuple(data.goals[i]), starts, paths=False)
-        success = (result.codes == SOLVED) & reachable
-        solved += int(success.sum())
-        optimal += policy_scores.optimal_counts(np.where(success, result.costs, np.inf), data.optimal[i])[0]
-        rollouts += len(starts)
-    truth, estimate = ~np.isfinite(data.cost), ~np.isfinite(costs)
-    true_positive = int(np.sum(truth & estimate))
-    precision = true_positive / max(int(estimate.sum()), 1)
-    recall = true_positive / max(int(truth.sum()), 1)
-    return {
-        "accuracy": int(hit_cells[labelled].sum()) / max(int(labelled.sum()), 1),
-        "strict_accuracy": int(strict.sum()) / max(int((data.label >= 0).sum()), 1),
-        "success": solved / max(rollouts, 1),
-        "optimal": optimal / max(rollouts, 1),
-        "obstacle_precision": precision,
-        "obstacle_recall": recall,
-        "obstacle_f1": 2 * precision * recall / max(precision + recall, 1e-12),
-        "rollouts": rollouts,
-        "samples": len(data),
-    }
+    scores = score_actions(planned_actions(costs, data.goals), data)
+    recovered = obstacle_recovery(data.cost, costs)  # works on stacks of grids as on one
+    return {**scores, **{f"obstacle_{name}": recovered[name] for name in ("precision", "recall", "f1")}}

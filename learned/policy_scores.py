@@ -21,19 +21,25 @@ import numpy as np
 from planners.plan import Status
 from terrain.moves import at_optimum
 
+#: The action of a cell a policy has none for (a plan on an estimated map that does not reach it).
+NO_ACTION = -1
+
 
 def _fraction(hits: int, total: int) -> float:
     return float(hits) / total if total else float("nan")
 
 
 def accuracy_counts(actions: np.ndarray, action_mask: np.ndarray) -> tuple[int, int]:
-    """(correct, labelled): cells whose action's bit is set in the optimal-action mask, out of cells with any bit."""
+    """(correct, labelled): cells whose action's bit is set in the optimal-action mask, out of cells with any bit.
+
+    A negative action (:data:`NO_ACTION`: a plan that does not reach the cell) is never correct.
+    """
     actions = np.asarray(actions, dtype=np.int64)
     mask = np.asarray(action_mask, dtype=np.uint8)
     if actions.shape != mask.shape:
         raise ValueError(f"actions {actions.shape} and action masks {mask.shape} differ in shape")
     labelled = mask != 0
-    hit = (mask.astype(np.int64) >> actions) & 1
+    hit = ((mask.astype(np.int64) >> np.maximum(actions, 0)) & 1) * (actions >= 0)
     return int(hit[labelled].sum()), int(labelled.sum())
 
 

@@ -308,13 +308,7 @@ def _check_samples(splits: dict[str, TrainingSet]) -> None:
         raise TrainingError(f"the {', '.join(splits)} samples differ in image channels or cell_px")
 
 
-def _precision(config: TrainConfig, device: torch.device, resuming: Path | None) -> str:
-    """The precision to train in; ``auto`` continues a resumed run in the precision it began in."""
-    if config.precision == "auto" and resuming is not None and (resuming / checkpoint.STATE).is_file():
-        try:
-            return json.loads((resuming / checkpoint.STATE).read_text()).get("precision", "fp32")
-        except ValueError:
-            pass  # a damaged checkpoint: read_checkpoint says so below
+def _precision(config: TrainConfig, device: torch.device) -> str:
     try:
         return resolve_precision(config.precision, device)
     except PrecisionError as error:
@@ -375,7 +369,7 @@ def fit(
         device = resolve_device(config.device)
     except ValueError as error:
         raise TrainingError(str(error)) from None
-    precision = _precision(config, device, out if resume else None)
+    precision = _precision(config, device)
     net_config = model_config(config.model, train_set.image_channels, train_set.cell_px, config.vin_iterations)
     torch.manual_seed(config.seed)
     network = build_network(net_config)
@@ -396,6 +390,7 @@ def fit(
                 f"{out}: the checkpoint is of another run (different hyperparameters or dataset); use a new --out"
             )
         trained_in = document.get("precision", "fp32")  # runs from before the precision option were fp32
+        precision = trained_in if config.precision == "auto" else precision  # auto continues in the run's precision
         if trained_in != precision:
             raise TrainingError(f"{out}: the run trained in {trained_in}, this resume would use {precision}; "
                                 f"pass --precision {trained_in} to continue it")  # fmt: skip
