@@ -26,7 +26,7 @@ import numpy as np
 from planners.base import Planner, with_unplanned
 from planners.plan import CODE, Budget, Plan, RoverBatch, Status
 from terrain import Cell, Terrain
-from terrain.moves import action_between, cells_free, move_allowed, path_cost
+from terrain.moves import cells_free, drivable_length, path_cost
 
 from .inputs import terrain_input
 from .models import MODELS, PERCEPTION, Model
@@ -257,7 +257,7 @@ def drive(cost: np.ndarray, batch: RoverBatch) -> RoverBatch:
         if codes[k] == CODE[Status.NO_PATH]:
             codes[k], messages[k] = CODE[Status.NO_PLAN], "the learned map shows no path to the goal"
         elif codes[k] == CODE[Status.SOLVED]:
-            legal = drivable_cells(cost, path)
+            legal = drivable_length(cost, path)
             if legal < len(path):
                 codes[k], costs[k] = CODE[Status.COLLISION], np.inf
                 messages[k] = f"the path planned on the learned map is blocked at {tuple(int(v) for v in path[legal])}"
@@ -269,15 +269,3 @@ def drive(cost: np.ndarray, batch: RoverBatch) -> RoverBatch:
     offsets = np.concatenate([[0], np.cumsum(lengths)])
     points = np.concatenate(kept) if kept else batch.points[:0]
     return RoverBatch.build(batch.starts, codes, costs, offsets, points, batch.expansions, batch.samples, messages=messages)
-
-
-def drivable_cells(cost: np.ndarray, path: np.ndarray) -> int:
-    """How many leading cells of a cell path a rover can drive on ``cost``: up to, not including, its first illegal step."""
-    if len(path) == 0 or not np.isfinite(cost[int(path[0, 0]), int(path[0, 1])]):
-        return 0
-    for i in range(1, len(path)):
-        u, v = (int(path[i - 1, 0]), int(path[i - 1, 1])), (int(path[i, 0]), int(path[i, 1]))
-        action = action_between(u, v)
-        if action < 0 or not np.isfinite(cost[v]) or not move_allowed(cost, u[0], u[1], action):
-            return i
-    return len(path)

@@ -210,6 +210,22 @@ def path_violation(cost: np.ndarray, path: np.ndarray) -> str | None:
     return None
 
 
+def drivable_length(cost: np.ndarray, path: np.ndarray) -> int:
+    """How many leading cells of a cell path a rover can drive on ``cost``: up to, not including, its first illegal step.
+
+    :func:`path_violation` says why a whole path is illegal; this says how far it gets (a plan made on an
+    estimated map, driven on the true one).
+    """
+    if len(path) == 0 or not np.isfinite(cost[int(path[0, 0]), int(path[0, 1])]):
+        return 0
+    for i in range(1, len(path)):
+        u, v = (int(path[i - 1, 0]), int(path[i - 1, 1])), (int(path[i, 0]), int(path[i, 1]))
+        action = action_between(u, v)
+        if action < 0 or not np.isfinite(cost[v]) or not move_allowed(cost, u[0], u[1], action):
+            return i
+    return len(path)
+
+
 @array_helper
 def _block_sum(values, first, n):
     """numpy's sum of at most 128 values: eight running partial sums, then the rest in order."""

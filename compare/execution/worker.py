@@ -9,7 +9,7 @@ kept out of setup and planning times.
 Every planner gets the same thread budget (``threads``, 1 by default): the
 environment caps OpenMP and BLAS, numba is told directly, and torch, which
 may have read the environment before the cap (a planner imported it), gets
-``torch.set_num_threads`` once its planner is built.  The CPU time of the
+``torch.set_num_threads`` after its planner's warm-up call.  The CPU time of the
 planner's call (all threads of the worker) is measured beside its wall
 time, so that a task that waited for a CPU shows: its wall time is far
 above its CPU time.  Planners tagged ``out_of_process`` work in other
@@ -178,8 +178,8 @@ def run_task(task: Task, planners_built: dict[str, Planner], threads: int = 1) -
         if planner is None:
             began = time.perf_counter()
             planner = task.spec.build(task.device)
-            match_torch_threads(threads)
             planner.plan(world, task.goal, task.starts[:1], task.budget, task.seed)
+            match_torch_threads(threads)  # after the warm-up call: a planner may import torch only there
             init_seconds = time.perf_counter() - began
             planners_built[task.spec.label] = planner
         method = _reset_peak_rss()
