@@ -5,14 +5,18 @@
 
 The second form scores the learned estimate under each (threshold, risk)
 rule of ``astar-learned-map`` on the validation maps (10 % of the training
-split, never trained on), which is where its defaults were chosen.
+split, never trained on), which is where its defaults were chosen.  Each
+risk weight above 0 is also applied to ``terrain.perceive``'s map, its
+obstacles read as certain: the same margin beside obstacles, for fairness.
 
 For every test sample, each estimate of the cost grid from the image alone
 (``terrain.perceive``'s, the learned model's; and the true map as the
 ceiling) is planned on exactly, with the goal marked free, and the plan is
 driven on the true map from every stored start (``learned.perception.
 score_estimate``): accuracy of its first moves over every labelled cell,
-success, %Opt, and the estimate's obstacle precision, recall and F1.
+success, %Opt, the estimate's obstacle precision, recall and F1, and how the
+failed drives failed (no plan from the start, entering a true obstacle, or
+cutting the corner of one).
 """
 
 from __future__ import annotations
@@ -27,14 +31,44 @@ import torch
 import terrain
 from learned.datasets import open_dataset
 from learned.models import PERCEPTION
-from learned.perception import costs_from_output, network_outputs, score_estimate
+from learned.perception import costs_from_output, doubt, network_outputs, planned_actions, score_estimate
 from learned.trainset import from_dataset, training_splits
 from learned.weights import load_network
+from terrain.moves import ACTION_DELTAS, move_allowed
+
+FAILURES = ("no plan", "enters", "cuts corner")
 
 
 def classical_estimates(data, max_slope_deg: float | None) -> np.ndarray:
     limit = {"max_slope_deg": max_slope_deg} if max_slope_deg else {}
     return np.stack([terrain.perceive(image, cell_px=data.cell_px, **limit).cost for image in data.images])
+
+
+def failure_kinds(costs: np.ndarray, data) -> dict[str, float]:
+    """How the drives of plans on ``costs`` fail, as fractions of all drives: no plan at the start, entering a
+    true obstacle, or a diagonal move past one (the move rule forbids cutting its corner)."""
+    actions = planned_actions(costs, data.goals)
+    counts = dict.fromkeys(FAILURES, 0)
+    for truth, action, goal, starts in zip(data.cost, actions, data.goals, data.starts):
+        for r, c in starts:
+            if action[r, c] < 0:
+                counts["no plan"] += 1
+                continue
+            for _ in range(truth.size):  # a plan on a map reaches its goal without revisiting a cell
+                if (r, c) == tuple(goal):
+                    break
+                step = action[r, c]
+                if not move_allowed(truth, r, c, step):
+                    counts["enters" if not np.isfinite(truth[r + ACTION_DELTAS[step][0], c + ACTION_DELTAS[step][1]]) else "cuts corner"] += 1
+                    break
+                r, c = r + ACTION_DELTAS[step][0], c + ACTION_DELTAS[step][1]
+    drives = data.starts.shape[0] * data.starts.shape[1]
+    return {kind: count / drives for kind, count in counts.items()}
+
+
+def with_margin(costs: np.ndarray, risk: float) -> np.ndarray:
+    """A hard estimate under the learned rule's risk term, its obstacles read as certain (p = 1) and free cells as p = 0."""
+    return costs * (1.0 + risk * doubt((~np.isfinite(costs)).astype(np.float64)))
 
 
 def main() -> None:
@@ -53,19 +87,24 @@ def main() -> None:
     max_slope = dataset.manifest["generator"].get("params", {}).get("max_slope_deg")
     network, config, device = load_network(args.weights, PERCEPTION, data.image_channels, data.cell_px, "cpu")
     output = network_outputs(network, config, data.images, device)
-    estimates = {"true map": data.cost, "terrain.perceive": classical_estimates(data, max_slope)}
+    perceived = classical_estimates(data, max_slope)
+    estimates = {"true map": data.cost, "terrain.perceive": perceived}
+    for risk in sorted(set(args.risk) - {0.0}):
+        estimates[f"terrain.perceive, r={risk:g}"] = with_margin(perceived, risk)
     for threshold in args.threshold:
         for risk in args.risk:
             estimates[f"learned, t={threshold:g} r={risk:g}"] = costs_from_output(output, threshold, risk)
     rows = {}
     print(f"{args.dataset}: {len(data)} {args.split} samples, {data.starts.shape[1]} starts each")
-    print(f"  {'map planned on':26s} {'accuracy':>9s} {'success':>8s} {'%Opt':>6s} {'obst. P':>8s} {'obst. R':>8s} {'F1':>6s} {'s':>6s}")
+    print(f"  {'map planned on':26s} {'accuracy':>9s} {'success':>8s} {'%Opt':>6s} {'obst. P':>8s} {'obst. R':>8s} {'F1':>6s}"
+          + "".join(f" {kind:>11s}" for kind in FAILURES) + f" {'s':>6s}")  # fmt: skip
     for name, costs in estimates.items():
         started = time.perf_counter()
-        rows[name] = score_estimate(costs, data)
+        rows[name] = {**score_estimate(costs, data), **failure_kinds(costs, data)}
         r = rows[name]
         print(f"  {name:26s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
-              f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f} {time.perf_counter() - started:6.1f}")  # fmt: skip
+              f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f}" + "".join(f" {r[kind]:11.1%}" for kind in FAILURES)
+              + f" {time.perf_counter() - started:6.1f}")  # fmt: skip
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"args": vars(args), "scores": rows}, handle, indent=1)

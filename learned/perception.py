@@ -6,9 +6,10 @@ perception; this is the learned one, trained on the same expert datasets'
 true cost grids: per planning cell, an obstacle logit and the log of the
 traversal cost (:class:`learned.networks.PerceptionCNN`).  The estimate
 (:func:`costs_from_output`) is an obstacle where the obstacle probability p
-exceeds ``threshold``, else ``max(1, exp(log cost)) * (1 + risk * p)``: with
-``risk`` > 0 a planner pays for the doubt of a cell, and keeps away from
-cells that may be obstacles without giving them up.
+exceeds ``threshold``, else ``max(1, exp(log cost)) * (1 + risk * doubt)``,
+where a cell's doubt is the largest p of the cell and its four neighbours
+(:func:`doubt`): with ``risk`` > 0 a planner pays for passing beside cells
+that may be obstacles, without giving them up.
 
 The goal cell is always marked free in the estimate: a rover is sent to a
 goal known to be reachable, and a planner handed a blocked goal could only
@@ -28,7 +29,7 @@ from torch.nn import functional as F
 
 from planners.dijkstra import cost_to_go
 from terrain import Terrain
-from terrain.perception import obstacle_recovery
+from terrain.perception import obstacle_recovery, with_free_goal
 
 from .evaluation import score_actions
 from .models import NetworkConfig
@@ -51,6 +52,20 @@ def perception_loss(output: torch.Tensor, cost: torch.Tensor) -> torch.Tensor:
     return obstacle_loss + cost_loss
 
 
+def doubt(obstacle: np.ndarray) -> np.ndarray:
+    """(N, h, w) per cell, the largest obstacle probability of the cell and of its four neighbours.
+
+    A diagonal move is only allowed when the two cells beside it are free, and
+    both are four-neighbours of the cells it joins; a cell's own probability
+    alone would let a plan cut the corner of a likely obstacle for free.  On
+    the validation maps of the shipped weights most failed drives failed that
+    way (docs/models.md).
+    """
+    padded = np.pad(obstacle, ((0, 0), (1, 1), (1, 1)))
+    neighbours = (padded[:, 1:-1, 2:], padded[:, 1:-1, :-2], padded[:, 2:, 1:-1], padded[:, :-2, 1:-1])
+    return np.maximum.reduce((obstacle, *neighbours))
+
+
 def costs_from_output(output: np.ndarray, threshold: float = 0.5, risk: float = 0.0) -> np.ndarray:
     """(N, h, w) estimated cost grids from (N, 2, h, w) network outputs (the module doc gives the rule)."""
     if not 0 < threshold < 1 or not risk >= 0:
@@ -59,7 +74,7 @@ def costs_from_output(output: np.ndarray, threshold: float = 0.5, risk: float = 
     with np.errstate(over="ignore"):
         free_cost = np.maximum(MIN_COST, np.exp(output[:, 1]))
         obstacle = 1.0 / (1.0 + np.exp(-output[:, 0]))
-    return np.where(obstacle > threshold, np.inf, free_cost * (1.0 + risk * obstacle))
+    return np.where(obstacle > threshold, np.inf, free_cost * (1.0 + risk * doubt(obstacle)))
 
 
 def estimate_costs(
@@ -90,14 +105,6 @@ def network_outputs(
         return np.concatenate(out)
     finally:
         network.train(was_training)
-
-
-def with_free_goal(cost: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
-    """The estimate with the goal cell free (its estimated cost, or 1 where the estimate blocked it)."""
-    cost = cost.copy()
-    if not np.isfinite(cost[goal]):
-        cost[goal] = MIN_COST
-    return cost
 
 
 def planned_actions(costs: np.ndarray, goals: np.ndarray) -> np.ndarray:

@@ -170,9 +170,10 @@ globals().update({cls.__name__: cls for cls in PLANNER_CLASSES.values()})
 
 
 #: The estimate's rule, chosen on the validation maps of the shipped weights' dataset (docs/models.md): of
-#: thresholds 0.3-0.5 and risk weights 0-8, these gave 77.7 % success there, against 73.1 % for 0.5 and 0.
-DEFAULT_THRESHOLD = 0.4
-DEFAULT_RISK = 4.0
+#: thresholds 0.4-0.6 and risk weights 0-32, the highest validation success was 87.1 %; these are the smallest
+#: risk within a point of it (86.5 %, against 73.1 % without a risk term).
+DEFAULT_THRESHOLD = 0.5
+DEFAULT_RISK = 16.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,8 +192,8 @@ class AStarLearnedMapPlanner(NetworkPlanner):
     policies; A* plans on its estimate with the goal marked free.  A cell is
     an obstacle where the network's obstacle probability p exceeds
     ``threshold``; elsewhere its estimated cost is multiplied by
-    ``1 + risk * p``.  Like the
-    policies' rollouts, each planned path is then driven on the true map: a
+    ``1 + risk * doubt``, the doubt being the largest p of the cell and its
+    four neighbours (``learned.perception.doubt``).  Like the policies' rollouts, each planned path is then driven on the true map: a
     path that enters a true obstacle, or cuts its corner, ends there as a
     COLLISION, and a path that arrives has its true cost.  A start the
     estimate blocks, or one it cuts off from the goal, gets NO_PLAN.
@@ -231,7 +232,7 @@ class AStarLearnedMapPlanner(NetworkPlanner):
         return Terrain(cost, terrain.image, terrain.cell_px, terrain.meters_per_cell, {"estimated_by": PERCEPTION})
 
     def setup(self, terrain: Terrain, goal: Cell, budget: Budget, seed: int | None) -> _Estimated:
-        from .perception import with_free_goal
+        from terrain.perception import with_free_goal
 
         estimate = self.estimated_map(terrain, with_free_goal(self.estimated_costs(terrain), goal))
         return _Estimated(terrain, estimate, self._astar.setup(estimate, goal, budget, seed))

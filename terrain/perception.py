@@ -109,6 +109,18 @@ def perceive(
     return Terrain(cost, pixels, cell_px=int(cell_px), meters_per_cell=meters_per_cell, spec=spec)
 
 
+def with_free_goal(cost: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+    """An estimated cost grid with the goal cell free: its estimated cost, or 1 where the estimate blocked it.
+
+    A rover is sent to a goal known to be reachable; a planner handed a map
+    that blocks it could only refuse, which says nothing of the planner.
+    """
+    cost = cost.copy()
+    if not np.isfinite(cost[goal]):
+        cost[goal] = 1.0
+    return cost
+
+
 def obstacle_recovery(truth: Terrain | np.ndarray, estimate: Terrain | np.ndarray) -> dict[str, float]:
     """Per-cell precision, recall, F1 and IoU of the estimated obstacles against the true ones.
 

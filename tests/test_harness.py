@@ -395,6 +395,24 @@ def test_perceived_map_is_planned_on_but_paths_are_scored_on_the_truth(tmp_path:
     assert (np.frombuffer(data[2], dtype=data[0]) == 1.0).all()
 
 
+def test_a_perceived_map_that_blocks_the_goal_fails_the_rovers_not_the_task(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def walls_only(image: np.ndarray, cell_px: int, **limits: float) -> terrain.Terrain:  # every cell but row 0 blocked
+        cost = np.full((image.shape[1] // cell_px, image.shape[2] // cell_px), np.inf)
+        cost[0] = 1.0
+        return terrain.Terrain(cost, image, cell_px)
+
+    monkeypatch.setattr(terrain, "perceive", walls_only)
+    out = tmp_path / "blocked"
+    _run("--suite", SUITE, "--maps", "2", "--planners", "astar", "--map", "perceived", "--workers", "1", "--out", str(out))
+    db = out / "results.sqlite"
+    goals = _rows(db, "SELECT goal_row FROM queries")
+    assert any(row[0] != 0 for row in goals)  # some goals lie where the perceived map is blocked...
+    statuses = {row[0] for row in _rows(db, "SELECT status FROM results")}
+    assert statuses and "error" not in statuses  # ...and their tasks still ran, with the goal marked free
+    stored = _rows(db, "SELECT dtype, data FROM map_arrays WHERE map_index = 0 AND name = 'perceived_cost'")[0]
+    assert np.isinf(np.frombuffer(stored[1], dtype=stored[0])).sum() > 0  # the stored estimate is the perceived one
+
+
 def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pytest.MonkeyPatch) -> None:
     from compare.execution.runner import perceived_terrain
 

@@ -17,8 +17,10 @@ from learned.planners import AStarLearnedMapPlanner, drive
 from learned.training import TrainConfig, TrainingError, train
 from learned.trainset import from_dataset
 from learned.weights import WeightsError
+from planners.dijkstra import cost_to_go
 from planners.plan import CODE, RoverBatch, Status
-from terrain.moves import path_cost
+from terrain import Terrain
+from terrain.moves import ACTION_NAMES, path_cost
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +55,28 @@ def test_loss_is_obstacle_cross_entropy_plus_log_cost_error_on_free_cells():
 def test_estimate_blocks_positive_logits_and_never_costs_below_one():
     output = np.array([[[[0.3, -2.0, -0.1]], [[5.0, np.log(2.5), -3.0]]]])  # (1, 2, 1, 3)
     np.testing.assert_array_equal(costs_from_output(output), [[[np.inf, 2.5, 1.0]]])
-    p = 1 / (1 + np.exp(-output[0, 0, 0]))  # with a higher threshold the first cell is free, and doubt costs extra
-    expected = np.maximum(1.0, np.exp(output[0, 1, 0])) * (1 + 3.0 * p)
+    p = 1 / (1 + np.exp(-output[0, 0, 0]))  # with a higher threshold the first cell is free, and doubt costs extra:
+    doubt = np.array([max(p[0], p[1]), max(p), max(p[1], p[2])])  # a cell's own p or its neighbour's, whichever is larger
+    expected = np.maximum(1.0, np.exp(output[0, 1, 0])) * (1 + 3.0 * doubt)
     np.testing.assert_allclose(costs_from_output(output, threshold=0.6, risk=3.0)[0, 0], expected, rtol=1e-12)
     with pytest.raises(ValueError, match="threshold"):
         costs_from_output(output, threshold=1.0)
+
+
+def test_risk_keeps_a_plan_from_cutting_the_corner_of_a_doubtful_cell():
+    # 2 x 2: start top left, goal bottom right; the top right cell is free on the estimate but 30 % an obstacle,
+    # and the diagonal move the goal invites passes beside it (the move rule needs both side cells free)
+    logits = np.zeros((1, 2, 2, 2))  # log cost 0: every free cell costs 1
+    logits[0, 0] = -30.0
+    logits[0, 0, 0, 1] = np.log(0.3 / 0.7)
+    careful = costs_from_output(logits, threshold=0.5, risk=16.0)[0]
+    # the doubtful cell's four-neighbours share its doubt; the cell diagonal to it keeps its own (about 0)
+    np.testing.assert_allclose(careful, [[1 + 16 * 0.3] * 2, [1.0, 1 + 16 * 0.3]], rtol=1e-9)
+    goal = (1, 1)
+    heedless = cost_to_go(Terrain(costs_from_output(logits, threshold=0.5)[0]), goal).canonical_action[0, 0]
+    wary = cost_to_go(Terrain(careful), goal).canonical_action[0, 0]
+    assert ACTION_NAMES[heedless] == "SE"  # cuts the corner of the doubtful cell...
+    assert ACTION_NAMES[wary] == "S"  # ...which the risk term makes dearer than going round by the certain cell
 
 
 def test_planning_on_the_true_map_is_exact(tiny):

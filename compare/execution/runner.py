@@ -35,7 +35,8 @@ from planners import Budget, PlannerSpec
 from planners.child_processes import usable_cpus
 from planners.seeds import PLANNER_STREAM, int_seed, stream
 from planners.versions import package_version
-from terrain import Terrain
+from terrain import Cell, Terrain
+from terrain.perception import with_free_goal
 
 #: Maps whose first rovers' paths are stored for the report's figures (a suite may ask for more: :func:`figure_maps`);
 #: planners with a ``value_map`` hook are asked for it on these maps, at the goal the path figure draws (smallest K).
@@ -172,6 +173,17 @@ def perceived_terrain(truth: Terrain) -> Terrain:
     limit = truth.spec.get("params", {}).get("max_slope_deg")
     estimate = terrain.perceive(truth.image, cell_px=truth.cell_px, **({"max_slope_deg": limit} if limit else {}))
     return Terrain(estimate.cost, truth.image, truth.cell_px, truth.meters_per_cell, {"perceived": True, "source": truth.spec})
+
+
+def seen_for_goal(seen: Terrain, truth: Terrain, goal: Cell) -> Terrain:
+    """The map a classical planner gets for one goal: ``seen``, with the goal free where a perceived map blocked it.
+
+    The same goal rule as ``astar-learned-map``'s (``terrain.perception.with_free_goal``): the goal is known
+    to be reachable, so a perception that blocks it fails the rovers on the way there, not the whole task.
+    """
+    if seen is truth or np.isfinite(seen.cost[goal]):
+        return seen
+    return Terrain(with_free_goal(seen.cost, goal), seen.image, seen.cell_px, seen.meters_per_cell, seen.spec)
 
 
 def task_seed(seed: int, map_index: int, goal_index: int) -> int:
@@ -375,7 +387,7 @@ class Runner:
             queries = work.queries[key.goal_index]
             spec = specs[key.planner]
             # --map applies to classical planners; learned ones read the image and roll out in the true world
-            world = work.truth if map_seen(config.map_mode, spec.tags) == IMAGE else work.seen
+            world = work.truth if map_seen(config.map_mode, spec.tags) == IMAGE else seen_for_goal(work.seen, work.truth, queries.goal)
             yield Task(
                 key, spec, world, queries.goal, queries.starts[: key.k], budget,
                 task_seed(config.seed, key.map_index, key.goal_index), config.time_limit(key.k),
