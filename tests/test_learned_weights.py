@@ -152,3 +152,11 @@ def test_auto_picks_the_paper_suites_weights_and_others_go_by_name(tmp_path, mon
     monkeypatch.setattr(weights_module, "SHIPPED_DIR", shipped_copy)
     assert weights_module.resolve("auto", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-grid64"
     assert weights_module.resolve("aaa64", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-aaa64"
+
+
+def test_the_shipped_mixture_weights_go_by_name_only():
+    from learned import weights as weights_module
+
+    mixture = weights_module.resolve("mix64", "dbcnn-coord-ctx", 1, 1)
+    assert mixture.name == "dbcnn-coord-ctx-mix64" and len(mixture.sidecar["dataset"]["parts"]) == 4
+    assert weights_module.resolve("auto", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-grid64"
