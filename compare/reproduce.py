@@ -107,6 +107,10 @@ class Scale:
         return (self.grid_preset, self.grid_maps) if suite == "grid" else (self.mars_preset, self.mars_maps)
 
 
+#: Faithful DB-CNN at Adam's lr 2e-3 stalled near 57 % validation accuracy on the medium grid maps; at 5e-4 the
+#: same network passed 80 % (docs/reproduction.md, "--scale medium").
+FAITHFUL_DBCNN_LR = {"dbcnn": {"lr": 5e-4}}
+
 SCALES: dict[str, Scale] = {
     "tiny": Scale("tiny", "tiny-grid16", "tiny-mars64", grid_maps=14, mars_maps=7, epochs=1, vin_iterations=10,
                   batch_size=8, lr=2e-3, lr_decay=1.0, l2=1e-5, curve_samples=4, final_train_samples=None),
@@ -115,10 +119,10 @@ SCALES: dict[str, Scale] = {
                    recipes={"vin": {"vin_init": "random"}}),
     "medium": Scale("medium", "paper-grid64", "paper-mars128", grid_maps=4200, mars_maps=2800, epochs=80,
                     vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
-                    final_train_samples=1000, validation=0.1, patience=8),
+                    final_train_samples=1000, validation=0.1, patience=8, recipes=FAITHFUL_DBCNN_LR),
     "full": Scale("full", "paper-grid64", "paper-mars128", grid_maps=10_000, mars_maps=10_000, epochs=100,
                   vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
-                  final_train_samples=2000),
+                  final_train_samples=2000, recipes=FAITHFUL_DBCNN_LR),
 }  # fmt: skip
 
 
