@@ -193,9 +193,10 @@ class AStarLearnedMapPlanner(NetworkPlanner):
     an obstacle where the network's obstacle probability p exceeds
     ``threshold``; elsewhere its estimated cost is multiplied by
     ``1 + risk * doubt``, the doubt being the largest p of the cell and its
-    four neighbours (``learned.perception.doubt``).  Like the policies' rollouts, each planned path is then driven on the true map: a
-    path that enters a true obstacle, or cuts its corner, ends there as a
-    COLLISION, and a path that arrives has its true cost.  A start the
+    four neighbours (``learned.perception.doubt``).  Like the policies'
+    rollouts, each planned path is then driven on the true map: a path that
+    enters a true obstacle, or cuts its corner, ends there as a COLLISION,
+    and a path that arrives has its true cost.  A start the
     estimate blocks, or one it cuts off from the goal, gets NO_PLAN.
     """
 

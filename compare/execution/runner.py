@@ -175,13 +175,14 @@ def perceived_terrain(truth: Terrain) -> Terrain:
     return Terrain(estimate.cost, truth.image, truth.cell_px, truth.meters_per_cell, {"perceived": True, "source": truth.spec})
 
 
-def seen_for_goal(seen: Terrain, truth: Terrain, goal: Cell) -> Terrain:
+def seen_for_goal(seen: Terrain, goal: Cell) -> Terrain:
     """The map a classical planner gets for one goal: ``seen``, with the goal free where a perceived map blocked it.
 
     The same goal rule as ``astar-learned-map``'s (``terrain.perception.with_free_goal``): the goal is known
-    to be reachable, so a perception that blocks it fails the rovers on the way there, not the whole task.
+    to be reachable (on the true map it always is free), so a perception that blocks it fails the rovers on
+    the way there, not the whole task.
     """
-    if seen is truth or np.isfinite(seen.cost[goal]):
+    if np.isfinite(seen.cost[goal]):
         return seen
     return Terrain(with_free_goal(seen.cost, goal), seen.image, seen.cell_px, seen.meters_per_cell, seen.spec)
 
@@ -387,7 +388,7 @@ class Runner:
             queries = work.queries[key.goal_index]
             spec = specs[key.planner]
             # --map applies to classical planners; learned ones read the image and roll out in the true world
-            world = work.truth if map_seen(config.map_mode, spec.tags) == IMAGE else seen_for_goal(work.seen, work.truth, queries.goal)
+            world = work.truth if map_seen(config.map_mode, spec.tags) == IMAGE else seen_for_goal(work.seen, queries.goal)
             yield Task(
                 key, spec, world, queries.goal, queries.starts[: key.k], budget,
                 task_seed(config.seed, key.map_index, key.goal_index), config.time_limit(key.k),
