@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learned.checkpoint import read_checkpoint
+from learned.checkpoint import read_checkpoint, tensors_under
 from learned.datasets import open_dataset
 from learned.evaluation import greedy_action_maps
 from learned.models import NetworkConfig
 from learned.networks import build_network, memory_format
 from learned.policy_scores import accuracy_counts
-from learned.trainset import from_dataset, training_splits
+from learned.trainset import held_out_split
 from learned.weights import load_network
 
 
@@ -36,8 +36,7 @@ def checkpoint_network(directory: Path) -> tuple[torch.nn.Module, NetworkConfig]
     """The network of a training checkpoint: its best epoch's weights where kept, else the last epoch's."""
     tensors, document = read_checkpoint(directory)
     config = NetworkConfig(**document["network"])
-    kept = "best." if any(name.startswith("best.") for name in tensors) else "model."
-    state = {name[len(kept) :]: tensor for name, tensor in tensors.items() if name.startswith(kept)}
+    state = tensors_under(tensors, "best") or tensors_under(tensors, "model")
     network = build_network(config)
     network.load_state_dict(state, strict=True)
     return network.eval().to(memory_format=memory_format(config)), config
@@ -63,7 +62,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     dataset = open_dataset(args.dataset)
-    data = from_dataset(dataset, "test") if args.split == "test" else training_splits(dataset, 0.1)["validation"]
+    data = held_out_split(dataset, args.split)
     if args.checkpoint:
         network, config = checkpoint_network(args.checkpoint)
         device = torch.device("cpu")

@@ -32,9 +32,10 @@ import terrain
 from learned.datasets import open_dataset
 from learned.models import PERCEPTION
 from learned.perception import costs_from_output, doubt, network_outputs, planned_actions, score_estimate
-from learned.trainset import from_dataset, training_splits
+from learned.policy_scores import NO_ACTION
+from learned.rollout import COLLISION, CUTS_CORNER, ENTERS_OBSTACLE, failure_messages, rollout
+from learned.trainset import held_out_split
 from learned.weights import load_network
-from terrain.moves import ACTION_DELTAS, move_allowed
 
 FAILURES = ("no plan", "enters", "cuts corner")
 
@@ -44,24 +45,19 @@ def classical_estimates(data, max_slope_deg: float | None) -> np.ndarray:
     return np.stack([terrain.perceive(image, cell_px=data.cell_px, **limit).cost for image in data.images])
 
 
-def failure_kinds(costs: np.ndarray, data) -> dict[str, float]:
-    """How the drives of plans on ``costs`` fail, as fractions of all drives: no plan at the start, entering a
-    true obstacle, or a diagonal move past one (the move rule forbids cutting its corner)."""
-    actions = planned_actions(costs, data.goals)
+def failure_kinds(actions: np.ndarray, data) -> dict[str, float]:
+    """How the drives of planned ``actions`` fail on the true maps, as fractions of all drives: no plan at the start,
+    or the move the rollouts refuse (``learned.rollout.failure_messages``): into a true obstacle, or past its corner."""
     counts = dict.fromkeys(FAILURES, 0)
     for truth, action, goal, starts in zip(data.cost, actions, data.goals, data.starts):
-        for r, c in starts:
-            if action[r, c] < 0:
-                counts["no plan"] += 1
-                continue
-            for _ in range(truth.size):  # a plan on a map reaches its goal without revisiting a cell
-                if (r, c) == tuple(goal):
-                    break
-                step = action[r, c]
-                if not move_allowed(truth, r, c, step):
-                    counts["enters" if not np.isfinite(truth[r + ACTION_DELTAS[step][0], c + ACTION_DELTAS[step][1]]) else "cuts corner"] += 1
-                    break
-                r, c = r + ACTION_DELTAS[step][0], c + ACTION_DELTAS[step][1]
+        planned = action[starts[:, 0], starts[:, 1]] != NO_ACTION
+        counts["no plan"] += int((~planned).sum())
+        if planned.any():
+            driven = rollout(truth, np.maximum(action, 0), tuple(goal), starts[planned])
+            failed = failure_messages(truth, driven)
+            collided = failed.codes == COLLISION
+            counts["enters"] += int(np.sum(collided & (failed.reasons == ENTERS_OBSTACLE)))
+            counts["cuts corner"] += int(np.sum(collided & (failed.reasons == CUTS_CORNER)))
     drives = data.starts.shape[0] * data.starts.shape[1]
     return {kind: count / drives for kind, count in counts.items()}
 
@@ -83,7 +79,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     dataset = open_dataset(args.dataset)
-    data = from_dataset(dataset, "test") if args.split == "test" else training_splits(dataset, 0.1)["validation"]
+    data = held_out_split(dataset, args.split)
     max_slope = dataset.manifest["generator"].get("params", {}).get("max_slope_deg")
     network, config, device = load_network(args.weights, PERCEPTION, data.image_channels, data.cell_px, "cpu")
     output = network_outputs(network, config, data.images, device)
@@ -100,7 +96,8 @@ def main() -> None:
           + "".join(f" {kind:>11s}" for kind in FAILURES) + f" {'s':>6s}")  # fmt: skip
     for name, costs in estimates.items():
         started = time.perf_counter()
-        rows[name] = {**score_estimate(costs, data), **failure_kinds(costs, data)}
+        actions = planned_actions(costs, data.goals)
+        rows[name] = {**score_estimate(costs, data, actions), **failure_kinds(actions, data)}
         r = rows[name]
         print(f"  {name:26s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
               f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f}" + "".join(f" {r[kind]:11.1%}" for kind in FAILURES)

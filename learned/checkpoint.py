@@ -91,10 +91,15 @@ def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str,
     return load(data), document
 
 
+def tensors_under(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    """The checkpoint tensors named ``<prefix>.<name>``, by ``name``: a state dict (``model``, ``best``); empty if none."""
+    start = f"{prefix}."
+    return {name[len(start) :]: tensor for name, tensor in tensors.items() if name.startswith(start)}
+
+
 def restore(network: torch.nn.Module, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], document: dict) -> None:
     """Load model, optimizer and torch RNG state from a checkpoint read with :func:`read_checkpoint`."""
-    model_state = {name[len("model.") :]: t for name, t in tensors.items() if name.startswith("model.")}
-    network.load_state_dict(model_state, strict=True)
+    network.load_state_dict(tensors_under(tensors, "model"), strict=True)
     per_param: dict[int, dict[str, torch.Tensor]] = {}
     for name, tensor in tensors.items():
         if name.startswith("optimizer."):

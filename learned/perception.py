@@ -121,11 +121,12 @@ def evaluate_perception(network: torch.nn.Module, config: NetworkConfig, data: T
     return score_estimate(estimate_costs(network, config, data.images, device), data)
 
 
-def score_estimate(costs: np.ndarray, data: TrainingSet) -> dict:
+def score_estimate(costs: np.ndarray, data: TrainingSet, actions: np.ndarray | None = None) -> dict:
     """The policy scores of "plan on the estimated map ``costs``" on ``data``, and the estimate's obstacle precision/recall/F1.
 
     Any estimate is scored alike: the network's, or :func:`terrain.perceive`'s.
+    ``actions`` are its :func:`planned_actions`, for a caller that has them already.
     """
-    scores = score_actions(planned_actions(costs, data.goals), data)
+    scores = score_actions(planned_actions(costs, data.goals) if actions is None else actions, data)
     recovered = obstacle_recovery(data.cost, costs)  # works on stacks of grids as on one
     return {**scores, **{f"obstacle_{name}": recovered[name] for name in ("precision", "recall", "f1")}}

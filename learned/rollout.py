@@ -27,6 +27,8 @@ from terrain.moves import ACTION_LENGTHS, ACTION_NAMES, DELTA_COL, DELTA_ROW, mo
 
 #: Outcome codes of a rollout: the Plan's own status codes, so a batch takes them as they are.
 SOLVED, COLLISION, LOOP, STEP_LIMIT = (int(CODE[status]) for status in (Status.SOLVED, Status.COLLISION, Status.LOOP, Status.STEP_LIMIT))
+#: Why the move rule refused a COLLISION's last move (:attr:`FailureMessages.reasons`).
+LEAVES_MAP, ENTERS_OBSTACLE, CUTS_CORNER = 0, 1, 2
 _LENGTH = ACTION_LENGTHS.copy()
 
 
@@ -170,7 +172,7 @@ class FailureMessages(Mapping):
     ends: np.ndarray  # (n, 2) the last cell reached
     actions: np.ndarray  # (n,) the action tried last
     targets: np.ndarray  # (n, 2) the cell it would have entered
-    reasons: np.ndarray  # (n,) 0 leaves the map, 1 enters an obstacle, 2 cuts a corner
+    reasons: np.ndarray  # (n,) LEAVES_MAP, ENTERS_OBSTACLE or CUTS_CORNER
     moves: np.ndarray  # (n,) moves made
 
     def __len__(self) -> int:
@@ -203,5 +205,5 @@ def failure_messages(cost: np.ndarray, rollouts: Rollouts) -> FailureMessages:
     inside = (targets[:, 0] >= 0) & (targets[:, 0] < h) & (targets[:, 1] >= 0) & (targets[:, 1] < w)
     blocked = np.zeros(len(failed), dtype=bool)
     blocked[inside] = ~np.isfinite(cost[targets[inside, 0], targets[inside, 1]])
-    reasons = np.where(~inside, 0, np.where(blocked, 1, 2))
+    reasons = np.where(~inside, LEAVES_MAP, np.where(blocked, ENTERS_OBSTACLE, CUTS_CORNER))
     return FailureMessages(failed, rollouts.codes[failed], ends, actions, targets, reasons, rollouts.lengths[failed] - 1)

@@ -398,7 +398,7 @@ def fit(
         rng.bit_generator.state = document["numpy_rng"]
         history, first_epoch = document["history"], int(document["epoch"])
         init = document.get("init")
-        best = {name[len("best.") :]: t for name, t in tensors.items() if name.startswith("best.")} or None
+        best = checkpoint.tensors_under(tensors, "best") or None
     cells = train_set.action_mask != 0 if config.cells == "all" else train_set.expert_path_cells()
     scored = {name: data if name == "validation" else data.subset(spread_rows(len(data), config.eval_maps)) for name, data in splits.items()}
     batches = -(-len(train_set) // config.batch_size)

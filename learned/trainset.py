@@ -118,15 +118,36 @@ def training_splits(dataset: Dataset, validation: float, max_maps: int | None = 
     training-split maps: whole maps, drawn from the same distribution as the
     training maps and, like the test maps, never trained on.
     """
+    train, held_out = _training_maps(dataset, validation, max_maps)
+    splits = {"train": _samples_of_maps(dataset, train, "train")}
+    if len(held_out):
+        splits["validation"] = _samples_of_maps(dataset, held_out, "validation")
+    splits["test"] = from_dataset(dataset, "test")
+    return splits
+
+
+def held_out_split(dataset: Dataset, split: str, validation: float = 0.1) -> TrainingSet:
+    """The samples of a split no training pass sees: ``test``, or ``validation`` as :func:`training_splits` holds it out.
+
+    For scoring trained weights without loading the training maps.
+    """
+    if split == "test":
+        return from_dataset(dataset, "test")
+    if split != "validation":
+        raise ValueError(f"a held-out split is 'test' or 'validation'; got {split!r}")
+    held_out = _training_maps(dataset, validation)[1]
+    if not len(held_out):
+        raise ValueError(f"{dataset.directory}: a validation fraction of {validation} holds out no maps")
+    return _samples_of_maps(dataset, held_out, "validation")
+
+
+def _training_maps(dataset: Dataset, validation: float, max_maps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(maps trained on, maps held out for validation): the last ``validation`` fraction of the first ``max_maps``."""
     maps = dataset.indices("train")
     if max_maps is not None:
         maps = maps[:max_maps]
     held_out = validation_count(len(maps), validation)
-    splits = {"train": _samples_of_maps(dataset, maps[: len(maps) - held_out], "train")}
-    if held_out:
-        splits["validation"] = _samples_of_maps(dataset, maps[len(maps) - held_out :], "validation")
-    splits["test"] = from_dataset(dataset, "test")
-    return splits
+    return maps[: len(maps) - held_out], maps[len(maps) - held_out :]
 
 
 def _samples_of_maps(dataset: Dataset, maps: np.ndarray, split: str) -> TrainingSet:

@@ -15,7 +15,7 @@ from compare.cli.main import cli
 from learned.datasets import DatasetConfig, build_dataset, open_dataset, preset
 from learned.precision import PrecisionError, resolve_precision
 from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
-from learned.trainset import from_dataset, training_splits
+from learned.trainset import from_dataset, held_out_split, training_splits
 
 TIME_FIELDS = ("epoch_seconds", "eval_seconds")
 
@@ -161,6 +161,11 @@ def test_validation_maps_are_whole_training_maps_never_trained_on(tiny):
     fitted_maps = {image.tobytes() for image in fitted.images}
     assert not any(image.tobytes() in fitted_maps for image in held_out.images)
     assert "validation" not in training_splits(open_dataset(directory), validation=0.0)
+    alone = held_out_split(open_dataset(directory), "validation", 0.25)  # the same maps, without loading the others
+    assert np.array_equal(alone.images, held_out.images) and np.array_equal(alone.goals, held_out.goals)
+    assert np.array_equal(held_out_split(open_dataset(directory), "test").images, splits["test"].images)
+    with pytest.raises(ValueError, match="held-out split"):
+        held_out_split(open_dataset(directory), "train")
 
 
 def test_patience_stops_a_flat_run_and_keeps_the_best_validation_epoch(tiny, tmp_path):
