@@ -22,24 +22,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from learned.checkpoint import read_checkpoint, tensors_under
+from learned.checkpoint import checkpoint_network
 from learned.datasets import open_dataset
 from learned.evaluation import greedy_action_maps
-from learned.models import NetworkConfig
-from learned.networks import build_network, memory_format
 from learned.policy_scores import accuracy_counts
 from learned.trainset import held_out_split
 from learned.weights import load_network
-
-
-def checkpoint_network(directory: Path) -> tuple[torch.nn.Module, NetworkConfig]:
-    """The network of a training checkpoint: its best epoch's weights where kept, else the last epoch's."""
-    tensors, document = read_checkpoint(directory)
-    config = NetworkConfig(**document["network"])
-    state = tensors_under(tensors, "best") or tensors_under(tensors, "model")
-    network = build_network(config)
-    network.load_state_dict(state, strict=True)
-    return network.eval().to(memory_format=memory_format(config)), config
 
 
 def goal_distance(shape: tuple[int, int], goal: np.ndarray) -> np.ndarray:
@@ -64,7 +52,7 @@ def main() -> None:
     dataset = open_dataset(args.dataset)
     data = held_out_split(dataset, args.split)
     if args.checkpoint:
-        network, config = checkpoint_network(args.checkpoint)
+        network, config, _ = checkpoint_network(args.checkpoint)
         device = torch.device("cpu")
     else:
         network, config, device = load_network(args.weights, args.model, data.image_channels, data.cell_px, "cpu")

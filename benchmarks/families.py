@@ -2,8 +2,13 @@
 
     python benchmarks/families.py --model dbcnn-coord-ctx --weights dbcnn-coord-ctx-grid64 dbcnn-coord-ctx-mix64 \\
         --dataset data/mix/rects64 data/mix/random64 data/mix/maze64 data/mix/vin64 --json families.json
+    python benchmarks/families.py --model vin --checkpoint runs/vin-mix64 --dataset data/mix/maze64
 
-For every (weights, dataset) pair: accuracy (ties), strict accuracy, success
+The networks are trained weights (``--weights``: shipped names or files),
+training runs still going (``--checkpoint``: their directories; the best
+validation epoch's weights where a run keeps them, else the last epoch's),
+or both.
+For every (network, dataset) pair: accuracy (ties), strict accuracy, success
 and %Opt of greedy rollouts from every stored start of the dataset's whole
 test split (``learned.evaluation``), and whether the dataset was among the
 weights' training data ("trained on": its test split is still held out;
@@ -18,46 +23,60 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Iterator
+from pathlib import Path
 
 import torch
 
+from learned.checkpoint import checkpoint_network
 from learned.datasets import open_dataset
 from learned.evaluation import evaluate
-from learned.trainset import dataset_hash, from_dataset
+from learned.models import NetworkConfig
+from learned.trainset import TrainingSet, dataset_hash, from_dataset
 from learned.weights import find, load_network
 
 
-def trained_on(sidecar: dict) -> set[str]:
-    """The content hashes of the datasets the weights were trained on (the parts of a mixture)."""
-    source = sidecar.get("dataset") or {}
+def trained_on(source: dict) -> set[str]:
+    """The content hashes of the datasets in a sidecar's or checkpoint's training-data record (a mixture's parts)."""
     return {part["sha256"] for part in source.get("parts", [source]) if "sha256" in part}
+
+
+def networks(args: argparse.Namespace, data: TrainingSet) -> Iterator[tuple[str, torch.nn.Module, NetworkConfig, set[str]]]:
+    """(name, network, config, hashes of its training datasets) of every ``--weights`` or ``--checkpoint``."""
+    for weights in args.weights:
+        network, config, _ = load_network(weights, args.model, data.image_channels, data.cell_px, "cpu")
+        yield weights, network, config, trained_on(find(weights, args.model).sidecar.get("dataset") or {})
+    for directory in args.checkpoint:
+        network, config, document = checkpoint_network(directory)
+        yield str(directory), network, config, trained_on(document["data"]["train"])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--model", required=True)
-    parser.add_argument("--weights", nargs="+", required=True, help="shipped names or files")
+    parser.add_argument("--weights", nargs="+", default=[], help="shipped names or files")
+    parser.add_argument("--checkpoint", nargs="+", type=Path, default=[], help="directories of training runs")
     parser.add_argument("--dataset", nargs="+", required=True)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    if not args.weights and not args.checkpoint:
+        parser.error("name the networks: --weights, --checkpoint or both")
     torch.set_num_threads(args.threads)
     rows = []
     print(f"  {'weights':28s} {'dataset':22s} {'seen':10s} {'accuracy':>9s} {'strict':>7s} {'success':>8s} {'%Opt':>6s} {'rollouts':>9s}")
-    for weights in args.weights:
-        sidecar = find(weights, args.model).sidecar
-        for directory in args.dataset:
-            dataset = open_dataset(directory)
-            data = from_dataset(dataset, "test")
-            network, config, device = load_network(weights, args.model, data.image_channels, data.cell_px, "cpu")
-            scores = evaluate(network, config, data, device)
-            seen = "trained on" if dataset_hash(dataset) in trained_on(sidecar) else "unseen"
+    for directory in args.dataset:
+        dataset = open_dataset(directory)
+        data = from_dataset(dataset, "test")
+        for weights, network, config, hashes in networks(args, data):
+            scores = evaluate(network, config, data, torch.device("cpu"))
+            seen = "trained on" if dataset_hash(dataset) in hashes else "unseen"
             rows.append({"weights": weights, "dataset": directory, "seen": seen, **scores})
             print(f"  {weights:28s} {directory:22s} {seen:10s} {scores['accuracy']:8.1%} {scores['strict_accuracy']:7.1%} "
                   f"{scores['success']:7.1%} {scores['optimal']:6.1%} {scores['rollouts']:9d}")  # fmt: skip
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"args": vars(args), "rows": rows}, handle, indent=1)
+            json.dump({"args": vars(args), "rows": rows}, handle, indent=1, default=str)
 
 
 if __name__ == "__main__":

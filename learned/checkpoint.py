@@ -20,6 +20,9 @@ from typing import Any
 import torch
 from safetensors.torch import load, save
 
+from .models import NetworkConfig
+from .networks import build_network, memory_format
+
 FORMAT = "roverbench-checkpoint"
 FORMAT_VERSION = 1
 TENSORS, STATE = "checkpoint.safetensors", "checkpoint.json"
@@ -95,6 +98,20 @@ def tensors_under(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, to
     """The checkpoint tensors named ``<prefix>.<name>``, by ``name``: a state dict (``model``, ``best``); empty if none."""
     start = f"{prefix}."
     return {name[len(start) :]: tensor for name, tensor in tensors.items() if name.startswith(start)}
+
+
+def checkpoint_network(directory: Path) -> tuple[torch.nn.Module, NetworkConfig, dict[str, Any]]:
+    """The network of the training run in ``directory``, in eval mode on the CPU, with its config and JSON state.
+
+    Its best validation epoch's weights where the run keeps them, else the last
+    epoch's: what ``compare train`` would save if it stopped now, so a run still
+    going can be scored without waiting for its end.
+    """
+    tensors, document = read_checkpoint(directory)
+    config = NetworkConfig(**document["network"])
+    network = build_network(config)
+    network.load_state_dict(tensors_under(tensors, "best") or tensors_under(tensors, "model"), strict=True)
+    return network.eval().to(memory_format=memory_format(config)), config, document
 
 
 def restore(network: torch.nn.Module, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], document: dict) -> None:

@@ -12,6 +12,7 @@ from click.testing import CliRunner
 from safetensors.torch import load_file
 
 from compare.cli.main import cli
+from learned.checkpoint import checkpoint_network
 from learned.datasets import DatasetConfig, build_dataset, open_dataset, preset
 from learned.precision import PrecisionError, resolve_precision
 from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
@@ -199,6 +200,10 @@ def test_the_saved_weights_are_the_best_validation_epoch(tiny, tmp_path):
     assert all(torch.equal(weights[name], checkpoint_tensors[f"best.{name}"]) for name in weights)
     if chosen < len(history):  # then the kept weights are not the last epoch's
         assert not all(torch.equal(weights[name], checkpoint_tensors[f"model.{name}"]) for name in weights)
+    # a run's checkpoint, read before its end, gives the network those weights would
+    network, config, document = checkpoint_network(tmp_path / "run")
+    assert config.arch == "dcnn" and not network.training and document["epoch"] == len(history)
+    assert all(torch.equal(tensor, weights[name]) for name, tensor in network.state_dict().items())
 
 
 def test_precision_is_recorded_and_a_resume_in_another_precision_is_refused(tiny, tmp_path):
