@@ -412,6 +412,15 @@ def test_a_perceived_map_that_blocks_the_goal_fails_the_rovers_not_the_task(tmp_
     stored = _rows(db, "SELECT dtype, data FROM map_arrays WHERE map_index = 0 AND name = 'perceived_cost'")[0]
     assert np.isinf(np.frombuffer(stored[1], dtype=stored[0])).sum() > 0  # the stored estimate is the perceived one
 
+    # a store from before this rule ended those tasks in an error: it is refused, not resumed into this one
+    key = json.loads(_rows(db, "SELECT key_json FROM experiment")[0][0])
+    del key["perceived_goal"]
+    with sqlite3.connect(db) as connection:
+        connection.execute("UPDATE experiment SET key_json = ?", (json.dumps(key, sort_keys=True),))
+    again = CliRunner().invoke(cli, ["run", "--suite", SUITE, "--maps", "2", "--planners", "astar", "--map", "perceived",
+                                     "--workers", "1", "--out", str(out)])  # fmt: skip
+    assert again.exit_code == 2 and 'perceived_goal null there, "free" now' in again.output
+
 
 def test_perception_uses_the_slope_limit_the_map_was_made_with(monkeypatch: pytest.MonkeyPatch) -> None:
     from compare.execution.runner import perceived_terrain

@@ -90,6 +90,9 @@ class RunConfig:
             "map_mode": self.map_mode,
             # only when set, so that the experiments stored before the count budget existed still resume
             **({"budget_count": self.budget_count} if self.budget_count is not None else {}),
+            # a perceived map's blocked goal is marked free (seen_for_goal); stores from before that rule ended
+            # such tasks in an error instead, so they must not resume into this one
+            **({"perceived_goal": "free"} if self.map_mode == PERCEIVED else {}),
         }
 
     def time_limit(self, k: int) -> float:
