@@ -7,6 +7,23 @@ from pathlib import Path
 import numpy as np
 
 
+def _fit_shares(axis, values: list[float]) -> None:
+    """Scale a panel of shares (accuracy, success) from a tenth below its lowest value to 1.
+
+    Not from 0: curves of a run between 95 and 99 % were flat lines at the
+    top of a 0-1 panel, and where they levelled off could not be seen.
+    """
+    finite = [v for v in values if v is not None and np.isfinite(v)]
+    low = np.floor(10 * (min(finite, default=0.0) - 0.02)) / 10
+    axis.set_ylim(max(0.0, low), 1.01)
+
+
+def _integer_epochs(axis) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    axis.xaxis.set_major_locator(MaxNLocator(integer=True))
+
+
 def plot_history(history: list[dict], path: str | Path, best_epoch: int | None = None) -> None:
     """Loss, accuracy, success rate and epoch time per epoch, for every scored split, as one PNG.
 
@@ -34,10 +51,11 @@ def plot_history(history: list[dict], path: str | Path, best_epoch: int | None =
             axis.axvline(best_epoch, color="gray", linestyle="--", linewidth=1, label=f"weights kept (epoch {best_epoch})")
         axis.set_title(title)
         axis.set_xlabel("epoch")
+        _integer_epochs(axis)
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
-    for axis in (axes[0, 1], axes[1, 0]):
-        axis.set_ylim(0.0, 1.02)
+    for axis, (_, _, series) in zip((axes[0, 1], axes[1, 0]), panels[1:3]):
+        _fit_shares(axis, [row[key] for row in history for key, _ in series])
     last = history[-1]["epoch"]
     figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation accuracy)" if best_epoch else ""))
     figure.savefig(path, dpi=110)
@@ -83,8 +101,8 @@ def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: st
         axis.set_xlabel("epoch")
         axis.set_xticks(range(1, last + 1, max(1, last // 10)))
         axis.grid(alpha=0.3)
-    for axis in axes[1:]:
-        axis.set_ylim(0.0, 1.02)
+    for axis, (key, _) in zip(axes[1:], panels[1:]):
+        _fit_shares(axis, [row[key] for history in histories.values() for row in history])
     # below the panels: inside one, the legend hid the curves of the runs that start lowest
     figure.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(histories), fontsize=8)
     if title:
