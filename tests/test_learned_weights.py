@@ -154,9 +154,13 @@ def test_auto_picks_the_paper_suites_weights_and_others_go_by_name(tmp_path, mon
     assert weights_module.resolve("aaa64", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-aaa64"
 
 
-def test_the_shipped_mixture_weights_go_by_name_only():
+@pytest.mark.parametrize("model", ["dbcnn-coord-ctx", "vin"])
+def test_the_shipped_mixture_weights_go_by_name_only(model):
     from learned import weights as weights_module
 
-    mixture = weights_module.resolve("mix64", "dbcnn-coord-ctx", 1, 1)
-    assert mixture.name == "dbcnn-coord-ctx-mix64" and len(mixture.sidecar["dataset"]["parts"]) == 4
-    assert weights_module.resolve("auto", "dbcnn-coord-ctx", 1, 1).name == "dbcnn-coord-ctx-grid64"
+    mixture = weights_module.resolve("mix64", model, 1, 1)
+    assert mixture.name == f"{model}-mix64" and len(mixture.sidecar["dataset"]["parts"]) == 4
+    assert weights_module.resolve("auto", model, 1, 1).name == f"{model}-grid64"
+    network = network_from_weights(mixture)  # hash and shapes check out
+    if model == "vin":  # rebuilt with the K it was trained with, twice the grid VIN's, for the mazes' long paths
+        assert network.iterations == mixture.config.vin_iterations == 160
