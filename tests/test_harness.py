@@ -409,6 +409,11 @@ def test_a_perceived_map_that_blocks_the_goal_fails_the_rovers_not_the_task(tmp_
     assert any(row[0] != 0 for row in goals)  # some goals lie where the perceived map is blocked...
     statuses = {row[0] for row in _rows(db, "SELECT status FROM results")}
     assert statuses and "error" not in statuses  # ...and their tasks still ran, with the goal marked free
+    # starts off row 0 are free on the true map but blocked on the perceived one: a failure to plan, not a bad query
+    blocked = _rows(db, "SELECT r.status, r.message FROM results r JOIN runs ON r.run_id = runs.id JOIN queries q"
+                        " ON (q.map_index, q.goal_index, q.rover_index) = (runs.map_index, runs.goal_index, r.rover_index)"
+                        " WHERE q.start_row != 0")  # fmt: skip
+    assert blocked and all(status == "no_plan" and "perceived map blocks this start" in message for status, message in blocked)
     stored = _rows(db, "SELECT dtype, data FROM map_arrays WHERE map_index = 0 AND name = 'perceived_cost'")[0]
     assert np.isinf(np.frombuffer(stored[1], dtype=stored[0])).sum() > 0  # the stored estimate is the perceived one
 

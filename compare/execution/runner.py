@@ -31,7 +31,7 @@ from compare.results.store import Store
 from compare.suites.map_modes import IMAGE, PERCEIVED, map_seen
 from compare.suites.queries import GoalQueries
 from compare.suites.registry import FixedProblems, Suite
-from planners import Budget, PlannerSpec
+from planners import Budget, PlannerSpec, Status
 from planners.child_processes import usable_cpus
 from planners.seeds import PLANNER_STREAM, int_seed, stream
 from planners.versions import package_version
@@ -188,6 +188,21 @@ def seen_for_goal(seen: Terrain, goal: Cell) -> Terrain:
     if np.isfinite(seen.cost[goal]):
         return seen
     return Terrain(with_free_goal(seen.cost, goal), seen.image, seen.cell_px, seen.meters_per_cell, seen.spec)
+
+
+def perception_blocked_starts(scored: ScoredRovers) -> ScoredRovers:
+    """Rovers of a planner that planned on a perceived map: a start it called INVALID becomes NO_PLAN.
+
+    Every start of a task is free on the true map, so a start the perceived map
+    blocks is the perception's failure to plan, not a bad query: the status
+    ``astar-learned-map`` gives the same start on its own estimate.
+    """
+    blocked = [status == Status.INVALID.value for status in scored.status]
+    if not any(blocked):
+        return scored
+    status = [Status.NO_PLAN.value if b else s for s, b in zip(scored.status, blocked)]
+    message = [("the perceived map blocks this start" + (f": {m}" if m else "")) if b else m for m, b in zip(scored.message, blocked)]
+    return replace(scored, status=status, message=message)
 
 
 def task_seed(seed: int, map_index: int, goal_index: int) -> int:
@@ -404,6 +419,8 @@ class Runner:
         work = self.work[key.map_index]
         started = time.perf_counter()
         result, scored = score_task(work, key, result)
+        if map_seen(self.config.map_mode, task.spec.tags) == PERCEIVED:
+            scored = perception_blocked_starts(scored)
         outcome.score_s += time.perf_counter() - started
         started = time.perf_counter()
         paths = _sample_paths(result, key, work.sample_goals)
