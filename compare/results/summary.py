@@ -144,14 +144,20 @@ def _query_values(q: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     }
 
 
+def total_seconds(r: dict[str, np.ndarray]) -> np.ndarray:
+    """A task's time: its planner's shared setup plus the planning of all of its rovers."""
+    return r["setup_s"] + r["planning_s"]
+
+
 def _task_values(r: dict[str, np.ndarray], budget_s: float | None) -> dict[str, np.ndarray]:
-    used = (r["setup_s"] + r["planning_s"]) / ((r["k"] + 1) * budget_s) if budget_s else np.full(len(r["k"]), np.nan)
+    total = total_seconds(r)
+    used = total / ((r["k"] + 1) * budget_s) if budget_s else np.full(len(r["k"]), np.nan)
     return {
         "setup_ms": r["setup_s"] * 1e3,
         "planning_ms": r["planning_s"] * 1e3,
-        "total_ms": (r["setup_s"] + r["planning_s"]) * 1e3,
+        "total_ms": total * 1e3,
         "per_rover_ms": r["planning_s"] / r["k"] * 1e3,
-        "query_ms": (r["setup_s"] + r["planning_s"]) / r["k"] * 1e3,
+        "query_ms": total / r["k"] * 1e3,
         "first20_ms": (r["setup_s"] + np.where(np.isnan(r["prefix_s"]), r["planning_s"], r["prefix_s"])) * 1e3,
         "init_s": np.where(r["init_s"] > 0, r["init_s"], np.nan),
         "expansions_per_task": r["expansions"],
@@ -268,8 +274,8 @@ def _paired(summary: Summary, label: str, k: int, family: str, queries: dict, ru
     mine_t = _select(runs, in_t & done & (runs["label"] == label) & (runs["k"] == k))
     base_t = _select(runs, in_t & done & (runs["label"] == summary.baseline) & (runs["k"] == k))
     ia, ib = _pair_index(mine_t, base_t, ("map_index", "goal_index"))
-    total_a = (mine_t["setup_s"] + mine_t["planning_s"])[ia]
-    total_b = (base_t["setup_s"] + base_t["planning_s"])[ib]
+    total_a = total_seconds(mine_t)[ia]
+    total_b = total_seconds(base_t)[ib]
     keep = (total_a > 0) & (total_b > 0)
     if keep.any():
         cluster = position[mine_t["map_index"][ia][keep].astype(int)]
