@@ -8,7 +8,7 @@ import numpy as np
 
 
 def _fit_shares(axis, values: list[float]) -> None:
-    """Scale a panel of shares (accuracy, success) from a tenth below its lowest value to 1.
+    """Scale a panel of shares (accuracy, success) from the multiple of 0.1 just below its lowest value, to 1.
 
     Not from 0: curves of a run between 95 and 99 % were flat lines at the
     top of a 0-1 panel, and where they levelled off could not be seen.
