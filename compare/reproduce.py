@@ -61,6 +61,11 @@ PAPER_TABLE = {
         "dcnn": {"Acc1": 13.0, "Acc2": 12.7, "SR1": 1.1, "SR2": 1.3, "ET": 40.8},
     },
 }
+
+#: The order the networks are trained in on each dataset: the paper's four first, then the variants, so that a
+#: reproduction cut short (a long scale on a CPU) already has the networks of the paper's own comparison.
+TRAINING_ORDER = tuple(sorted(MODELS, key=lambda model: model not in PAPER_TABLE["grid"]))
+
 SUITE_TITLES = {"grid": "Grid maps", "mars": "Martian images"}
 
 
@@ -475,7 +480,7 @@ def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progre
         step(f"dataset/{suite}", dataset / "manifest.json", build_dataset_step, scale, suite, dataset, workers, progress,
              executor, ray_address)  # fmt: skip
         scores[suite] = {}
-        for model in MODELS:
+        for model in TRAINING_ORDER:
             run = runs / model
             step(f"train/{suite}/{model}", run / "weights.json", train_step, scale, model, dataset, run, device, progress)
             result = out / "eval" / suite / f"{model}.json"

@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from compare.cli.main import cli
-from compare.reproduce import MODELS, PAPER_TABLE, SCALES, STEP_LOG, ReproduceError, reproduce
+from compare.reproduce import MODELS, PAPER_TABLE, SCALES, STEP_LOG, SUITES, ReproduceError, reproduce
 
 PNG = b"\x89PNG\r\n\x1a\n"
 ARTEFACTS = (
@@ -118,6 +118,15 @@ def test_second_invocation_redoes_nothing(tiny):
     assert re.search(r"^0 steps run, 34 already done", output, re.M), output
     assert (out / STEP_LOG).read_text() == log_before
     assert {p: p.stat().st_mtime_ns for p in times} == times
+
+
+def test_the_papers_networks_train_first_on_each_dataset(tiny):
+    """A reproduction cut short has the paper's own comparison before the variants it does not report."""
+    out, _ = tiny
+    steps = list(json.loads((out / STEP_LOG).read_text()))  # in the order they finished
+    for suite in SUITES:
+        trained = [name.rsplit("/", 1)[1] for name in steps if name.startswith(f"train/{suite}/")]
+        assert sorted(trained) == sorted(MODELS) and set(trained[: len(PAPER_TABLE[suite])]) == set(PAPER_TABLE[suite])
 
 
 def test_an_interrupted_run_continues_with_the_missing_steps_only(tiny):
