@@ -96,8 +96,9 @@ def test_failures_on_ray_are_those_of_a_local_run(ray_cluster: str, tmp_path: Pa
     for name, cls in (("crash", "CrashPlanner"), ("hang", "HangPlanner"), ("raise", "RaisePlanner"), ("kill_host", "KillHostPlanner")):
         planners.register(name, f"harness_planners:{cls}", replace=True)
     out = tmp_path / "broken"
+    # The time limit must outlast Ray's notice of a dead actor (kill_host), which once took over 8 s on a 2-core CI run.
     _run("--suite", "grid16-v1", "--maps", "1", "--rovers", "1", "--planners", "dijkstra,crash,hang,raise,kill_host",
-         "--executor", "ray", "--workers", "2", "--task-timeout", "8", "--out", str(out))  # fmt: skip
+         "--executor", "ray", "--workers", "2", "--task-timeout", "20", "--out", str(out))  # fmt: skip
     with sqlite3.connect(out / "results.sqlite") as db:
         runs = db.execute("SELECT p.label, r.status, r.message, r.detail, r.worker_pid FROM runs r"
                           " JOIN planners p ON p.id = r.planner_id").fetchall()  # fmt: skip
@@ -107,7 +108,7 @@ def test_failures_on_ray_are_those_of_a_local_run(ray_cluster: str, tmp_path: Pa
         if label == "crash":
             assert message == "the worker process was killed by SIGSEGV"
         if label == "hang":
-            assert message == "no answer within the task time limit of 8 s; the worker was killed"
+            assert message == "no answer within the task time limit of 20 s; the worker was killed"
         if label == "raise":
             assert message == "RuntimeError: deliberately broken planner" and "Traceback" in detail
         if label == "kill_host":
