@@ -54,7 +54,7 @@ def plot_history(history: list[dict], path: str | Path, best_epoch: int | None =
         _integer_epochs(axis)
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
-    for axis, (_, _, series) in zip((axes[0, 1], axes[1, 0]), panels[1:3]):
+    for axis, _, series in panels[1:3]:  # accuracy and success
         _fit_shares(axis, [row[key] for row in history for key, _ in series])
     last = history[-1]["epoch"]
     figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation accuracy)" if best_epoch else ""))

@@ -190,21 +190,6 @@ def seen_for_goal(seen: Terrain, goal: Cell) -> Terrain:
     return Terrain(with_free_goal(seen.cost, goal), seen.image, seen.cell_px, seen.meters_per_cell, seen.spec)
 
 
-def perception_blocked_starts(scored: ScoredRovers) -> ScoredRovers:
-    """Rovers of a planner that planned on a perceived map: a start it called INVALID becomes NO_PLAN.
-
-    Every start of a task is free on the true map, so a start the perceived map
-    blocks is the perception's failure to plan, not a bad query: the status
-    ``astar-learned-map`` gives the same start on its own estimate.
-    """
-    blocked = [status == Status.INVALID.value for status in scored.status]
-    if not any(blocked):
-        return scored
-    status = [Status.NO_PLAN.value if b else s for s, b in zip(scored.status, blocked)]
-    message = [("the perceived map blocks this start" + (f": {m}" if m else "")) if b else m for m, b in zip(scored.message, blocked)]
-    return replace(scored, status=status, message=message)
-
-
 def task_seed(seed: int, map_index: int, goal_index: int) -> int:
     """The planner seed of a (map, goal): the same for every planner and every K."""
     return int_seed(stream(seed, map_index, PLANNER_STREAM, goal_index))
@@ -256,20 +241,38 @@ def _sample_paths(result: TaskResult, key: TaskKey, goals: set[int]) -> dict[int
     return out
 
 
-def score_task(work: _MapWork, key: TaskKey, result: TaskResult) -> tuple[TaskResult, ScoredRovers]:
+def score_task(work: _MapWork, key: TaskKey, result: TaskResult, seen: str) -> tuple[TaskResult, ScoredRovers]:
     """Per-rover metrics of a task on the ground truth (a task without a plan fails every rover).
 
-    A plan the worker's checks let through but scoring cannot read is that
-    task's ERROR, never the harness's crash: the other tasks must still run.
+    ``seen`` is what the planner planned on (``map_seen``). Every start of a
+    task is free on the true map, so where a planner on the perceived map
+    called a start INVALID, the perception blocked it: that rover is NO_PLAN,
+    a failure to plan and not a bad query, as ``astar-learned-map`` reports the
+    same start on its own estimate. A plan the worker's checks let through but
+    scoring cannot read is that task's ERROR, never the harness's crash: the
+    other tasks must still run.
     """
     queries = work.queries[key.goal_index].take(key.k)
     if result.status == DONE and result.plan is not None:
         try:
-            return result, score_plan(work.context, result.plan, queries.starts, queries.optimum)
+            scored = score_plan(work.context, result.plan, queries.starts, queries.optimum)
+            return result, _perception_blocked(scored) if seen == PERCEIVED else scored
         except Exception as error:
             message = f"the harness could not score this plan: {type(error).__name__}: {error}"
             result = replace(result, status=ERROR, plan=None, message=message, detail=traceback.format_exc(), value_map=None)
     return result, failed_rovers(result.status, result.message, key.k)
+
+
+def _perception_blocked(scored: ScoredRovers) -> ScoredRovers:
+    """``scored`` with its INVALID rovers (starts the perceived map blocks) made NO_PLAN, saying why."""
+    blocked = np.flatnonzero(np.asarray(scored.status) == Status.INVALID.value)
+    if not len(blocked):
+        return scored
+    status, message = list(scored.status), list(scored.message)
+    for i in blocked.tolist():
+        status[i] = Status.NO_PLAN.value
+        message[i] = "the perceived map blocks this start" + (f": {message[i]}" if message[i] else "")
+    return replace(scored, status=status, message=message)
 
 
 #: The most tasks one experiment may hold: its task list lives in memory (split larger sweeps over several --out).
@@ -418,9 +421,7 @@ class Runner:
         key = task.key
         work = self.work[key.map_index]
         started = time.perf_counter()
-        result, scored = score_task(work, key, result)
-        if map_seen(self.config.map_mode, task.spec.tags) == PERCEIVED:
-            scored = perception_blocked_starts(scored)
+        result, scored = score_task(work, key, result, map_seen(self.config.map_mode, task.spec.tags))
         outcome.score_s += time.perf_counter() - started
         started = time.perf_counter()
         paths = _sample_paths(result, key, work.sample_goals)
