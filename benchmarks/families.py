@@ -3,6 +3,7 @@
     python benchmarks/families.py --model dbcnn-coord-ctx --weights dbcnn-coord-ctx-grid64 dbcnn-coord-ctx-mix64 \\
         --dataset data/mix/rects64 data/mix/random64 data/mix/maze64 data/mix/vin64 --json families.json
     python benchmarks/families.py --model vin --checkpoint runs/vin-mix64 --dataset data/mix/maze64
+    python benchmarks/families.py --model vin --weights vin-grid64 --vin-iterations 160 --dataset data/mix/maze64
 
 The networks are trained weights (``--weights``: shipped names or files),
 training runs still going (``--checkpoint``: their directories; the best
@@ -45,10 +46,19 @@ def networks(args: argparse.Namespace, data: TrainingSet) -> Iterator[tuple[str,
     """(name, network, config, hashes of its training datasets) of every ``--weights`` or ``--checkpoint``."""
     for weights in args.weights:
         network, config, _ = load_network(weights, args.model, data.image_channels, data.cell_px, "cpu")
-        yield weights, network, config, trained_on(find(weights, args.model).sidecar.get("dataset") or {})
+        yield weights, with_iterations(network, args.vin_iterations), config, trained_on(find(weights, args.model).sidecar.get("dataset") or {})
     for directory in args.checkpoint:
         network, config, document = checkpoint_network(directory)
-        yield str(directory), network, config, trained_on(document["data"]["train"])
+        yield str(directory), with_iterations(network, args.vin_iterations), config, trained_on(document["data"]["train"])
+
+
+def with_iterations(network: torch.nn.Module, iterations: int | None) -> torch.nn.Module:
+    """A VIN run with ``iterations`` value iterations instead of the K it was trained with (how far values reach)."""
+    if iterations is not None:
+        if not hasattr(network, "iterations"):
+            raise SystemExit("--vin-iterations applies to VIN only")
+        network.iterations = iterations
+    return network
 
 
 def main() -> None:
@@ -57,6 +67,7 @@ def main() -> None:
     parser.add_argument("--weights", nargs="+", default=[], help="shipped names or files")
     parser.add_argument("--checkpoint", nargs="+", type=Path, default=[], help="directories of training runs")
     parser.add_argument("--dataset", nargs="+", required=True)
+    parser.add_argument("--vin-iterations", type=int, default=None, help="run a VIN with this K, not its trained one")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
