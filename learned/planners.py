@@ -151,6 +151,30 @@ class LearnedPlanner(NetworkPlanner):
         return offsets, result.cells
 
 
+class ValueIterationPlanner(LearnedPlanner):
+    """Base of the VIN planner: a learned policy whose number of value iterations K can be changed at inference.
+
+    K bounds how far value travels from the goal, one cell per iteration, so
+    a VIN cannot plan a path longer than K moves: ``iterations`` trades
+    forward-pass time for reach (docs/models.md measures it on mazes).
+    ``None`` keeps the K the weights were trained with.
+    """
+
+    def __init__(
+        self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None, iterations: int | None = None
+    ) -> None:
+        super().__init__(weights=weights, device=device, max_steps=max_steps)
+        if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1):
+            raise ValueError(f"iterations must be a positive integer or None; got {iterations!r}")
+        self.iterations = None if iterations is None else int(iterations)
+
+    def _network(self, terrain: Terrain) -> LoadedNetwork:
+        loaded = super()._network(terrain)
+        if self.iterations is not None:
+            loaded.network.iterations = self.iterations
+        return loaded
+
+
 def _planner_class(model: Model) -> type[LearnedPlanner]:
     """The planner class of one row of the model table, named so that pickle finds it in this module."""
     namespace = {
@@ -161,7 +185,8 @@ def _planner_class(model: Model) -> type[LearnedPlanner]:
         "model": model.id,
         "description": model.description,
     }
-    return type(model.planner_class, (LearnedPlanner,), namespace)
+    base = ValueIterationPlanner if model.arch == "vin" else LearnedPlanner
+    return type(model.planner_class, (base,), namespace)
 
 
 #: One planner class per learned model, by model id; each is also a name of this module (its entry point's target).

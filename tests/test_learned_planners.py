@@ -100,6 +100,24 @@ def test_value_map_is_the_max_of_q():
     np.testing.assert_array_equal(planner.value_map(world, goal), q.max(axis=0))
 
 
+def test_vin_iterations_change_the_recurrence_and_survive_pickling():
+    """``iterations`` sets K at inference; the trained K gives the default Q exactly, and the setting crosses processes."""
+    world = terrain.make("grid-rects-v1", size=24, seed=4)
+    goal, _ = _queries(world, 1, seed=1)
+    default = planners.make("vin", device="cpu")
+    trained_k = default._network(world).config.vin_iterations
+    np.testing.assert_array_equal(planners.make("vin", device="cpu", iterations=trained_k).q_values(world, goal), default.q_values(world, goal))
+    short = planners.make("vin", device="cpu", iterations=3)
+    assert short.get_params()["iterations"] == 3
+    q_short = short.q_values(world, goal)
+    assert not np.allclose(q_short, default.q_values(world, goal))
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(short)).q_values(world, goal), q_short)
+    for bad in (0, -1, True, 2.5):
+        with pytest.raises(ValueError, match="iterations"):
+            planners.make("vin", iterations=bad)
+    assert "iterations" not in planners.make("dbcnn").get_params()
+
+
 def test_step_limit_and_bad_hyperparameters():
     world = terrain.make("grid-rects-v1", size=24, seed=9)
     goal, starts = _queries(world, 10, seed=3)
