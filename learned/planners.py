@@ -84,8 +84,12 @@ class NetworkPlanner(Planner):
         """(network, config, torch device) for this map's image channels and cell_px, loaded once per planner."""
         key = (int(terrain.image.shape[0]), int(terrain.cell_px))
         if key not in self._networks:
-            self._networks[key] = load_network(self.weights, self.model, *key, device=self.device)
+            self._networks[key] = self._prepared(load_network(self.weights, self.model, *key, device=self.device))
         return self._networks[key]
+
+    def _prepared(self, loaded: LoadedNetwork) -> LoadedNetwork:
+        """A freshly loaded network as this planner runs it; the hook for hyperparameters that change the network."""
+        return loaded
 
 
 class LearnedPlanner(NetworkPlanner):
@@ -98,7 +102,7 @@ class LearnedPlanner(NetworkPlanner):
         super().__init__(weights=weights, device=device)
         if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 0):
             raise ValueError(f"max_steps must be a non-negative integer or None; got {max_steps!r}")
-        self.max_steps = max_steps
+        self.max_steps = None if max_steps is None else int(max_steps)
 
     def plan(
         self,
@@ -168,11 +172,12 @@ class ValueIterationPlanner(LearnedPlanner):
             raise ValueError(f"iterations must be a positive integer or None; got {iterations!r}")
         self.iterations = None if iterations is None else int(iterations)
 
-    def _network(self, terrain: Terrain) -> LoadedNetwork:
-        loaded = super()._network(terrain)
-        if self.iterations is not None:
-            loaded.network.iterations = self.iterations
-        return loaded
+    def _prepared(self, loaded: LoadedNetwork) -> LoadedNetwork:
+        """The loaded VIN with K set to ``iterations``; its config says so too (the weights file keeps the trained K)."""
+        if self.iterations is None:
+            return loaded
+        loaded.network.iterations = self.iterations
+        return loaded._replace(config=replace(loaded.config, vin_iterations=self.iterations))
 
 
 def _planner_class(model: Model) -> type[LearnedPlanner]:

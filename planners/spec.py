@@ -19,6 +19,8 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from .base import Planner
 from .registry import UnknownParameterError, _load, make, planner_class
 
@@ -75,7 +77,8 @@ def spec(name: str, **params: Any) -> PlannerSpec:
         raise PlannerConfigError(str(error)) from None
     except (TypeError, ValueError) as error:
         raise PlannerConfigError(f"planner {name!r}: {error}") from None
-    return PlannerSpec(name, dict(params), f"{cls.__module__}:{cls.__qualname__}", frozenset(cls.tags), cls.description)
+    plain = {key: value.item() if isinstance(value, np.generic) else value for key, value in params.items()}  # JSON-ready labels
+    return PlannerSpec(name, plain, f"{cls.__module__}:{cls.__qualname__}", frozenset(cls.tags), cls.description)
 
 
 def _show(value: object) -> str:

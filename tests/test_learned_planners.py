@@ -107,8 +107,9 @@ def test_vin_iterations_change_the_recurrence_and_survive_pickling():
     default = planners.make("vin", device="cpu")
     trained_k = default._network(world).config.vin_iterations
     np.testing.assert_array_equal(planners.make("vin", device="cpu", iterations=trained_k).q_values(world, goal), default.q_values(world, goal))
-    short = planners.make("vin", device="cpu", iterations=3)
-    assert short.get_params()["iterations"] == 3
+    short = planners.make("vin", device="cpu", iterations=np.int64(3))
+    assert short.get_params()["iterations"] == 3 and short._network(world).config.vin_iterations == 3
+    assert planners.spec("vin", iterations=np.int64(3)).label == "vin:iterations=3"
     q_short = short.q_values(world, goal)
     assert not np.allclose(q_short, default.q_values(world, goal))
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(short)).q_values(world, goal), q_short)
