@@ -64,10 +64,16 @@ class PlanningNetwork(nn.Module):
         self.log_beta = nn.Parameter(torch.tensor(math.log(2.0)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        q, _ = self.plan(x)
+        return q
+
+    def plan(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(Q, the perception network's raw estimate): the estimate also serves the perception loss."""
         goal = F.max_pool2d(x[:, self.image_channels : self.image_channels + 1], self.cell_px)[:, 0]
         estimate = self.perception(x[:, : self.image_channels]).float()
-        p = torch.sigmoid(estimate[:, 0]) * (1 - goal)  # the goal is free, as perceive-then-plan marks it
+        p = torch.sigmoid(estimate[:, 0])
         doubt = torch.cat([p[:, None], shifted(p, 0.0)[:, :4]], 1).amax(1)
+        p = p * (1 - goal)  # the goal itself is free, as perceive-then-plan marks it after the doubt
         cell = torch.clamp(estimate[:, 1].exp(), min=1.0) * (1 + self.risk * doubt) + self.block * p
         lengths = torch.as_tensor(ACTION_LENGTHS, dtype=cell.dtype)[None, :, None, None]
         move = lengths * (cell[:, None] + shifted(cell, UNREACHED)) / 2
@@ -76,7 +82,7 @@ class PlanningNetwork(nn.Module):
         value = UNREACHED * (1 - goal)
         for _ in range(self.iterations):
             value = torch.minimum(value, (move + shifted(value, UNREACHED)).amin(1)) * (1 - goal)
-        return -self.log_beta.exp() * (move + shifted(value, UNREACHED))
+        return -self.log_beta.exp() * (move + shifted(value, UNREACHED)), estimate
 
 
 def train_round(network: PlanningNetwork, optimizer, data, rows: np.ndarray, imitation: float, batch_size: int) -> float:
@@ -86,10 +92,11 @@ def train_round(network: PlanningNetwork, optimizer, data, rows: np.ndarray, imi
     for begin in range(0, len(rows), batch_size):
         batch = rows[begin : begin + batch_size]
         x = torch.from_numpy(batch_inputs(data.images[batch], data.goals[batch], data.cell_px, False))
-        loss = perception_loss(network.perception(x[:, : data.image_channels]).float(), torch.from_numpy(data.cost[batch]))
+        q, estimate = network.plan(x)
+        loss = perception_loss(estimate, torch.from_numpy(data.cost[batch]))
         if imitation:
             optimal = torch.from_numpy(optimal_bits(data.action_mask[batch]))
-            loss = loss + imitation * tie_loss(network(x), optimal, torch.from_numpy(data.action_mask[batch] != 0))
+            loss = loss + imitation * tie_loss(q, optimal, torch.from_numpy(data.action_mask[batch] != 0))
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -102,7 +109,7 @@ def main() -> None:
     parser.add_argument("--dataset", required=True)
     parser.add_argument("--weights", default="auto", help="perception weights: auto (shipped), a name or a file")
     parser.add_argument("--imitation", type=float, nargs="+", default=[0.0, 0.05, 1.0], help="weights of the imitation loss, one run each")
-    parser.add_argument("--maps", type=int, default=240, help="training maps per round")
+    parser.add_argument("--maps", type=int, default=240, help="training maps per round (the rounds walk shuffled passes over the split)")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--batch-size", type=int, default=8)
@@ -117,7 +124,8 @@ def main() -> None:
     torch.set_flush_denormal(True)
     splits = training_splits(open_dataset(args.dataset), 0.1, None)
     train, validation = splits["train"], splits["validation"]
-    scoring = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)  # the inputs: image + goal
+    # evaluate() builds a policy's inputs (image + goal channel) from a config; any policy without coordinates will do
+    scoring = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)
     device = torch.device("cpu")
 
     def fresh() -> PlanningNetwork:
@@ -130,24 +138,26 @@ def main() -> None:
 
     start = scores(fresh())
     print(f"{len(validation)} validation maps; before training: accuracy {start['accuracy']:.1%}, success {start['success']:.1%}")
-    rows = {"start": start, "runs": []}
+    results = {"start": start, "runs": []}
+    # every run sees the same maps in the same order: one shuffle per pass over the training split
+    rng = np.random.default_rng(args.seed)
+    order = np.concatenate([rng.permutation(len(train)) for _ in range(-(-args.maps * args.rounds // len(train)))])
     for imitation in args.imitation:
-        torch.manual_seed(args.seed)
-        rng = np.random.default_rng(args.seed)
         network = fresh()
         optimizer = torch.optim.Adam(network.parameters(), lr=args.lr)
         for round_ in range(1, args.rounds + 1):
             started = time.perf_counter()
-            loss = train_round(network, optimizer, train, rng.permutation(len(train))[: args.maps], imitation, args.batch_size)
+            rows = order[(round_ - 1) * args.maps : round_ * args.maps]
+            loss = train_round(network, optimizer, train, rows, imitation, args.batch_size)
             seconds = time.perf_counter() - started
             row = {"imitation": imitation, "round": round_, "maps": round_ * args.maps, "loss": loss, **scores(network),
                    "train_seconds": seconds}  # fmt: skip
-            rows["runs"].append(row)
+            results["runs"].append(row)
             print(f"  imitation {imitation:g}, {row['maps']} maps: accuracy {row['accuracy']:.1%}, "
                   f"path accuracy {row['path_accuracy']:.1%}, success {row['success']:.1%} (trained {seconds:.0f} s)")  # fmt: skip
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"args": vars(args), **rows}, handle, indent=1)
+            json.dump({"args": vars(args), **results}, handle, indent=1)
 
 
 if __name__ == "__main__":
