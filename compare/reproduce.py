@@ -112,9 +112,11 @@ class Scale:
         return (self.grid_preset, self.grid_maps) if suite == "grid" else (self.mars_preset, self.mars_maps)
 
 
-#: Faithful DB-CNN at Adam's lr 2e-3 stalled near 57 % validation accuracy on the medium grid maps; at 5e-4 the
-#: same network passed 80 % (docs/reproduction.md, "--scale medium").
-FAITHFUL_DBCNN_LR = {"dbcnn": {"lr": 5e-4}}
+#: Adam at lr 5e-4 for two of the paper's networks, measured on the medium grid maps (docs/reproduction.md,
+#: "--scale medium"): faithful DB-CNN stalled near 57 % validation accuracy at the scales' lr 2e-3 and passed 80 %
+#: at 5e-4; DCNN (no residual connections) collapsed at 2e-3 within its first epoch to one constant policy
+#: (24 % accuracy) and learned at 5e-4.  ResNet learned alike at both rates and keeps 2e-3.
+SLOWER_LR = {"dbcnn": {"lr": 5e-4}, "dcnn": {"lr": 5e-4}}
 
 SCALES: dict[str, Scale] = {
     "tiny": Scale("tiny", "tiny-grid16", "tiny-mars64", grid_maps=14, mars_maps=7, epochs=1, vin_iterations=10,
@@ -124,10 +126,10 @@ SCALES: dict[str, Scale] = {
                    recipes={"vin": {"vin_init": "random"}}),
     "medium": Scale("medium", "paper-grid64", "paper-mars128", grid_maps=4200, mars_maps=2800, epochs=80,
                     vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
-                    final_train_samples=1000, validation=0.1, patience=8, recipes=FAITHFUL_DBCNN_LR),
+                    final_train_samples=1000, validation=0.1, patience=8, recipes=SLOWER_LR),
     "full": Scale("full", "paper-grid64", "paper-mars128", grid_maps=10_000, mars_maps=10_000, epochs=100,
                   vin_iterations=80, batch_size=8, lr=2e-3, lr_decay=0.97, l2=1e-5, curve_samples=256,
-                  final_train_samples=2000, recipes=FAITHFUL_DBCNN_LR),
+                  final_train_samples=2000, recipes=SLOWER_LR),
 }  # fmt: skip
 
 
