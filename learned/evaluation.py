@@ -63,6 +63,7 @@ def score_actions(actions: np.ndarray, data: TrainingSet) -> dict[str, float]:
         "path_strict_accuracy": path_strict_hit / max(path_cells, 1),
         "success": solved / max(rollouts, 1),
         "optimal": optimal / max(rollouts, 1),
+        "modal_action_share": policy_scores.modal_action_share(actions, data.action_mask),
         "rollouts": rollouts,
         "samples": len(data),
     }

@@ -7,7 +7,9 @@
 * success rate: fraction of rollouts that reach the goal;
 * %Opt: fraction of rollouts whose cost equals the optimum (a failed rollout
   is not optimal), by the rule the comparison harness uses too:
-  :func:`terrain.moves.at_optimum`.
+  :func:`terrain.moves.at_optimum`;
+* modal action share: fraction of labelled cells given the most common
+  action, the sign of a training run that collapsed to one output.
 
 All functions take plain arrays.
 """
@@ -51,6 +53,19 @@ def strict_counts(actions: np.ndarray, label: np.ndarray) -> tuple[int, int]:
         raise ValueError(f"actions {actions.shape} and labels {label.shape} differ in shape")
     labelled = label >= 0
     return int((actions == label)[labelled].sum()), int(labelled.sum())
+
+
+def modal_action_share(actions: np.ndarray, action_mask: np.ndarray) -> float:
+    """Fraction of labelled cells whose action is the most common one: 1.0 for a policy that gives one action everywhere.
+
+    A trained policy spreads its actions over the directions its goals lie in
+    (0.21-0.24 for the medium grid networks); a run that collapsed to a
+    constant output scores 1.0 (DCNN at lr 2e-3, docs/reproduction.md).
+    """
+    actions = np.asarray(actions, dtype=np.int64)
+    labelled = np.asarray(action_mask) != 0
+    counts = np.unique(actions[labelled], return_counts=True)[1]
+    return float(counts.max() / labelled.sum()) if labelled.any() else float("nan")
 
 
 def accuracy(actions: np.ndarray, action_mask: np.ndarray) -> float:

@@ -187,6 +187,34 @@ def test_patience_stops_a_flat_run_and_keeps_the_best_validation_epoch(tiny, tmp
     assert train(learning, directory, tmp_path / "learns", plot=False)["training"]["stopped_by"] == "epochs"
 
 
+def test_modal_action_share_counts_the_most_common_action_over_labelled_cells():
+    from collections import Counter
+
+    from learned.policy_scores import modal_action_share
+
+    rng = np.random.default_rng(3)
+    actions = rng.integers(-1, 8, size=(4, 9, 9))
+    masks = rng.integers(0, 256, size=(4, 9, 9)).astype(np.uint8)
+    masks[:, :3] = 0  # unlabelled cells do not count
+    labelled = actions[masks != 0].tolist()
+    assert modal_action_share(actions, masks) == pytest.approx(Counter(labelled).most_common(1)[0][1] / len(labelled))
+    assert modal_action_share(np.full((2, 5, 5), 4), np.ones((2, 5, 5), dtype=np.uint8)) == 1.0
+
+
+def test_a_run_that_collapses_to_one_action_is_flagged(tiny, tmp_path):
+    """Adam at lr 1 kills DCNN's ReLUs: every cell gets the same action, and the sidecar and the command say so."""
+    directory, _, _ = tiny
+    out = tmp_path / "collapsed"
+    args = ["train", "--model", "dcnn", "--dataset", str(directory), "--out", str(out), "--epochs", "2", "--lr", "1.0"]
+    result = CliRunner().invoke(cli, [*args, "--threads", "1", "--eval-maps", "2", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    sidecar = json.loads((out / "weights.json").read_text())
+    assert sidecar["training"]["collapsed"] and sidecar["metrics"]["modal_action_share"] == 1.0
+    assert "constant policy" in result.stderr
+    healthy = train(TrainConfig("dcnn", epochs=2, lr=3e-3, batch_size=8, threads=1, eval_maps=2), directory, tmp_path / "ok", plot=False)
+    assert not healthy["training"]["collapsed"] and healthy["metrics"]["modal_action_share"] < 0.95
+
+
 def test_the_saved_weights_are_the_best_validation_epoch(tiny, tmp_path):
     directory, _, _ = tiny
     config = TrainConfig("dcnn", epochs=4, lr=2e-2, batch_size=8, threads=1, eval_maps=2, validation=0.3)

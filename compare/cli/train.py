@@ -196,3 +196,6 @@ def train_command(
         f"test accuracy {metrics.get('test_accuracy', float('nan')):.3f}, test success {metrics.get('test_success', float('nan')):.3f}; "
         f"weights in {out}/weights.safetensors"
     )
+    if sidecar["training"].get("collapsed"):
+        click.echo(f"warning: {model} gives one action at {metrics['modal_action_share']:.0%} of the labelled cells, a "
+                   "constant policy: the training collapsed (try a lower --lr) or never started to learn", err=True)  # fmt: skip
