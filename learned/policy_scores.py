@@ -59,13 +59,15 @@ def modal_action_share(actions: np.ndarray, action_mask: np.ndarray) -> float:
     """Fraction of labelled cells whose action is the most common one: 1.0 for a policy that gives one action everywhere.
 
     A trained policy spreads its actions over the directions its goals lie in
-    (0.21-0.24 for the medium grid networks); a run that collapsed to a
+    (0.15-0.25 for the medium grid networks); a run that collapsed to a
     constant output scores 1.0 (DCNN at lr 2e-3, docs/reproduction.md).
+    :data:`NO_ACTION` is not an action; no labelled cell gives 0.
     """
     actions = np.asarray(actions, dtype=np.int64)
     labelled = np.asarray(action_mask) != 0
-    counts = np.unique(actions[labelled], return_counts=True)[1]
-    return float(counts.max() / labelled.sum()) if labelled.any() else float("nan")
+    chosen = actions[labelled]
+    counts = np.bincount(chosen[chosen >= 0], minlength=1)
+    return float(counts.max() / max(int(labelled.sum()), 1))
 
 
 def accuracy(actions: np.ndarray, action_mask: np.ndarray) -> float:

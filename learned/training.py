@@ -26,8 +26,9 @@ the best validation epoch (without a validation set: the last epoch's).
 A run directory holds ``checkpoint.safetensors`` + ``checkpoint.json``
 (written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
 (one row per epoch: epoch time, loss, train/validation/test accuracy, strict
-accuracy, success rate, %Opt, and the modal action share of the split that
-picks the weights, which flags a run that collapsed to one output) and, at
+accuracy, success rate, %Opt, and the modal action share of the validation
+split, or without one of the scored test samples, which flags a run that
+collapsed to one output) and, at
 the end, ``weights.safetensors`` + ``weights.json``.
 ``resume=True`` continues from the last checkpoint; on the CPU with the same
 seed the resumed run is bit-for-bit the uninterrupted one (data order comes
@@ -70,7 +71,7 @@ METRICS = ("accuracy", "strict_accuracy", "success", "optimal")
 HISTORY_FIELDS = ("epoch", "epoch_seconds", "eval_seconds", "loss", *(f"{s}_{m}" for m in METRICS for s in SPLITS),
                   "modal_action_share")  # fmt: skip
 #: A run whose watched split gets one action at this share of its labelled cells or more has collapsed to a constant
-#: output (healthy grid policies: 0.21-0.24; DCNN collapsed at lr 2e-3: 1.0).
+#: output (healthy grid policies: 0.15-0.25; DCNN collapsed at lr 2e-3: 1.0).
 COLLAPSED_SHARE = 0.95
 POLICY_LOSS = "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)"
 PERCEPTION_LOSS = ("mean over cells of the obstacle logit's binary cross-entropy + mean over free cells of "
@@ -329,10 +330,10 @@ def _epoch_row(epoch: int, epoch_seconds: float, eval_seconds: float, loss: floa
     return row
 
 
-def collapsed(row: dict) -> bool:
-    """Whether the epoch's network gives one action nearly everywhere (:data:`COLLAPSED_SHARE`); rows from before the field: no."""
+def collapsed(row: dict) -> bool | None:
+    """Whether the epoch's network gives one action nearly everywhere (:data:`COLLAPSED_SHARE`); None for rows from before the field."""
     share = row.get("modal_action_share")
-    return share is not None and bool(share >= COLLAPSED_SHARE)
+    return None if share is None else bool(share >= COLLAPSED_SHARE)
 
 
 def _scores_note(row: dict) -> str:
@@ -473,7 +474,7 @@ def fit(
             "epochs_done": len(history),
             "weights_epoch": chosen,
             "stopped_by": stop_reason(history, config.patience) or "epochs",
-            "collapsed": collapsed(history[chosen - 1]) if history else False,
+            "collapsed": collapsed(history[chosen - 1]) if history else None,
             "precision_used": precision,
             "train_seconds": round(sum(r["epoch_seconds"] for r in history), 3),
             "eval_seconds": round(sum(r["eval_seconds"] for r in history), 3),

@@ -15,7 +15,7 @@ from compare.cli.main import cli
 from learned.checkpoint import checkpoint_network
 from learned.datasets import DatasetConfig, build_dataset, open_dataset, preset
 from learned.precision import PrecisionError, resolve_precision
-from learned.training import TrainConfig, TrainingError, fit, optimal_bits, tie_loss, train
+from learned.training import TrainConfig, TrainingError, collapsed, fit, optimal_bits, tie_loss, train
 from learned.trainset import from_dataset, held_out_split, training_splits
 
 TIME_FIELDS = ("epoch_seconds", "eval_seconds")
@@ -62,6 +62,7 @@ def test_tiny_dataset_trains_well_above_chance(tiny, tmp_path):
     assert last["train_accuracy"] > chance + 0.3, (chance, last)
     assert last["test_accuracy"] > chance + 0.2, (chance, last)
     assert last["train_success"] > 0.3
+    assert sidecar["training"]["collapsed"] is False and last["modal_action_share"] < 0.5  # a learning run is not flagged
 
 
 class _Interrupt(Exception):
@@ -199,6 +200,8 @@ def test_modal_action_share_counts_the_most_common_action_over_labelled_cells():
     labelled = actions[masks != 0].tolist()
     assert modal_action_share(actions, masks) == pytest.approx(Counter(labelled).most_common(1)[0][1] / len(labelled))
     assert modal_action_share(np.full((2, 5, 5), 4), np.ones((2, 5, 5), dtype=np.uint8)) == 1.0
+    no_action = np.full((2, 5, 5), -1)  # a plan that reaches no cell is not a constant policy
+    assert modal_action_share(no_action, np.ones((2, 5, 5), dtype=np.uint8)) == 0.0
 
 
 def test_a_run_that_collapses_to_one_action_is_flagged(tiny, tmp_path):
@@ -211,8 +214,8 @@ def test_a_run_that_collapses_to_one_action_is_flagged(tiny, tmp_path):
     sidecar = json.loads((out / "weights.json").read_text())
     assert sidecar["training"]["collapsed"] and sidecar["metrics"]["modal_action_share"] == 1.0
     assert "constant policy" in result.stderr
-    healthy = train(TrainConfig("dcnn", epochs=2, lr=3e-3, batch_size=8, threads=1, eval_maps=2), directory, tmp_path / "ok", plot=False)
-    assert not healthy["training"]["collapsed"] and healthy["metrics"]["modal_action_share"] < 0.95
+    assert collapsed({"modal_action_share": 0.96}) and collapsed({"modal_action_share": 0.3}) is False
+    assert collapsed({}) is None  # a row from before the field: not measured
 
 
 def test_the_saved_weights_are_the_best_validation_epoch(tiny, tmp_path):
