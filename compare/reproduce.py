@@ -242,6 +242,7 @@ def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: st
         "epochs": len(history),
         "epoch_seconds": float(np.mean([row["epoch_seconds"] for row in history])),
         "device": sidecar["training"]["device"],
+        "collapsed": sidecar["training"].get("collapsed"),
         "train": scores["train"],
         "test": scores["test"],
     }
@@ -396,6 +397,10 @@ def table_markdown(scale: Scale, scores: dict[str, dict[str, dict]]) -> str:
             # evaluations from before the path-cell scores have no value for them
             cells = [_percent(scores[suite][m]["test"][key]) if key in scores[suite][m]["test"] else "-" for m in MODELS]
             lines.append(f"| {SUITE_TITLES[suite]} | {label} | " + " | ".join(cells) + " |")
+    collapsed = [f"{LEARNED_MODELS[m].label} ({SUITE_TITLES[s].lower()})" for s in SUITES for m in MODELS if scores[s][m].get("collapsed")]
+    if collapsed:
+        lines += ["", f"**Collapsed**: {', '.join(collapsed)} gave one action nearly everywhere (its training's kept epoch; "
+                  "`learned.training.collapsed`): those columns score a constant policy, not the network's method."]  # fmt: skip
     devices = sorted({scores[s][m]["device"] for s in SUITES for m in MODELS})
     epochs = sorted({scores[s][m]["epochs"] for s in SUITES for m in MODELS})
     lines += ["", f"Trained for {', '.join(map(str, epochs))} epoch(s) on {', '.join(devices)}; "

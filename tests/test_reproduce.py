@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from compare.cli.main import cli
-from compare.reproduce import MODELS, PAPER_TABLE, SCALES, STEP_LOG, SUITES, ReproduceError, reproduce
+from compare.reproduce import MODELS, PAPER_TABLE, SCALES, STEP_LOG, SUITES, ReproduceError, reproduce, table_markdown
 
 PNG = b"\x89PNG\r\n\x1a\n"
 ARTEFACTS = (
@@ -80,6 +80,16 @@ def test_table_holds_our_scores_beside_the_papers(tiny):
                 assert scores[split]["optimal"] <= scores[split]["success"] + 1e-12
             assert f"{100 * scores['test']['accuracy']:.1f} %" in table
             assert scores["epoch_seconds"] > 0
+
+
+def test_the_table_names_a_network_whose_training_collapsed(tiny):
+    out, _ = tiny
+    scores = {suite: {m: json.loads((out / "eval" / suite / f"{m}.json").read_text()) for m in MODELS} for suite in ("grid", "mars")}
+    assert all(scores[s][m]["collapsed"] is not None for s in scores for m in MODELS)  # every run recorded its flag
+    healthy = {s: {m: {**row, "collapsed": False} for m, row in rows.items()} for s, rows in scores.items()}
+    assert "Collapsed" not in table_markdown(SCALES["tiny"], healthy)
+    healthy["grid"]["dcnn"]["collapsed"] = True
+    assert "**Collapsed**: DCNN (grid maps)" in table_markdown(SCALES["tiny"], healthy)
 
 
 def test_every_planner_is_recorded_in_the_harness_store_on_the_test_queries(tiny):
