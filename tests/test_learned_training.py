@@ -106,12 +106,18 @@ def test_resume_needs_a_checkpoint(tiny, tmp_path):
         fit(TrainConfig("dcnn", epochs=1), train_set, test_set, tmp_path / "empty", resume=True)
 
 
+def _compare_train(directory, out, model: str, *options: str, eval_maps: int = 4):
+    """``compare train`` on one thread without progress bars; returns (its arguments before those, the result)."""
+    args = ["train", "--model", model, "--dataset", str(directory), "--out", str(out), *options]
+    result = CliRunner().invoke(cli, [*args, "--threads", "1", "--eval-maps", str(eval_maps), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    return args, result
+
+
 def test_compare_train_writes_metrics_plot_and_weights(tiny, tmp_path):
     directory, _, _ = tiny
     out = tmp_path / "cli-run"
-    args = ["train", "--model", "vin", "--dataset", str(directory), "--out", str(out), "--epochs", "1", "--vin-iterations", "8"]
-    result = CliRunner().invoke(cli, [*args, "--threads", "1", "--eval-maps", "4", "--no-progress"])
-    assert result.exit_code == 0, result.output
+    args, _ = _compare_train(directory, out, "vin", "--epochs", "1", "--vin-iterations", "8")
     for name in ("metrics.csv", "metrics.json", "metrics.png", "weights.safetensors", "weights.json", "checkpoint.json"):
         assert (out / name).is_file(), name
     assert (out / "metrics.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -208,9 +214,7 @@ def test_a_run_that_collapses_to_one_action_is_flagged(tiny, tmp_path):
     """Adam at lr 1 kills DCNN's ReLUs: every cell gets the same action, and the sidecar and the command say so."""
     directory, _, _ = tiny
     out = tmp_path / "collapsed"
-    args = ["train", "--model", "dcnn", "--dataset", str(directory), "--out", str(out), "--epochs", "2", "--lr", "1.0"]
-    result = CliRunner().invoke(cli, [*args, "--threads", "1", "--eval-maps", "2", "--no-progress"])
-    assert result.exit_code == 0, result.output
+    _, result = _compare_train(directory, out, "dcnn", "--epochs", "2", "--lr", "1.0", eval_maps=2)
     sidecar = json.loads((out / "weights.json").read_text())
     assert sidecar["training"]["collapsed"] and sidecar["metrics"]["modal_action_share"] == 1.0
     assert "constant policy" in result.stderr
