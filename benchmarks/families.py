@@ -33,6 +33,7 @@ from learned.checkpoint import checkpoint_network
 from learned.datasets import open_dataset
 from learned.evaluation import evaluate
 from learned.models import NetworkConfig
+from learned.networks import run_vin_with
 from learned.trainset import TrainingSet, dataset_hash, from_dataset
 from learned.weights import find, load_network
 
@@ -46,19 +47,20 @@ def networks(args: argparse.Namespace, data: TrainingSet) -> Iterator[tuple[str,
     """(name, network, config, hashes of its training datasets) of every ``--weights`` or ``--checkpoint``."""
     for weights in args.weights:
         network, config, _ = load_network(weights, args.model, data.image_channels, data.cell_px, "cpu")
-        yield weights, with_iterations(network, args.vin_iterations), config, trained_on(find(weights, args.model).sidecar.get("dataset") or {})
+        yield weights, network, with_iterations(network, config, args), trained_on(find(weights, args.model).sidecar.get("dataset") or {})
     for directory in args.checkpoint:
         network, config, document = checkpoint_network(directory)
-        yield str(directory), with_iterations(network, args.vin_iterations), config, trained_on(document["data"]["train"])
+        yield str(directory), network, with_iterations(network, config, args), trained_on(document["data"]["train"])
 
 
-def with_iterations(network: torch.nn.Module, iterations: int | None) -> torch.nn.Module:
-    """A VIN run with ``iterations`` value iterations instead of the K it was trained with (how far values reach)."""
-    if iterations is not None:
-        if not hasattr(network, "iterations"):
-            raise SystemExit("--vin-iterations applies to VIN only")
-        network.iterations = iterations
-    return network
+def with_iterations(network: torch.nn.Module, config: NetworkConfig, args: argparse.Namespace) -> NetworkConfig:
+    """The config of ``network``, run with ``--vin-iterations`` if given (``learned.networks.run_vin_with``)."""
+    if args.vin_iterations is None:
+        return config
+    try:
+        return run_vin_with(network, config, args.vin_iterations)
+    except ValueError as error:
+        raise SystemExit(f"--vin-iterations: {error}") from None
 
 
 def main() -> None:

@@ -92,11 +92,13 @@ def train_round(network: PlanningNetwork, optimizer, data, rows: np.ndarray, imi
     for begin in range(0, len(rows), batch_size):
         batch = rows[begin : begin + batch_size]
         x = torch.from_numpy(batch_inputs(data.images[batch], data.goals[batch], data.cell_px, False))
-        q, estimate = network.plan(x)
-        loss = perception_loss(estimate, torch.from_numpy(data.cost[batch]))
         if imitation:
+            q, estimate = network.plan(x)
             optimal = torch.from_numpy(optimal_bits(data.action_mask[batch]))
-            loss = loss + imitation * tie_loss(q, optimal, torch.from_numpy(data.action_mask[batch] != 0))
+            policy_loss = imitation * tie_loss(q, optimal, torch.from_numpy(data.action_mask[batch] != 0))
+        else:  # the control: no planning to run
+            estimate, policy_loss = network.perception(x[:, : data.image_channels]).float(), 0.0
+        loss = perception_loss(estimate, torch.from_numpy(data.cost[batch])) + policy_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()

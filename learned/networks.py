@@ -12,6 +12,8 @@ This module imports torch; import it only where a network is needed.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -238,6 +240,19 @@ class VIN(nn.Module):
             q = self.q(torch.cat([r, v], dim=1))
             v = q.amax(dim=1, keepdim=True)
         return self.policy(q)
+
+
+def run_vin_with(network: nn.Module, config: NetworkConfig, iterations: int) -> NetworkConfig:
+    """Make a loaded VIN run ``iterations`` value iterations instead of its trained K; returns the config that says so.
+
+    K bounds how far value travels from the goal (one cell per iteration), so
+    it can be changed at inference without retraining: the VIN planner's
+    ``iterations`` and ``benchmarks/families.py --vin-iterations`` both come here.
+    """
+    if config.arch != "vin":
+        raise ValueError(f"only a VIN has value iterations to set; this network is {config.arch!r}")
+    network.iterations = iterations
+    return replace(config, vin_iterations=iterations)
 
 
 def bellman_init(vin: VIN, noise: float = 0.01) -> None:

@@ -176,8 +176,9 @@ class ValueIterationPlanner(LearnedPlanner):
         """The loaded VIN with K set to ``iterations``; its config says so too (the weights file keeps the trained K)."""
         if self.iterations is None:
             return loaded
-        loaded.network.iterations = self.iterations
-        return loaded._replace(config=replace(loaded.config, vin_iterations=self.iterations))
+        from .networks import run_vin_with
+
+        return loaded._replace(config=run_vin_with(loaded.network, loaded.config, self.iterations))
 
 
 def _planner_class(model: Model) -> type[LearnedPlanner]:

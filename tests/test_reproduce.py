@@ -84,7 +84,7 @@ def test_table_holds_our_scores_beside_the_papers(tiny):
 
 def test_the_table_names_a_network_whose_training_collapsed(tiny):
     out, _ = tiny
-    scores = {suite: {m: json.loads((out / "eval" / suite / f"{m}.json").read_text()) for m in MODELS} for suite in ("grid", "mars")}
+    scores = {suite: {m: json.loads((out / "eval" / suite / f"{m}.json").read_text()) for m in MODELS} for suite in SUITES}
     assert all(scores[s][m]["collapsed"] is not None for s in scores for m in MODELS)  # every run recorded its flag
     healthy = {s: {m: {**row, "collapsed": False} for m, row in rows.items()} for s, rows in scores.items()}
     assert "Collapsed" not in table_markdown(SCALES["tiny"], healthy)
