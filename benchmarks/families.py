@@ -17,7 +17,8 @@ weights' training data ("trained on": its test split is still held out;
 seed share their maps, so a dataset whose hash is not among the weights'
 training data may still share maps with it if it was built with the same
 generator, parameters and seed: build evaluation datasets with a seed no
-training set used.
+training set used, or, where the training set is the same preset and seed
+with fewer maps, skip its maps with ``--first-map`` (its map count).
 """
 
 from __future__ import annotations
@@ -70,6 +71,8 @@ def main() -> None:
     parser.add_argument("--checkpoint", nargs="+", type=Path, default=[], help="directories of training runs")
     parser.add_argument("--dataset", nargs="+", required=True)
     parser.add_argument("--vin-iterations", type=int, default=None, help="run a VIN with this K, not its trained one")
+    parser.add_argument("--first-map", type=int, default=0,
+                        help="score only test maps of this index or higher (a smaller dataset of the same preset and seed made the others)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
@@ -80,7 +83,7 @@ def main() -> None:
     print(f"  {'weights':28s} {'dataset':22s} {'seen':10s} {'accuracy':>9s} {'strict':>7s} {'success':>8s} {'%Opt':>6s} {'rollouts':>9s}")
     for directory in args.dataset:
         dataset = open_dataset(directory)
-        data = from_dataset(dataset, "test")
+        data = from_dataset(dataset, "test", first_map=args.first_map)
         for weights, network, config, hashes in networks(args, data):
             scores = evaluate(network, config, data, torch.device("cpu"))
             seen = "trained on" if dataset_hash(dataset) in hashes else "unseen"

@@ -93,12 +93,16 @@ def dataset_hash(dataset: Dataset) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def from_dataset(dataset: Dataset, split: str, max_maps: int | None = None) -> TrainingSet:
+def from_dataset(dataset: Dataset, split: str, max_maps: int | None = None, first_map: int = 0) -> TrainingSet:
     """The samples of one split (``"train"`` / ``"test"``), optionally only its first ``max_maps`` maps.
 
+    ``first_map`` skips the maps of lower index: a dataset of the same preset
+    and seed but fewer maps made exactly those, so scoring from its map count
+    on leaves out every map a network trained on the smaller one has seen.
     Rows are read through the store's checksummed access, so damaged bytes fail here.
     """
     maps = dataset.indices(split)
+    maps = maps[maps >= first_map]
     if max_maps is not None:
         maps = maps[:max_maps]
     return _samples_of_maps(dataset, maps, split)

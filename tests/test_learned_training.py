@@ -176,6 +176,20 @@ def test_validation_maps_are_whole_training_maps_never_trained_on(tiny):
         held_out_split(open_dataset(directory), "train")
 
 
+def test_first_map_leaves_out_every_map_a_smaller_dataset_of_the_same_seed_made(tiny, tmp_path):
+    directory, _, _ = tiny
+    bigger = open_dataset(directory)
+    smaller = build_dataset(replace(preset("tiny-grid16"), maps=20), tmp_path / "smaller", workers=1)
+    seen = {image.tobytes() for split in ("train", "test") for image in from_dataset(smaller, split).images}
+    test_maps = bigger.indices("test")
+    assert (test_maps < 20).any() and (test_maps >= 20).any()
+    everything = from_dataset(bigger, "test")
+    later = from_dataset(bigger, "test", first_map=20)
+    assert len(later) < len(everything)
+    assert not seen & {image.tobytes() for image in later.images}
+    assert len({image.tobytes() for image in everything.images} - seen) == len({image.tobytes() for image in later.images})
+
+
 def test_patience_stops_a_flat_run_and_keeps_the_best_validation_epoch(tiny, tmp_path):
     directory, _, _ = tiny
     # a learning rate this small leaves validation accuracy flat, so patience 2 ends the run after epoch 3
