@@ -326,8 +326,13 @@ def _epoch_row(epoch: int, epoch_seconds: float, eval_seconds: float, loss: floa
     for split in SPLITS:
         for metric in METRICS:
             row[f"{split}_{metric}"] = scores[split][metric] if split in scores else None
-    row["modal_action_share"] = scores["validation" if "validation" in scores else "test"]["modal_action_share"]
+    row["modal_action_share"] = scores[watched_split(row)]["modal_action_share"]
     return row
+
+
+def watched_split(row: dict) -> str:
+    """The split an epoch's progress note and collapse flag are about: validation where the run holds one out."""
+    return "validation" if row["validation_accuracy"] is not None else "test"
 
 
 def collapsed(row: dict) -> bool | None:
@@ -337,7 +342,7 @@ def collapsed(row: dict) -> bool | None:
 
 
 def _scores_note(row: dict) -> str:
-    split = "validation" if row["validation_accuracy"] is not None else "test"
+    split = watched_split(row)
     note = f"loss {row['loss']:.4f}, {split} acc {row[f'{split}_accuracy']:.3f}, {split} success {row[f'{split}_success']:.3f}"
     return note + (f", one action at {row['modal_action_share']:.0%} of its cells: collapsed" if collapsed(row) else "")
 
