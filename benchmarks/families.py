@@ -71,18 +71,21 @@ def main() -> None:
     parser.add_argument("--checkpoint", nargs="+", type=Path, default=[], help="directories of training runs")
     parser.add_argument("--dataset", nargs="+", required=True)
     parser.add_argument("--vin-iterations", type=int, default=None, help="run a VIN with this K, not its trained one")
-    parser.add_argument("--first-map", type=int, default=0,
-                        help="score only test maps of this index or higher (a smaller dataset of the same preset and seed made the others)")
+    parser.add_argument("--first-map", type=int, default=0, help="score only test maps of this index or higher (a smaller dataset of the same preset and seed made the others)")  # fmt: skip
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     if not args.weights and not args.checkpoint:
         parser.error("name the networks: --weights, --checkpoint or both")
+    if args.first_map < 0:
+        parser.error(f"--first-map must be a map index, 0 or more; got {args.first_map}")
     torch.set_num_threads(args.threads)
     rows = []
     print(f"  {'weights':28s} {'dataset':22s} {'seen':10s} {'accuracy':>9s} {'strict':>7s} {'success':>8s} {'%Opt':>6s} {'rollouts':>9s}")
     for directory in args.dataset:
         dataset = open_dataset(directory)
+        if not (dataset.indices("test") >= args.first_map).any():
+            raise SystemExit(f"{directory}: no test map has index {args.first_map} or higher")
         data = from_dataset(dataset, "test", first_map=args.first_map)
         for weights, network, config, hashes in networks(args, data):
             scores = evaluate(network, config, data, torch.device("cpu"))

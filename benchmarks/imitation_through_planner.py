@@ -45,6 +45,8 @@ from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS
 
 #: The value of a cell no path reaches, and the cost of leaving the map.
 UNREACHED = 1e4
+#: The planning network's rule as measured in docs/models.md: value-iteration sweeps, doubt and obstacle weights.
+ITERATIONS, RISK, BLOCK = 96, 16.0, 32.0
 
 
 def shifted(grid: torch.Tensor, fill: float) -> torch.Tensor:
@@ -115,9 +117,9 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--lr", type=float, default=1e-4)
     parser.add_argument("--batch-size", type=int, default=8)
-    parser.add_argument("--iterations", type=int, default=96, help="value-iteration sweeps (K)")
-    parser.add_argument("--risk", type=float, default=16.0)
-    parser.add_argument("--block", type=float, default=32.0)
+    parser.add_argument("--iterations", type=int, default=ITERATIONS, help="value-iteration sweeps (K)")
+    parser.add_argument("--risk", type=float, default=RISK)
+    parser.add_argument("--block", type=float, default=BLOCK)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)

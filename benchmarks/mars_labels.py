@@ -1,6 +1,7 @@
 """What an end-to-end Mars policy learns from other labels than the optimal path's.  A probe of issue #14's item 5.
 
-    python benchmarks/mars_labels.py --dataset data/paper-mars128-m --model dbcnn-coord-ctx --weights dbcnn-coord-ctx-mars128 --epochs 3
+    python benchmarks/mars_labels.py --dataset data/paper-mars128-m --model dbcnn-coord-ctx \
+        --weights reproduction/small/runs/mars/dbcnn-coord-ctx/weights.safetensors --epochs 3 --json mars-labels.json
 
 The end-to-end networks fail their Mars drives mostly by collisions
 (docs/models.md).  Each arm here starts from the same trained weights and
@@ -33,7 +34,7 @@ import time
 
 import numpy as np
 import torch
-from imitation_through_planner import PlanningNetwork
+from imitation_through_planner import BLOCK, ITERATIONS, RISK, PlanningNetwork  # a sibling script: run this one as a file
 from scipy.ndimage import maximum_filter
 
 from learned.datasets import open_dataset
@@ -61,12 +62,17 @@ def legal_moves(cost: np.ndarray) -> np.ndarray:
 
     out = np.empty((n, len(ACTION_DELTAS), h, w), dtype=bool)
     for action, (dr, dc) in enumerate(ACTION_DELTAS.tolist()):
-        out[:, action] = free_at(dr, dc) & free_at(dr, 0) & free_at(0, dc)  # a straight move's side cells are its own cells
+        # the target, and for a diagonal move the two cells beside it (for a straight move these are the target and the start)
+        out[:, action] = free_at(0, 0) & free_at(dr, dc) & free_at(dr, 0) & free_at(0, dc)
     return out
 
 
 def margin_masks(data: TrainingSet, margin: float) -> np.ndarray:
-    """Optimal-action masks on each true map with the cells beside obstacles made ``1 + margin`` times dearer."""
+    """Optimal-action masks on each true map with the cells beside obstacles made ``1 + margin`` times dearer.
+
+    The map's edge does not count as an obstacle here: the expert keeps its
+    distance from what a rover could hit, and nothing lies beyond the edge.
+    """
     masks = np.zeros_like(data.action_mask)
     for i in range(len(data)):
         cost = data.cost[i]
@@ -82,12 +88,10 @@ def one_hot_masks(actions: np.ndarray, labelled: np.ndarray) -> np.ndarray:
 
 
 def scores(network, config: NetworkConfig, data: TrainingSet, teacher_actions: np.ndarray) -> dict:
+    """Accuracy and success as the training curves score them, agreement with the teacher, and how the failed drives ended."""
     actions = greedy_action_maps(network, config, data, torch.device("cpu"))
     codes = np.concatenate(
-        [
-            rollout(data.cost[i], np.maximum(actions[i], 0), tuple(data.goals[i]), data.starts[i], paths=False).codes
-            for i in range(len(data))
-        ]
+        [rollout(data.cost[i], actions[i], tuple(data.goals[i]), data.starts[i], paths=False).codes for i in range(len(data))]
     )
     labelled = data.action_mask != 0
     summary = score_actions(actions, data)
@@ -102,7 +106,11 @@ def scores(network, config: NetworkConfig, data: TrainingSet, teacher_actions: n
 
 def fine_tune_epoch(network, config: NetworkConfig, optimizer, data: TrainingSet, masks: np.ndarray, order: np.ndarray,
                     legal: np.ndarray | None, legal_weight: float) -> float:  # fmt: skip
-    """One pass over ``data`` in ``order`` on ``masks``; returns the mean batch loss."""
+    """One pass over ``data`` in ``order`` on ``masks``; returns the mean batch loss.
+
+    ``learned.training.train_one_epoch`` reads the labels of ``data`` and has
+    no place for the illegal-move term, hence this loop (its loss otherwise).
+    """
     network.train()
     losses = []
     for begin in range(0, len(order), 8):
@@ -139,18 +147,22 @@ def main() -> None:
     splits = training_splits(open_dataset(args.dataset), 0.1, None)
     train, validation = splits["train"], splits["validation"]
     perception = load_network("auto", PERCEPTION, train.image_channels, train.cell_px, "cpu").network
-    teacher = PlanningNetwork(perception, train.image_channels, train.cell_px, iterations=96, risk=16.0, block=32.0).eval()
+    teacher = PlanningNetwork(
+        perception, train.image_channels, train.cell_px, iterations=ITERATIONS, risk=RISK, block=BLOCK
+    ).eval()
     teacher_config = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)  # its inputs: image + goal
-    teacher_train, teacher_validation = (
-        greedy_action_maps(teacher, teacher_config, data, torch.device("cpu")) for data in (train, validation)
-    )
+
+    def teacher_actions(data: TrainingSet) -> np.ndarray:
+        return greedy_action_maps(teacher, teacher_config, data, torch.device("cpu"))
+
+    teacher_validation = teacher_actions(validation)
     teacher_success = score_actions(teacher_validation, validation)["success"]
     print(f"{len(train)} training and {len(validation)} validation maps; the teacher's validation success {teacher_success:.1%}")
     labels = {
         "expert": lambda: train.action_mask,
         "legal": lambda: train.action_mask,
         "margin": lambda: margin_masks(train, args.margin),
-        "teacher": lambda: one_hot_masks(teacher_train, train.action_mask != 0),
+        "teacher": lambda: one_hot_masks(teacher_actions(train), train.action_mask != 0),
     }
     orders = [np.random.default_rng(args.seed + epoch).permutation(len(train)) for epoch in range(args.epochs)]
 
