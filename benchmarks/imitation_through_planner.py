@@ -39,7 +39,7 @@ from learned.inputs import batch_inputs
 from learned.models import PERCEPTION, NetworkConfig
 from learned.perception import perception_loss
 from learned.training import optimal_bits, tie_loss
-from learned.trainset import training_splits
+from learned.trainset import TrainingSet, training_splits
 from learned.weights import load_network
 from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS
 
@@ -87,6 +87,14 @@ class PlanningNetwork(nn.Module):
         return -self.log_beta.exp() * (move + shifted(value, UNREACHED)), estimate
 
 
+def probe_splits(dataset: str, threads: int) -> tuple[TrainingSet, TrainingSet]:
+    """The training and validation maps of a Mars dataset, with torch set up as both Mars probes run it."""
+    torch.set_num_threads(threads)
+    torch.set_flush_denormal(True)  # decayed weights must not make the CPU compute on subnormal floats
+    splits = training_splits(open_dataset(dataset), 0.1, None)
+    return splits["train"], splits["validation"]
+
+
 def train_round(network: PlanningNetwork, optimizer, data, rows: np.ndarray, imitation: float, batch_size: int) -> float:
     """One pass over ``rows`` of ``data``; returns the mean batch loss."""
     network.train()
@@ -124,10 +132,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)
-    splits = training_splits(open_dataset(args.dataset), 0.1, None)
-    train, validation = splits["train"], splits["validation"]
+    train, validation = probe_splits(args.dataset, args.threads)
     # evaluate() builds a policy's inputs (image + goal channel) from a config; any policy without coordinates will do
     scoring = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)
     device = torch.device("cpu")

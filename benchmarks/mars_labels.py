@@ -34,15 +34,20 @@ import time
 
 import numpy as np
 import torch
-from imitation_through_planner import BLOCK, ITERATIONS, RISK, PlanningNetwork  # a sibling script: run this one as a file
+from imitation_through_planner import (  # a sibling script: run this one as a file
+    BLOCK,
+    ITERATIONS,
+    RISK,
+    PlanningNetwork,
+    probe_splits,
+)
 from scipy.ndimage import maximum_filter
 
-from learned.datasets import open_dataset
 from learned.evaluation import greedy_action_maps, score_actions, to_device
 from learned.models import PERCEPTION, NetworkConfig
 from learned.rollout import COLLISION, LOOP, rollout
 from learned.training import l2_penalty, network_inputs, optimal_bits, tie_loss
-from learned.trainset import TrainingSet, training_splits
+from learned.trainset import TrainingSet
 from learned.weights import load_network
 from planners.dijkstra import cost_to_go
 from terrain import Terrain
@@ -142,10 +147,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    torch.set_flush_denormal(True)
-    splits = training_splits(open_dataset(args.dataset), 0.1, None)
-    train, validation = splits["train"], splits["validation"]
+    train, validation = probe_splits(args.dataset, args.threads)
     perception = load_network("auto", PERCEPTION, train.image_channels, train.cell_px, "cpu").network
     teacher = PlanningNetwork(
         perception, train.image_channels, train.cell_px, iterations=ITERATIONS, risk=RISK, block=BLOCK
