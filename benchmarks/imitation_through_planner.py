@@ -132,6 +132,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    if args.rounds < 1 or args.maps < 1:
+        parser.error(f"--rounds and --maps must be at least 1; got {args.rounds} and {args.maps}")
     train, validation = probe_splits(args.dataset, args.threads)
     # evaluate() builds a policy's inputs (image + goal channel) from a config; any policy without coordinates will do
     scoring = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)

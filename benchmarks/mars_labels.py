@@ -147,6 +147,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    if args.epochs < 0:
+        parser.error(f"--epochs must be 0 (score the starting weights only) or more; got {args.epochs}")
     train, validation = probe_splits(args.dataset, args.threads)
     perception = load_network("auto", PERCEPTION, train.image_channels, train.cell_px, "cpu").network
     teacher = PlanningNetwork(
