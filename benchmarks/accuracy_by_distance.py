@@ -44,13 +44,17 @@ def main() -> None:
     source.add_argument("--checkpoint", type=Path, help="directory of a training run")
     parser.add_argument("--dataset", required=True)
     parser.add_argument("--split", default="test", choices=["test", "validation"])
+    parser.add_argument("--validation", type=float, default=0.1,
+                        help="with --split validation: the validation fraction the weights were trained with")
+    parser.add_argument("--max-maps", type=int, default=None,
+                        help="with --split validation: the --max-maps the weights were trained with")
     parser.add_argument("--edges", type=int, nargs="+", default=[1, 6, 12, 23], help="lower ends of the distance bins")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     dataset = open_dataset(args.dataset)
-    data = held_out_split(dataset, args.split)
+    data = held_out_split(dataset, args.split, args.validation, args.max_maps)
     if args.checkpoint:
         network, config, _ = checkpoint_network(args.checkpoint)
         device = torch.device("cpu")

@@ -72,6 +72,10 @@ def main() -> None:
     parser.add_argument("--dataset", required=True)
     parser.add_argument("--weights", default="auto", help="perception weights: auto (shipped), a name or a file")
     parser.add_argument("--split", default="test", choices=["test", "validation"])
+    parser.add_argument("--validation", type=float, default=0.1,
+                        help="with --split validation: the validation fraction the weights were trained with")
+    parser.add_argument("--max-maps", type=int, default=None,
+                        help="with --split validation: the --max-maps the weights were trained with")
     parser.add_argument("--threshold", type=float, nargs="+", default=[0.5], help="obstacle probability thresholds")
     parser.add_argument("--risk", type=float, nargs="+", default=[0.0], help="risk weights")
     parser.add_argument("--threads", type=int, default=1)
@@ -79,7 +83,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     dataset = open_dataset(args.dataset)
-    data = held_out_split(dataset, args.split)
+    data = held_out_split(dataset, args.split, args.validation, args.max_maps)
     max_slope = dataset.manifest["generator"].get("params", {}).get("max_slope_deg")
     network, config, device = load_network(args.weights, PERCEPTION, data.image_channels, data.cell_px, "cpu")
     output = network_outputs(network, config, data.images, device)

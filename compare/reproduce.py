@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -28,6 +27,7 @@ import numpy as np
 import planners
 from compare.execution.ray_cluster import session
 from compare.execution.selection import check_executor
+from learned.atomic import replacing, write_json, write_text
 from learned.models import MODELS as LEARNED_MODELS
 from learned.progress import Progress
 from planners.plan import Status
@@ -134,14 +134,6 @@ SCALES: dict[str, Scale] = {
 
 
 # ------------------------------------------------------------------ bookkeeping
-
-
-def write_json(path: Path, data: object) -> None:
-    """Write JSON atomically: a killed run leaves either the old file or the new one, never half of one."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(data, indent=1) + "\n")
-    os.replace(temporary, path)
 
 
 class StepLog:
@@ -251,7 +243,7 @@ def evaluate_step(scale: Scale, model: str, dataset: Path, run: Path, device: st
 
 
 def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers: int | None, out: Path, executor: str = "local",
-                 ray_address: str | None = None) -> Path:  # fmt: skip
+                 ray_address: str | None = None, seed: int = 0) -> Path:  # fmt: skip
     """Every planner through ``compare run`` on the dataset's test queries; the store lands beside ``out``.
 
     The store (``results.sqlite`` in ``out``'s directory) is the harness's own,
@@ -272,9 +264,9 @@ def harness_step(dataset: Path, runs: Path, map_mode: str, device: str, workers:
     store_dir = out.parent
     planner_list = ",".join(CLASSICAL) + "," + ",".join(f"{s.name}:weights={s.params['weights']}" for s in specs[2:])
     rovers = (suite.max_rovers,)
-    command = command_line(planner_list, str(dataset), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, store_dir)
+    command = command_line(planner_list, str(dataset), suite.max_maps, rovers, seed, HARNESS_BUDGET_S, map_mode, store_dir)
     pool = open_executor(executor, workers, ray_address)
-    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, 0, HARNESS_BUDGET_S, map_mode, pool.workers, store_dir, command,
+    config = RunConfig(suite, tuple(specs), suite.max_maps, rovers, seed, HARNESS_BUDGET_S, map_mode, pool.workers, store_dir, command,
                        device=device)  # fmt: skip
     with pool:
         outcome = Runner(config, pool).run()
@@ -295,9 +287,7 @@ def curves_step(suite: str, runs: Path, out: Path) -> Path:
     from learned.plots import plot_histories
 
     histories = {LEARNED_MODELS[m].label: json.loads((runs / m / "metrics.json").read_text()) for m in MODELS}
-    scratch = out.with_name(f".{out.stem}.tmp.png")
-    plot_histories(histories, scratch, f"Training curves on {SUITE_TITLES[suite]} (analogue of the paper's Fig. 4.1)")
-    os.replace(scratch, out)
+    plot_histories(histories, out, f"Training curves on {SUITE_TITLES[suite]} (analogue of the paper's Fig. 4.1)")
     return out
 
 
@@ -312,10 +302,9 @@ def _test_sample(dataset: Path, index: int = 0):
 def _save(figure, out: Path) -> Path:
     from matplotlib import pyplot as plt
 
-    scratch = out.with_name(f".{out.stem}.tmp.png")
-    figure.savefig(scratch, dpi=110)
+    with replacing(out) as scratch:
+        figure.savefig(scratch, dpi=110)
     plt.close(figure)
-    os.replace(scratch, out)
     return out
 
 
@@ -496,7 +485,7 @@ def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progre
         for mode in HARNESS_MODES[suite]:
             summary = out / "harness" / f"{suite}-{mode}" / "summary.json"
             step(f"harness/{suite}-{mode}", summary, harness_step, dataset, runs, mode, device, workers, summary, executor,
-                 ray_address)  # fmt: skip
+                 ray_address, scale.seed)  # fmt: skip
             harness[f"{suite}/{mode}"] = json.loads(summary.read_text())
         curves = out / "figures" / f"curves-{suite}.png"
         curves.parent.mkdir(parents=True, exist_ok=True)
@@ -509,9 +498,7 @@ def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progre
     table = out / "table.md"
 
     def write_table() -> Path:
-        scratch = out / ".table.md.tmp"
-        scratch.write_text(table_markdown(scale, scores) + harness_markdown(harness))
-        os.replace(scratch, table)
+        write_text(table, table_markdown(scale, scores) + harness_markdown(harness))
         return table
 
     step("table", table, write_table)

@@ -1,41 +1,47 @@
-"""Training checkpoints without pickle: tensors in ``checkpoint.safetensors``, the rest in ``checkpoint.json``.
+"""Training checkpoints without pickle: tensors in ``checkpoint-<hash>.safetensors``, the rest in ``checkpoint.json``.
 
 The tensor file holds the model (``model.*``), the optimizer's per-parameter
 state (``optimizer.<index>.<key>``), torch's RNG state (``rng.*``) and any
 extra tensors the trainer keeps (``best.*``: the best epoch's weights); the
 JSON holds the epoch reached, the run configuration, the metrics history,
-the optimizer's hyperparameters, numpy's RNG state and the sha256 of the
-tensor file.  Both are written to temporary names and renamed, tensors
-first, so an interruption leaves the previous checkpoint intact.
+the optimizer's hyperparameters, numpy's RNG state, and the name and sha256
+of the tensor file.
+
+Why the hash in the name: the two files must agree, and no rename replaces
+two files at once. Each save writes a tensor file under a new name, then
+replaces the JSON that names it, then deletes the tensor files no JSON
+names, so wherever an interruption falls, ``checkpoint.json`` names a
+complete tensor file, the previous one or the new one.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 from safetensors.torch import load, save
 
+from . import atomic
 from .models import NetworkConfig
 from .networks import build_network, memory_format
 
 FORMAT = "roverbench-checkpoint"
 FORMAT_VERSION = 1
-TENSORS, STATE = "checkpoint.safetensors", "checkpoint.json"
+STATE = "checkpoint.json"
+#: The tensor file of checkpoints saved before their name carried the hash.
+LEGACY_TENSORS = "checkpoint.safetensors"
 
 
 class CheckpointError(ValueError):
     """A checkpoint that is missing, damaged or from another run."""
 
 
-def _replace(path: Path, data: bytes) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_bytes(data)
-    os.replace(temporary, path)
+def tensors_name(sha256: str) -> str:
+    """The tensor file's name for contents of this sha256."""
+    return f"checkpoint-{sha256[:16]}.safetensors"
 
 
 def save_checkpoint(
@@ -72,22 +78,29 @@ def save_checkpoint(
         "optimizer": {"param_groups": groups, "params": [len(g["params"]) for g in optimizer_state["param_groups"]]},
         "sha256": hashlib.sha256(data).hexdigest(),
     }
+    document["tensors"] = tensors_name(document["sha256"])
     directory.mkdir(parents=True, exist_ok=True)
-    _replace(directory / TENSORS, data)
-    _replace(directory / STATE, (json.dumps(document, indent=1) + "\n").encode())
+    atomic.write_bytes(directory / document["tensors"], data)
+    atomic.write_json(directory / STATE, document)
+    for stale in directory.glob("checkpoint*.safetensors"):
+        if stale.name != document["tensors"]:
+            stale.unlink()
 
 
 def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """(tensors, JSON state) of the checkpoint in ``directory``, after checking format and hash."""
-    state_path, tensors_path = directory / STATE, directory / TENSORS
-    if not state_path.is_file() or not tensors_path.is_file():
-        raise CheckpointError(f"{directory}: no checkpoint to resume ({STATE} and {TENSORS} are needed)")
+    state_path = directory / STATE
+    if not state_path.is_file():
+        raise CheckpointError(f"{directory}: no checkpoint to resume ({STATE} is missing)")
     try:
         document = json.loads(state_path.read_text())
     except ValueError as error:
         raise CheckpointError(f"{state_path}: not valid JSON ({error})") from None
-    if document.get("format") != FORMAT or document.get("format_version") != FORMAT_VERSION:
+    if not isinstance(document, dict) or document.get("format") != FORMAT or document.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{state_path}: not a roverbench checkpoint of format version {FORMAT_VERSION}")
+    tensors_path = directory / Path(str(document.get("tensors", LEGACY_TENSORS))).name
+    if not tensors_path.is_file():
+        raise CheckpointError(f"{tensors_path}: missing (the tensor file {STATE} names)")
     data = tensors_path.read_bytes()
     if hashlib.sha256(data).hexdigest() != document.get("sha256"):
         raise CheckpointError(f"{tensors_path}: sha256 does not match {STATE} (damaged, or from another save)")

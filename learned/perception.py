@@ -31,9 +31,8 @@ from planners.dijkstra import cost_to_go
 from terrain import Terrain
 from terrain.perception import obstacle_recovery, with_free_goal
 
-from .evaluation import score_actions
+from .evaluation import score_actions, to_device
 from .models import NetworkConfig
-from .networks import memory_format
 from .trainset import TrainingSet
 
 #: The cost of a flat free cell; no estimate is cheaper.
@@ -99,8 +98,7 @@ def network_outputs(
     try:
         out = []
         for begin in range(0, len(images), batch_size):
-            x = torch.from_numpy(np.array(images[begin : begin + batch_size], dtype=np.float32))
-            x = x.to(device).contiguous(memory_format=memory_format(config))
+            x = to_device(np.array(images[begin : begin + batch_size], dtype=np.float32), device, config)
             out.append(network(x).float().cpu().numpy())
         return np.concatenate(out)
     finally:

@@ -141,18 +141,14 @@ class LearnedPlanner(NetworkPlanner):
     def solve_batch(self, state: _Forward, starts: np.ndarray, budget: Budget, seeds: np.ndarray | None) -> RoverBatch:
         cost = state.terrain.cost
         result = rollout(cost, state.actions, state.goal, starts, self.max_steps)
-        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
-        offsets[1:] = result.offsets + result.lengths
         messages = failure_messages(cost, result)
-        return RoverBatch.build(starts, result.codes, result.costs, offsets, result.cells, messages=messages)
+        return RoverBatch.build(starts, result.codes, result.costs, result.bounds(), result.cells, messages=messages)
 
     def solve_prefix(self, state: _Forward, starts: np.ndarray, moves: int, seeds: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """Each rover's first ``moves`` moves: the same greedy rollout, stopped after them."""
         limit = moves if self.max_steps is None else min(moves, self.max_steps)
         result = rollout(state.terrain.cost, state.actions, state.goal, starts, limit)
-        offsets = np.zeros(len(starts) + 1, dtype=np.int64)
-        offsets[1:] = result.offsets + result.lengths
-        return offsets, result.cells
+        return result.bounds(), result.cells
 
 
 class ValueIterationPlanner(LearnedPlanner):

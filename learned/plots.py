@@ -1,10 +1,12 @@
-"""Training curves (the analogue of the paper's Fig. 4.1) and value maps (Fig. 5.2)."""
+"""Training curves: one run's (metrics.png) and several runs' side by side (the analogue of the paper's Fig. 4.1)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+
+from . import atomic
 
 
 def _fit_shares(axis, values: list[float]) -> None:
@@ -58,25 +60,8 @@ def plot_history(history: list[dict], path: str | Path, best_epoch: int | None =
         _fit_shares(axis, [row[key] for row in history for key, _ in series])
     last = history[-1]["epoch"]
     figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation accuracy)" if best_epoch else ""))
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-
-
-def plot_value_map(value: np.ndarray, obstacles: np.ndarray, goal: tuple[int, int], path: str | Path, title: str = "") -> None:
-    """A planner's estimated value map (max over actions of Q), obstacles hatched in black, goal marked."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import pyplot as plt
-
-    figure, axis = plt.subplots(figsize=(5, 5), constrained_layout=True)
-    shown = np.ma.masked_where(obstacles, value)
-    image = axis.imshow(shown, cmap="viridis")
-    axis.imshow(np.ma.masked_where(~obstacles, obstacles), cmap="gray_r", vmin=0, vmax=1)
-    axis.plot(goal[1], goal[0], marker="*", color="red", markersize=12)
-    axis.set_title(title)
-    figure.colorbar(image, ax=axis, shrink=0.8)
-    figure.savefig(path, dpi=110)
+    with atomic.replacing(path) as scratch:
+        figure.savefig(scratch, dpi=110)
     plt.close(figure)
 
 
@@ -107,5 +92,6 @@ def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: st
     figure.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(histories), fontsize=8)
     if title:
         figure.suptitle(title)
-    figure.savefig(path, dpi=110)
+    with atomic.replacing(path) as scratch:
+        figure.savefig(scratch, dpi=110)
     plt.close(figure)

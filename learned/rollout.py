@@ -101,6 +101,12 @@ class Rollouts:
             raise ValueError("these rollouts were run without paths (paths=False)")
         return self.cells[self.offsets[k] : self.offsets[k] + self.lengths[k]]
 
+    def bounds(self) -> np.ndarray:
+        """(K + 1,) path k is ``cells[bounds[k]:bounds[k + 1]]``: the offsets of the planners' batched plans."""
+        bounds = np.zeros(len(self.codes) + 1, dtype=np.int64)
+        bounds[1:] = np.cumsum(self.lengths)
+        return bounds
+
     @property
     def statuses(self) -> list[Status]:
         return [STATUSES[code] for code in self.codes.tolist()]

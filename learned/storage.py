@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from . import atomic
+
 MANIFEST = "manifest.json"
 #: Written first into a build's scratch directory and locked while the build runs (a POSIX lock: forked
 #: workers do not inherit it, so it dies with the build's own process).  Only a directory that carries it,
@@ -159,9 +161,7 @@ def finalize(directory: str | Path, names: Iterable[str], manifest: dict) -> dic
             "block_sha256": blocks,
         }
     manifest = {**manifest, "arrays": entries}
-    temporary = directory / f".{MANIFEST}.tmp"
-    temporary.write_text(json.dumps(manifest, indent=1, sort_keys=False) + "\n")
-    os.replace(temporary, directory / MANIFEST)
+    atomic.write_json(directory / MANIFEST, manifest)
     return manifest
 
 
@@ -260,18 +260,34 @@ class ArrayStore:
 
     def rows(self, name: str, start: int, stop: int | None = None) -> np.ndarray:
         """A copy of rows ``start:stop`` of an array's first axis, after verifying the blocks they lie in."""
-        entry = self.entry(name)
-        raw, typed = self._maps[name]
+        typed = self.raw(name)
         stop = start + 1 if stop is None else stop
         if not 0 <= start < stop <= typed.shape[0]:
             raise IndexError(f"rows {start}:{stop} outside array {name!r} of {typed.shape[0]} rows")
+        self._verify_rows(name, start, stop)
+        return np.array(typed[start:stop])
+
+    def take(self, name: str, indices: np.ndarray) -> np.ndarray:
+        """A copy of the rows ``indices`` (increasing) of an array's first axis, reading and verifying only their blocks."""
+        typed = self.raw(name)
+        indices = np.asarray(indices, dtype=np.int64)
+        if len(indices) and not (0 <= indices[0] and indices[-1] < typed.shape[0] and (np.diff(indices) > 0).all()):
+            raise IndexError(f"rows of array {name!r} ({typed.shape[0]} rows) must be increasing indices inside it")
+        breaks = np.flatnonzero(np.diff(indices) != 1) + 1
+        for run in np.split(indices, breaks) if len(indices) else []:
+            self._verify_rows(name, int(run[0]), int(run[-1]) + 1)
+        return typed[indices]
+
+    def _verify_rows(self, name: str, start: int, stop: int) -> None:
+        """Check, once per block, the blocks that rows ``start:stop`` of an array lie in."""
+        entry = self._entries[name]
+        typed = self._maps[name][1]
         row_bytes = typed[0].nbytes if typed.ndim > 1 else typed.itemsize
         block = int(entry["block_bytes"])
         first, last = start * row_bytes // block, (stop * row_bytes - 1) // block
         for index in range(first, last + 1 if row_bytes else first):
             if index not in self._verified[name]:
                 self._check_block(name, index)
-        return np.array(typed[start:stop])
 
     def _check_block(self, name: str, index: int) -> None:
         entry = self._entries[name]

@@ -23,8 +23,8 @@ stops once the best validation accuracy has gained less than
 :data:`MIN_GAIN` over the last N epochs, and the saved weights are those of
 the best validation epoch (without a validation set: the last epoch's).
 
-A run directory holds ``checkpoint.safetensors`` + ``checkpoint.json``
-(written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
+A run directory holds ``checkpoint.json`` and the tensor file it names
+(``checkpoint-<hash>.safetensors``, :mod:`learned.checkpoint`; written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
 (one row per epoch: epoch time, loss, train/validation/test accuracy, strict
 accuracy, success rate, %Opt, and the modal action share of the validation
 split, or without one of the scored test samples, which flags a run that
@@ -39,19 +39,19 @@ after initialisation).
 from __future__ import annotations
 
 import csv
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from planners.versions import roverbench_version
 
-from . import checkpoint
+from . import atomic, checkpoint
 from .datasets import open_dataset
 from .evaluation import evaluate, to_device
 from .inputs import batch_inputs
@@ -195,7 +195,8 @@ def optimal_bits(action_mask: np.ndarray) -> np.ndarray:
 
 
 def l2_penalty(network: torch.nn.Module) -> torch.Tensor:
-    return sum(p.pow(2).sum() for name, p in network.named_parameters() if p.ndim > 1)
+    """Sum of squares of the weight tensors, biases and normalisation scales left out: the L2 term of the loss."""
+    return sum(p.pow(2).sum() for p in network.parameters() if p.ndim > 1)
 
 
 @dataclass(frozen=True)
@@ -293,11 +294,11 @@ def best_epoch(history: list[dict]) -> int:
 
 
 def _write_history(out: Path, history: list[dict], plot: bool, marked: int | None) -> None:
-    with (out / "metrics.csv").open("w", newline="") as handle:
+    with atomic.replacing(out / "metrics.csv") as scratch, scratch.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=HISTORY_FIELDS)
         writer.writeheader()
         writer.writerows(history)
-    (out / "metrics.json").write_text(json.dumps(history, indent=1) + "\n")
+    atomic.write_json(out / "metrics.json", history)
     if plot:
         from .plots import plot_history
 
@@ -497,11 +498,13 @@ def fit(
     return save_weights(out / "weights", weights, config.model, net_config, info).sidecar
 
 
-def train(config: TrainConfig, dataset: str | Path | Sequence[str | Path], out: str | Path, **kwargs) -> dict:
+def train(config: TrainConfig, dataset: str | Path | Sequence[str | Path], out: str | Path, **options: Any) -> dict:
     """:func:`fit` on the expert dataset in directory ``dataset``: its train split less the validation maps, and its test split.
 
     Several directories train on their mixture: each split is the union of
     the datasets' splits (``max_maps`` and ``validation`` apply to each).
+    ``options`` are :func:`fit`'s keywords (``resume``, ``progress``,
+    ``callback``, ``command``, ``plot``).
     """
     directories = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
     if not directories:
@@ -511,4 +514,4 @@ def train(config: TrainConfig, dataset: str | Path | Sequence[str | Path], out: 
         splits = {name: concatenate([parts[name] for parts in each]) for name in each[0]}
     except ValueError as error:
         raise TrainingError(str(error)) from None
-    return fit(config, splits["train"], splits["test"], out, validation_set=splits.get("validation"), **kwargs)
+    return fit(config, splits["train"], splits["test"], out, validation_set=splits.get("validation"), **options)

@@ -36,9 +36,12 @@ class TrainingSet:
     cell_px: int
     source: dict  # where the samples came from (dataset id, hash, split)
 
+    #: The per-sample arrays, in field order: what a subset or a mixture slices or joins.
+    ARRAYS = ("images", "goals", "action_mask", "label", "cost", "starts", "optimal")
+
     def __post_init__(self) -> None:
         n = len(self.images)
-        for name in ("goals", "action_mask", "label", "cost", "starts", "optimal"):
+        for name in self.ARRAYS[1:]:
             if len(getattr(self, name)) != n:
                 raise ValueError(f"TrainingSet.{name} has {len(getattr(self, name))} rows, images has {n}")
 
@@ -54,8 +57,7 @@ class TrainingSet:
         return tuple(self.cost.shape[1:])  # type: ignore[return-value]
 
     def subset(self, rows: np.ndarray | slice) -> TrainingSet:
-        fields = ("images", "goals", "action_mask", "label", "cost", "starts", "optimal")
-        return TrainingSet(**{f: getattr(self, f)[rows] for f in fields}, cell_px=self.cell_px, source=self.source)
+        return TrainingSet(**{f: getattr(self, f)[rows] for f in self.ARRAYS}, cell_px=self.cell_px, source=self.source)
 
     def expert_path_cells(self) -> np.ndarray:
         """(N, h, w) bool: cells on the canonical optimal path from each stored start (the paper's training cells)."""
@@ -74,7 +76,6 @@ def concatenate(parts: Sequence[TrainingSet]) -> TrainingSet:
     layouts = {(data.grid_shape, data.images.shape[1:], data.cell_px) for data in parts}
     if len(layouts) > 1:
         raise ValueError(f"a mixture needs samples of one layout (grid shape, image shape, cell_px); got {sorted(layouts)}")
-    fields = ("images", "goals", "action_mask", "label", "cost", "starts", "optimal")
     source = {
         "id": "mixture",
         "parts": [data.source for data in parts],
@@ -82,7 +83,7 @@ def concatenate(parts: Sequence[TrainingSet]) -> TrainingSet:
         "maps": sum(data.source.get("maps", 0) for data in parts),
         "samples": sum(len(data) for data in parts),
     }
-    arrays = {name: np.concatenate([getattr(data, name) for data in parts]) for name in fields}
+    arrays = {name: np.concatenate([getattr(data, name) for data in parts]) for name in TrainingSet.ARRAYS}
     return TrainingSet(**arrays, cell_px=parts[0].cell_px, source=source)
 
 
@@ -130,16 +131,19 @@ def training_splits(dataset: Dataset, validation: float, max_maps: int | None = 
     return splits
 
 
-def held_out_split(dataset: Dataset, split: str, validation: float = 0.1) -> TrainingSet:
+def held_out_split(dataset: Dataset, split: str, validation: float = 0.1, max_maps: int | None = None) -> TrainingSet:
     """The samples of a split no training pass sees: ``test``, or ``validation`` as :func:`training_splits` holds it out.
 
-    For scoring trained weights without loading the training maps.
+    For scoring trained weights without loading the training maps; pass the
+    ``validation`` and ``max_maps`` the weights were trained with (their
+    sidecar's ``training`` record holds both), or the maps returned are
+    another run's validation split.
     """
     if split == "test":
         return from_dataset(dataset, "test")
     if split != "validation":
         raise ValueError(f"a held-out split is 'test' or 'validation'; got {split!r}")
-    held_out = _training_maps(dataset, validation)[1]
+    held_out = _training_maps(dataset, validation, max_maps)[1]
     if not len(held_out):
         raise ValueError(f"{dataset.directory}: a validation fraction of {validation} holds out no maps")
     return _samples_of_maps(dataset, held_out, "validation")
@@ -158,11 +162,7 @@ def _samples_of_maps(dataset: Dataset, maps: np.ndarray, split: str) -> Training
     """Every (map, goal) sample of the dataset maps ``maps`` (increasing indices), labelled ``split`` in its source."""
     if len(maps) == 0:
         raise ValueError(f"{dataset.directory}: the {split} split has no maps")
-    store = dataset.store
-    end = int(maps[-1]) + 1
-    arrays = {
-        name: store.rows(name, 0, end)[maps] for name in ("image", "cost", "goal", "start", "cost_to_go", "action_mask", "label")
-    }
+    arrays = {name: dataset.store.take(name, maps) for name in ("image", "cost", "goal", "start", "cost_to_go", "action_mask", "label")}
     g = dataset.goals_per_map
     goals = arrays["goal"].reshape(-1, 2).astype(np.int64)
     starts = arrays["start"].reshape(len(goals), -1, 2).astype(np.int64)
@@ -194,7 +194,7 @@ def from_maps(queries: Sequence[tuple[Terrain, tuple[int, int], np.ndarray]], so
     """Samples labelled here with the exact Dijkstra, from (terrain, goal, starts (K, 2)) triples."""
     if not queries:
         raise ValueError("from_maps needs at least one (terrain, goal, starts) query")
-    rows: dict[str, list] = {k: [] for k in ("images", "goals", "action_mask", "label", "cost", "starts", "optimal")}
+    rows: dict[str, list] = {k: [] for k in TrainingSet.ARRAYS}
     cell_px = queries[0][0].cell_px
     for world, goal, starts in queries:
         if world.cell_px != cell_px or world.shape != queries[0][0].shape:

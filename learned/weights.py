@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from . import atomic
 from .inputs import INPUT_VERSION
 from .models import NetworkConfig, trainable
 
@@ -116,8 +117,11 @@ def save_weights(
         **(info or {}),
     }
     tensors_path, sidecar_path = stem.with_suffix(".safetensors"), stem.with_suffix(".json")
-    tensors_path.write_bytes(data)
-    sidecar_path.write_text(json.dumps(sidecar, indent=1) + "\n")
+    # Each file is replaced whole. A kill between the two renames leaves new
+    # tensors beside the old sidecar, which loading refuses by their hash;
+    # a training run re-saves its weights from the checkpoint when resumed.
+    atomic.write_bytes(tensors_path, data)
+    atomic.write_json(sidecar_path, sidecar)
     return WeightsFile(tensors_path, sidecar_path, sidecar)
 
 

@@ -203,6 +203,24 @@ def test_opening_is_lazy_and_a_flipped_data_byte_is_caught_before_use(tmp_path, 
     open_dataset(grid_dir).verify()  # the original is intact
 
 
+def test_taking_scattered_rows_reads_and_verifies_only_their_blocks(tmp_path, monkeypatch):
+    monkeypatch.setattr(storage, "BLOCK_BYTES", 4 * 8)  # 4 rows of 8 bytes per checksummed block
+    values = np.arange(40 * 2, dtype=np.int32).reshape(40, 2)
+    storage.allocate(tmp_path / "s", {"values": (values.shape, values.dtype)})["values"][:] = values
+    storage.finalize(tmp_path / "s", ["values"], {})
+    offset = json.loads((tmp_path / "s" / "manifest.json").read_text())["arrays"]["values"]["header_bytes"]
+    flip_byte(tmp_path / "s" / "values.npy", offset + 8 * 21)  # row 21, in block 5 (rows 20-23)
+    store = storage.ArrayStore(tmp_path / "s")
+    rows = np.array([0, 1, 2, 9, 30, 31, 39])
+    assert np.array_equal(store.take("values", rows), values[rows])  # blocks 0, 2, 7 and 9 only: the damage is never read
+    assert store.take("values", np.array([], dtype=np.int64)).shape == (0, 2)
+    with pytest.raises(DatasetCorruptError, match="do not match their checksum"):
+        store.take("values", np.array([3, 22]))
+    for bad in ([5, 3], [38, 40], [-1, 2]):
+        with pytest.raises(IndexError, match="increasing indices"):
+            store.take("values", np.array(bad))
+
+
 @pytest.mark.parametrize(
     ("mutate", "error", "message"),
     [
@@ -332,7 +350,8 @@ def test_cli_build_and_info(tmp_path):
 def test_cli_errors_are_one_line_with_exit_code_2(tmp_path, arguments):
     result = CliRunner().invoke(cli(), [a.replace("{tmp}", str(tmp_path)) for a in arguments])
     assert result.exit_code == 2, result.output
-    assert "Traceback" not in result.output and "error: " in result.output.lower()
+    assert "Traceback" not in result.output and "Usage:" not in result.output
+    assert result.output.startswith("error: ") and len(result.output.strip().splitlines()) == 1, result.output
 
 
 @pytest.fixture()

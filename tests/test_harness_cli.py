@@ -36,7 +36,8 @@ from planners import PlannerSpec, registry
         (["--rovers", "ten"], ("'--rovers'", "comma-separated list of positive integers")),
         (["--map", "guessed"], ("'--map'", "'oracle', 'perceived'")),
         (["--baseline", "dijkstar"], ("--baseline 'dijkstar' is not among the planners",)),
-        (["--device", "tpu"], ("--device 'tpu': expected cpu, cuda or cuda:N",)),
+        (["--device", "tpu"], ("--device 'tpu': expected auto, cpu, cuda, cuda:N or mps",)),
+        (["--device", "cudaXYZ"], ("--device 'cudaXYZ': expected auto, cpu, cuda, cuda:N or mps",)),
     ],
 )
 def test_bad_run_input_exits_2_with_one_line(args: list[str], expected: tuple[str, ...], tmp_path: Path) -> None:

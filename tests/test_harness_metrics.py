@@ -232,3 +232,19 @@ def test_cluster_bootstrap_equals_explicit_resampling() -> None:
     assert ratio.value == pytest.approx(math.exp(finite.mean())) and ratio.low <= ratio.value <= ratio.high
     single = cluster_mean(finite[:3], np.zeros(3, dtype=int), resample_weights(1, seed=0))
     assert single.low is None and single.high is None and single.n == 3
+
+
+def test_runs_are_paired_by_their_exact_query_even_past_a_million_rovers() -> None:
+    from compare.results.summary import _pair_index
+
+    fields = ("map_index", "goal_index", "rover_index")
+    rng = np.random.default_rng(3)
+    queries = {(int(m), int(g), int(r)) for m, g, r in zip(rng.integers(0, 3, 60), rng.integers(0, 2, 60), rng.integers(0, 3 << 20, 60))}
+    queries |= {(0, 0, 5), (0, 0, 5 + (1 << 20)), (0, 1, 5)}  # equal under 20-bit packing of the rover index
+    listed = sorted(queries)
+    a = [q for q in listed if rng.random() < 0.7]
+    b = [q for q in rng.permutation(np.array(listed)).tolist() if rng.random() < 0.7]
+    columns = lambda rows: {f: np.array([q[i] for q in rows], dtype=np.int64) for i, f in enumerate(fields)}  # noqa: E731
+    ia, ib = _pair_index(columns(a), columns(b), fields)
+    paired = sorted((a[i], tuple(b[j])) for i, j in zip(ia, ib))
+    assert paired == sorted((q, q) for q in set(a) & {tuple(q) for q in b})

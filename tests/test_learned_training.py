@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from safetensors.torch import load_file
 
 from compare.cli.main import cli
-from learned.checkpoint import checkpoint_network
+from learned.checkpoint import checkpoint_network, read_checkpoint
 from learned.datasets import DatasetConfig, build_dataset, open_dataset, preset
 from learned.precision import PrecisionError, resolve_precision
 from learned.training import TrainConfig, TrainingError, collapsed, fit, optimal_bits, tie_loss, train
@@ -69,6 +69,10 @@ class _Interrupt(Exception):
     pass
 
 
+def _killed(*args, **kwargs):
+    raise _Interrupt
+
+
 def test_resume_after_interruption_continues_the_same_run(tiny, tmp_path):
     _, train_set, test_set = tiny
     config = TrainConfig("resnet", epochs=3, batch_size=16, lr=2e-3, threads=1, eval_maps=8)
@@ -105,6 +109,34 @@ def test_resume_needs_a_checkpoint(tiny, tmp_path):
     with pytest.raises(CheckpointError, match="no checkpoint"):
         fit(TrainConfig("dcnn", epochs=1), train_set, test_set, tmp_path / "empty", resume=True)
 
+
+
+@pytest.mark.parametrize("killed_in", ["writing the JSON", "deleting the old tensors"])
+def test_a_checkpoint_save_killed_midway_leaves_a_complete_checkpoint(tmp_path, monkeypatch, killed_in):
+    """No rename replaces two files at once: whichever step a kill interrupts, the JSON names whole tensors."""
+    from learned import atomic, checkpoint
+    from learned.models import model_config
+    from learned.networks import build_network
+
+    network = build_network(model_config("dcnn", 1, 1))
+    optimizer = torch.optim.Adam(network.parameters())
+    checkpoint.save_checkpoint(tmp_path, network, optimizer, {"epoch": 1})
+    with torch.no_grad():
+        next(network.parameters()).add_(1.0)
+    if killed_in == "writing the JSON":
+        monkeypatch.setattr(atomic, "write_json", _killed)
+    else:
+        monkeypatch.setattr(type(tmp_path), "unlink", _killed)
+    with pytest.raises(_Interrupt):
+        checkpoint.save_checkpoint(tmp_path, network, optimizer, {"epoch": 2})
+    monkeypatch.undo()
+    tensors, document = checkpoint.read_checkpoint(tmp_path)  # would raise on a hash mismatch
+    saved = checkpoint.tensors_under(tensors, "model")
+    expected = 1 if killed_in == "writing the JSON" else 2
+    assert document["epoch"] == expected
+    assert all(torch.equal(saved[k], v) for k, v in network.state_dict().items()) == (expected == 2)
+    checkpoint.save_checkpoint(tmp_path, network, optimizer, {"epoch": 3})  # the next save leaves one tensor file
+    assert [p.name for p in tmp_path.glob("checkpoint*.safetensors")] == [checkpoint.read_checkpoint(tmp_path)[1]["tensors"]]
 
 def _compare_train(directory, out, model: str, *options: str, eval_maps: int = 4):
     """``compare train`` on one thread without progress bars; returns (its arguments before those, the result)."""
@@ -172,6 +204,9 @@ def test_validation_maps_are_whole_training_maps_never_trained_on(tiny):
     alone = held_out_split(open_dataset(directory), "validation", 0.25)  # the same maps, without loading the others
     assert np.array_equal(alone.images, held_out.images) and np.array_equal(alone.goals, held_out.goals)
     assert np.array_equal(held_out_split(open_dataset(directory), "test").images, splits["test"].images)
+    fewer = training_splits(open_dataset(directory), validation=0.25, max_maps=20)["validation"]
+    assert fewer.source["maps"] == 5 and not np.array_equal(fewer.images[:1], held_out.images[:1])
+    assert np.array_equal(held_out_split(open_dataset(directory), "validation", 0.25, max_maps=20).images, fewer.images)
     with pytest.raises(ValueError, match="held-out split"):
         held_out_split(open_dataset(directory), "train")
 
@@ -244,7 +279,7 @@ def test_the_saved_weights_are_the_best_validation_epoch(tiny, tmp_path):
     chosen = sidecar["training"]["weights_epoch"]
     scores = [row["validation_accuracy"] for row in history]
     assert chosen == scores.index(max(scores)) + 1
-    checkpoint_tensors = load_file(tmp_path / "run" / "checkpoint.safetensors")
+    checkpoint_tensors, _ = read_checkpoint(tmp_path / "run")
     weights = load_file(tmp_path / "run" / "weights.safetensors")
     assert all(torch.equal(weights[name], checkpoint_tensors[f"best.{name}"]) for name in weights)
     if chosen < len(history):  # then the kept weights are not the last epoch's

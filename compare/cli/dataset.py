@@ -18,23 +18,23 @@ MAX_DATASET_MAPS = 10_000_000
 MAX_PER_MAP = 100_000
 
 
-def _size(text: str | None) -> int | list[int] | None:
+def _size(_ctx: click.Context, _param: click.Parameter, text: str | None) -> int | list[int] | None:
     """``64`` or ``48x64`` (rows x cols)."""
     if text is None:
         return None
     parts = text.lower().split("x")
     if len(parts) not in (1, 2) or not all(p.isdigit() and int(p) > 0 for p in parts):
-        raise click.BadParameter(f"expected N or ROWSxCOLS with positive integers; got {text!r}", param_hint="--size")
+        raise click.BadParameter(f"expected N or ROWSxCOLS with positive integers; got {text!r}")
     return int(parts[0]) if len(parts) == 1 else [int(parts[0]), int(parts[1])]
 
 
-def _params(pairs: tuple[str, ...]) -> dict:
+def _params(_ctx: click.Context, _param: click.Parameter, pairs: tuple[str, ...]) -> dict:
     """``KEY=VALUE`` pairs; VALUE is JSON (numbers, lists, true/false) or else a plain string."""
     out = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key:
-            raise click.BadParameter(f"expected KEY=VALUE; got {pair!r}", param_hint="--param")
+            raise click.BadParameter(f"expected KEY=VALUE; got {pair!r}")
         try:
             out[key] = json.loads(value)
         except ValueError:
@@ -50,8 +50,8 @@ def dataset() -> None:
 @dataset.command("build", cls=OneLineCommand)
 @click.option("--preset", "preset_name", default=None, help="A named dataset: paper-grid64, paper-mars128, tiny-grid16, ...")
 @click.option("--generator", default=None, help="Terrain generator id (see `compare list --terrain`).")
-@click.option("--size", default=None, help="Map size N or ROWSxCOLS (cells for grid maps, pixels for mars-synth).")
-@click.option("--param", "params", multiple=True, metavar="KEY=VALUE", help="Extra generator parameter (JSON value); repeatable.")
+@click.option("--size", default=None, callback=_size, help="Map size N or ROWSxCOLS (cells for grid maps, pixels for mars-synth).")
+@click.option("--param", "params", multiple=True, metavar="KEY=VALUE", callback=_params, help="Extra generator parameter (JSON value); repeatable.")
 @click.option("--maps", type=click.IntRange(1, MAX_DATASET_MAPS), default=None, help="Number of maps.")
 @click.option("--goals-per-map", type=click.IntRange(1, MAX_PER_MAP), default=None, help="Goals per map [1].")
 @click.option("--starts-per-goal", type=click.IntRange(0, MAX_PER_MAP), default=None, help="Rover starts per goal [8].")
@@ -70,17 +70,18 @@ def dataset() -> None:
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="New directory to write.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
 def build_command(
-    preset_name, generator, size, params, maps, goals_per_map, starts_per_goal, start_band, seed, workers, executor, ray_address,
-    out, progress,
+    preset_name: str | None, generator: str | None, size: int | list[int] | None, params: dict, maps: int | None,
+    goals_per_map: int | None, starts_per_goal: int | None, start_band: tuple[float, float] | None, seed: int | None,
+    workers: int | None, executor: str, ray_address: str | None, out: str, progress: bool,
 ) -> None:
     """Generate maps, label every cell of every goal with the exact Dijkstra, and store them in OUT."""
     from compare.execution.ray_cluster import ClusterError
     from learned.datasets import DatasetConfig, DatasetError, build_dataset, preset
     from terrain import TerrainError
 
-    extra = _params(params)
+    extra = dict(params)
     if size is not None:
-        extra["size"] = _size(size)
+        extra["size"] = size
     chosen = {
         key: value
         for key, value in {"maps": maps, "goals_per_map": goals_per_map, "starts_per_goal": starts_per_goal, "seed": seed}.items()
@@ -91,14 +92,14 @@ def build_command(
     try:
         if preset_name is not None:
             if generator is not None:
-                raise click.UsageError("give --preset or --generator, not both")
+                raise OneLineUsageError("give --preset or --generator, not both")
             base = preset(preset_name)
             config = preset(preset_name, params={**base.params, **extra}, **chosen)
         else:
             if generator is None:
-                raise click.UsageError("give --preset NAME or --generator ID (see `compare list --terrain`)")
+                raise OneLineUsageError("give --preset NAME or --generator ID (see `compare list --terrain`)")
             if maps is None:
-                raise click.UsageError("--maps is required with --generator")
+                raise OneLineUsageError("--maps is required with --generator")
             config = DatasetConfig(generator=generator, params=extra, **chosen)
         check_executor(executor, ray_address)
         with progress_bars(progress) as bars:

@@ -111,14 +111,15 @@ def _default_out(suite: str, seed: int, maps: int, rovers: tuple[int, ...], budg
 
 
 def _check_device(device: str | None) -> None:
-    if device is None or device == "cpu":
+    """The learned planners' rule (:func:`learned.planners.check_device`), checked before any task starts."""
+    if device is None:
         return
-    if not device.startswith("cuda"):
-        fail(f"--device {device!r}: expected cpu, cuda or cuda:N")
-    import torch
+    from learned.planners import check_device
 
-    if not torch.cuda.is_available():
-        fail(f"--device {device}: CUDA is not available on this machine")
+    try:
+        check_device(device)
+    except ValueError as error:
+        fail(f"--{error}")
 
 
 @contextlib.contextmanager
@@ -155,8 +156,8 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--budget-count", type=click.IntRange(1, MAX_BUDGET_COUNT), default=None,
               help="Expansions (iterations, samples, in each planner's unit) per rover query: the reproducible budget.")  # fmt: skip
 @click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Tasks at once: worker processes, or Ray workers of one CPU each [default: half the CPUs; "
-                   "with --ray-address, every CPU of the cluster].")  # fmt: skip
+              help="Tasks at once: worker processes, or Ray workers of --threads CPUs each [default: half the CPUs; "
+                   "with --ray-address, the cluster's CPUs divided by --threads].")  # fmt: skip
 @click.option("--threads", type=click.IntRange(1, 1024), default=1, show_default=True,
               help="Threads each worker's planner may use (torch, numba, OpenMP), the same for every planner; "
                    "recorded with the run.")  # fmt: skip
@@ -277,7 +278,7 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
     running = False
     devices = [str(config.device or "")] + [str(spec.params.get("device", "")) for spec in config.specs]
     if executor == "ray" and any(device.startswith("cuda") for device in devices):
-        fail("--executor ray runs planners on CPUs (each Ray worker holds one CPU and no GPU); use --executor local for CUDA")
+        fail("--executor ray runs planners on CPUs (each Ray worker holds --threads CPUs and no GPU); use --executor local for CUDA")
     try:
         pool = open_executor(executor, workers, ray_address, threads)
     except ClusterError as error:

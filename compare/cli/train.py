@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shlex
+from typing import TYPE_CHECKING
 
 import click
 
@@ -10,8 +11,11 @@ from compare.cli.progress import progress_bars
 from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageError
 from learned.models import trainable
 
+if TYPE_CHECKING:
+    from learned.training import TrainConfig
 
-def _command_line(config, datasets: tuple[str, ...], out: str, resume: bool) -> str:
+
+def _command_line(config: TrainConfig, datasets: tuple[str, ...], out: str, resume: bool) -> str:
     """The full command that reproduces this run, every option spelled out (recorded in the weights)."""
     words = ["compare", "train", "--model", config.model]
     for dataset in datasets:
@@ -108,7 +112,7 @@ def _command_line(config, datasets: tuple[str, ...], out: str, resume: bool) -> 
 )
 @click.option("--max-maps", default=None, type=click.IntRange(min=1), help="Use only the first N training maps.")
 @click.option(
-    "--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples per split scored after each epoch."
+    "--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples of the training and test splits scored after each epoch (the validation split is scored whole)."
 )
 @click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN.")
 @click.option(
@@ -130,30 +134,30 @@ def _command_line(config, datasets: tuple[str, ...], out: str, resume: bool) -> 
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its last checkpoint.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
 def train_command(
-    model,
-    dataset,
-    out,
-    epochs,
-    patience,
-    validation,
-    precision,
-    batch_size,
-    lr,
-    optimizer,
-    grad_clip,
-    lr_decay,
-    l2,
-    seed,
-    cells,
-    max_maps,
-    eval_maps,
-    vin_iterations,
-    vin_init,
-    device,
-    threads,
-    init,
-    resume,
-    progress,
+    model: str,
+    dataset: tuple[str, ...],
+    out: str | None,
+    epochs: int,
+    patience: int | None,
+    validation: float,
+    precision: str,
+    batch_size: int,
+    lr: float,
+    optimizer: str,
+    grad_clip: float | None,
+    lr_decay: float,
+    l2: float,
+    seed: int,
+    cells: str,
+    max_maps: int | None,
+    eval_maps: int,
+    vin_iterations: int,
+    vin_init: str,
+    device: str,
+    threads: int | None,
+    init: str | None,
+    resume: bool,
+    progress: bool,
 ) -> None:
     """Train MODEL on DATASET, checkpointing every epoch; writes metrics.csv/json/png and weights.safetensors/json."""
     from learned.checkpoint import CheckpointError

@@ -1,6 +1,6 @@
 """The Ray executor: the harness's tasks on a Ray cluster, with the local executor's promises.
 
-Each of the ``workers`` Ray actors holds one CPU of the cluster (Ray places
+Each of the ``workers`` Ray actors holds ``threads`` CPUs of the cluster (Ray places
 them on its nodes) and runs its tasks one at a time through a
 :class:`~compare.execution.executor.LocalProcessExecutor` of its own, with one worker
 at a time.  That inner executor is what makes a task's outcome the same as
@@ -30,7 +30,7 @@ from compare.execution.tasks import CRASHED, ERROR, Task, TaskResult
 
 
 class SlotWorker:
-    """The body of one Ray actor: one CPU of the cluster, running tasks through a local executor.
+    """The body of one Ray actor: ``threads`` CPUs of the cluster, running tasks through a local executor.
 
     The executor keeps one worker process per planner configuration this
     actor has served (idle ones wait, as in a local run) and runs one task at
@@ -65,7 +65,7 @@ def _died(error: Exception) -> str:
 
 
 class RayExecutor:
-    """At most ``workers`` tasks at once on a Ray cluster, one per actor, each actor holding one CPU.
+    """At most ``workers`` tasks at once on a Ray cluster, one per actor, each actor holding ``threads`` CPUs.
 
     ``address`` None starts a local Ray instance with ``workers`` CPUs for
     the run; ``"auto"`` or ``HOST:PORT`` joins a cluster, and ``workers``

@@ -184,12 +184,12 @@ def _estimate(statistic: str, values: np.ndarray, cluster: np.ndarray, weights: 
 
 
 def _pair_index(a: dict[str, np.ndarray], b: dict[str, np.ndarray], fields: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Positions in a and b of the rows with equal ``fields`` (small non-negative integers)."""
+    """Positions in a and b of the rows with equal ``fields`` (integers; each row's combination unique in its side)."""
 
     def keys(rows: dict[str, np.ndarray]) -> np.ndarray:
-        key = np.zeros(len(rows[fields[0]]), dtype=np.int64)
+        key = np.empty(len(rows[fields[0]]), dtype=[(name, np.int64) for name in fields])
         for name in fields:
-            key = key * (1 << 20) + rows[name].astype(np.int64)
+            key[name] = rows[name]
         return key
 
     _, ia, ib = np.intersect1d(keys(a), keys(b), assume_unique=True, return_indices=True)
