@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 
 from terrain import Terrain
 
+from . import atomic
 from .datasets import Dataset, goal_image
 
 
@@ -44,7 +45,8 @@ def dataset_figure(
         axis.set_yticks([])
     fig.tight_layout()
     out = Path(out)
-    fig.savefig(out, dpi=dpi)
+    with atomic.replacing(out) as scratch:
+        fig.savefig(scratch, dpi=dpi)
     return out
 
 

@@ -43,6 +43,7 @@ from compare.execution.tasks import DONE, TIME_LIMIT
 from compare.results.metrics import optimum_flags
 from compare.results.store import Store
 from compare.results.summary import Summary, aggregate_rows, paired_rows
+from learned.atomic import replacing, write_text
 
 STATUSES = ("solved", "no_path", "timeout", "collision", "loop", "step_limit", "invalid", "no_plan", "error", "crashed",
             "time_limit")  # fmt: skip
@@ -85,7 +86,7 @@ _PAIRED_COLUMNS = ("planner", "baseline", "k", "family", "metric", "value", "ci_
 
 
 def _write_csv(path: Path, header: Iterable[str], rows: Iterable[Iterable[object]]) -> None:
-    with path.open("w", newline="") as handle:
+    with replacing(path) as scratch, scratch.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)
         writer.writerows(rows)
@@ -223,6 +224,6 @@ def export_ompl(store: Store, out: Path) -> list[Path]:
     written = []
     for k in ks:
         path = out / f"{store.experiment().suite_id}_K{k}.log"
-        path.write_text(ompl_log(store, k))
+        write_text(path, ompl_log(store, k))
         written.append(path)
     return written

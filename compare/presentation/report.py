@@ -32,6 +32,7 @@ from compare.results.summary import (
     Summary,
     summarize,
 )
+from learned.atomic import write_bytes, write_text
 from planners import STATUSES
 from planners.base import PREFIX_MOVES
 
@@ -498,8 +499,8 @@ def write_report(directory: Path, baseline: str | None = None, out: Path | None 
     figure_dir.mkdir(parents=True, exist_ok=True)
     for block in blocks:
         if block.kind == "figure":
-            (figure_dir / f"{block.name}.png").write_bytes(block.png)
+            write_bytes(figure_dir / f"{block.name}.png", block.png)
     markdown, page = out / "report.md", out / "report.html"
-    markdown.write_text(to_markdown(blocks, "figures"))
-    page.write_text(to_html(blocks))
+    write_text(markdown, to_markdown(blocks, "figures"))
+    write_text(page, to_html(blocks))
     return markdown, page
