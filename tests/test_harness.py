@@ -484,3 +484,15 @@ def test_tasks_that_waited_for_a_cpu_are_measured_and_flagged(tmp_path: Path) ->
     assert "| waited for CPU % |" in markdown and "thread budget per worker: 1 thread." in markdown
     idle_row = next(line for line in markdown.splitlines() if line.startswith("| idle | 3 |") and "ms" not in line[:12])
     assert "| 100.0" in idle_row, idle_row
+
+
+def test_workers_import_the_installed_package_whatever_the_working_directory(tmp_path: Path) -> None:
+    """A ``planners.py`` or ``compare/`` in the directory a user runs from must not replace the package in the workers."""
+    (tmp_path / "planners.py").write_text("raise ImportError('a stray planners.py')\n")
+    (tmp_path / "compare").mkdir()
+    (tmp_path / "compare" / "__init__.py").write_text("raise SystemExit(3)\n")
+    command = [str(Path(sys.executable).with_name("compare")), "run", "--planners", "astar", "--suite", "grid16-v1",
+               "--maps", "1", "--rovers", "2", "--workers", "1", "--out", str(tmp_path / "out")]  # fmt: skip
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert _rows(tmp_path / "out" / "results.sqlite", "SELECT DISTINCT status FROM runs") == [("done",)], result.stderr

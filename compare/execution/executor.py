@@ -28,6 +28,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 import types
 from collections import deque
@@ -37,7 +38,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Protocol
 
 from compare.execution.tasks import CRASHED, TIME_LIMIT, Task, TaskResult
-from compare.execution.worker import serve
+from compare.execution.worker import SAFE_PATH_MARKER, serve
 
 
 class Executor(Protocol):
@@ -52,8 +53,39 @@ def _context() -> multiprocessing.context.BaseContext:
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["compare.execution.worker"])
+        from multiprocessing import forkserver
+
+        _start_fork_server(forkserver._forkserver)  # the process's ForkServer, which Process.start() would use
         return context
     return multiprocessing.get_context("spawn")
+
+
+def _start_fork_server(server: object) -> None:
+    """Start (or restart) the fork server without the working directory on its path and deaf to Ctrl-C.
+
+    Python 3.11's fork server is a ``python -c`` that does not take the
+    parent's ``sys.path``, so the working directory came first on its path: a
+    ``planners.py`` or a ``compare/`` there replaced the installed package in
+    every worker, whose tasks all crashed. ``PYTHONSAFEPATH`` keeps it off
+    (the worker module drops the variable again, so a planner's own
+    subprocesses never see it). And a Ctrl-C while the server imports the
+    planners printed its traceback: started with SIGINT ignored, Python
+    installs no KeyboardInterrupt handler there, and the main process reports
+    the interruption alone.
+    """
+    added = "PYTHONSAFEPATH" not in os.environ
+    if added:
+        os.environ.update({"PYTHONSAFEPATH": "1", SAFE_PATH_MARKER: "1"})
+    main_thread = threading.current_thread() is threading.main_thread()
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    try:
+        server.ensure_running()
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, handler)
+        if added:
+            os.environ.pop("PYTHONSAFEPATH", None)
+            os.environ.pop(SAFE_PATH_MARKER, None)
 
 
 @dataclass(eq=False)
@@ -105,7 +137,7 @@ def _fork_server(context: multiprocessing.context.BaseContext) -> int | None:
     server = getattr(forkserver, "_forkserver", None)  # the process's ForkServer; there is no public handle on its pid
     if server is None:
         return None
-    server.ensure_running()
+    _start_fork_server(server)
     return getattr(server, "_forkserver_pid", None)
 
 

@@ -42,6 +42,12 @@ from planners.child_processes import die_with_parent
 from planners.plan import CODE
 from terrain import Terrain
 
+#: Set beside PYTHONSAFEPATH by the executor that started the fork server (which imports this module), so the
+#: server, and every worker forked from it, drop both again: they were for the server's start-up only.
+SAFE_PATH_MARKER = "ROVERBENCH_SAFE_PATH_ADDED"
+if os.environ.pop(SAFE_PATH_MARKER, None):
+    os.environ.pop("PYTHONSAFEPATH", None)
+
 #: rss_method values: the peak since this task started, or the process's lifetime peak.
 RSS_TASK = "task"
 RSS_PROCESS = "process"
