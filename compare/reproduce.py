@@ -443,8 +443,14 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
     With ``executor="ray"`` the dataset builds and the harness runs go to Ray
     (one connection for the whole reproduction); training and scoring stay here.
     """
+    from learned.planners import check_device
+
     if scale_name not in SCALES:
         raise ReproduceError(f"unknown scale {scale_name!r}; known: {', '.join(SCALES)}")
+    try:
+        check_device(device)  # before any step: a device torch refuses would stop the first training, after the datasets
+    except ValueError as error:
+        raise ReproduceError(str(error)) from None
     check_executor(executor, ray_address)
     with session(ray_address, workers) if executor == "ray" else contextlib.nullcontext():
         return _reproduce(SCALES[scale_name], Path(out), device, workers, progress, say, executor, ray_address)
@@ -452,7 +458,10 @@ def reproduce(scale_name: str, out: str | Path, *, device: str = "auto", workers
 
 def _reproduce(scale: Scale, out: Path, device: str, workers: int | None, progress: Progress | None, say: Callable[[str], None],
                executor: str, ray_address: str | None) -> Outcome:  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ReproduceError(f"{out}: cannot create the output directory ({error.strerror or error})") from None
     _check_record(out, scale)
     log = StepLog(out)
     ran: list[str] = []

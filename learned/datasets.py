@@ -178,13 +178,12 @@ def label_map(config: DatasetConfig, index: int) -> MapLabels:
         map_seed, rng = _seeds(config.seed, index, attempt)
         world = terrain.make(config.generator, seed=map_seed, **config.params)
         region = np.flatnonzero(terrain.largest_region(world.free))
-        if len(region) < 2:
+        if len(region) < max(2, config.goals_per_map):  # goals are distinct cells of the region
             continue
         goals, per_goal = [], []
         for _ in range(config.goals_per_map):
             for _ in range(GOAL_TRIES):
-                unused = np.setdiff1d(region, goals, assume_unique=True) if len(goals) < len(region) else region
-                goal = int(_pick(rng, unused, 1)[0])
+                goal = int(_pick(rng, np.setdiff1d(region, goals, assume_unique=True), 1)[0])
                 result = _label_goal(world, divmod(goal, world.shape[1]), config, rng)
                 if result is not None:
                     goals.append(goal)
@@ -360,6 +359,8 @@ def build_dataset(
     workers = min(workers, config.maps)
     started = time.perf_counter()
     directory = Path(out)
+    if directory.resolve() in (Path.cwd(), *Path.cwd().parents):
+        raise DatasetError(f"{out!s}: holds the working directory; name a new directory for the dataset")
     if directory.exists() and (not directory.is_dir() or any(directory.iterdir())):
         raise DatasetError(f"{directory}: already exists and is not an empty directory; choose a new output directory")
     scratch = directory.with_name(directory.name + PARTIAL_SUFFIX)

@@ -371,6 +371,10 @@ def fit(
     ``plot=False`` never draws metrics.png.
     """
     out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)  # here, not after the first epoch: a path that cannot be one fails at once
+    except OSError as error:
+        raise TrainingError(f"{out}: cannot create the run directory ({error.strerror or error})") from None
     if not resume and (out / checkpoint.STATE).exists():
         raise TrainingError(
             f"{out}: already holds a run; pass resume=True (--resume) to continue it or choose another output directory"
@@ -509,7 +513,13 @@ def train(config: TrainConfig, dataset: str | Path | Sequence[str | Path], out: 
     directories = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
     if not directories:
         raise TrainingError("train needs at least one dataset directory")
-    each = [training_splits(open_dataset(directory), config.validation, config.max_maps) for directory in directories]
+    repeated = [str(d) for i, d in enumerate(directories) if Path(d).resolve() in {Path(e).resolve() for e in directories[:i]}]
+    if repeated:
+        raise TrainingError(f"dataset {repeated[0]} is given twice: a mixture holds each dataset once")
+    try:
+        each = [training_splits(open_dataset(directory), config.validation, config.max_maps) for directory in directories]
+    except ValueError as error:  # a split with no maps, a damaged or missing dataset
+        raise TrainingError(str(error)) from None
     try:
         splits = {name: concatenate([parts[name] for parts in each]) for name in each[0]}
     except ValueError as error:

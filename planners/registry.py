@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import difflib
 import importlib
+import re
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
@@ -66,8 +67,20 @@ class PlannerInfo:
 _extra: dict[str, tuple[str | type[Planner], str]] = {}
 
 
+#: What a planner name may look like: it must survive the command line's ``name:key=value,...`` syntax.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+
+
 def register(name: str, target: str | type[Planner], *, replace: bool = False) -> None:
-    """Register a planner class (or a ``"module:Class"`` path) in this process."""
+    """Register a planner class (or a ``"module:Class"`` path, imported when first asked for) in this process."""
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        raise ValueError(f"planner name {name!r}: use letters, digits, '_', '-' and '.', starting with a letter or digit")
+    if isinstance(target, str):
+        module_name, colon, attribute = target.partition(":")
+        if not (colon and module_name and attribute):
+            raise ValueError(f"planner {name!r}: target {target!r} must be a 'module:Class' path")
+    elif not (isinstance(target, type) and issubclass(target, Planner)):
+        raise TypeError(f"planner {name!r}: {target!r} is not a planners.Planner subclass")
     if not replace and name in _targets():
         raise ValueError(f"a planner named {name!r} is already registered; pass replace=True to override it")
     _extra[name] = (target, "registered")
@@ -108,6 +121,8 @@ def _load(name: str, target: str | type[Planner]) -> type[Planner]:
 
 def planner_class(name: str) -> type[Planner]:
     """The class registered as ``name``; unknown names fail with close matches."""
+    if not isinstance(name, str):
+        raise TypeError(f"a planner name is a string; got {name!r}")
     targets = _targets()
     if name not in targets:
         close = difflib.get_close_matches(name, list(targets), n=3, cutoff=0.5)

@@ -196,6 +196,27 @@ def test_os_errors_on_out_are_one_line(tmp_path: Path, copy: Path) -> None:
     _succeeds(["report", copy])  # nothing was poisoned on the way
 
 
+def test_output_paths_that_cannot_be_directories_stop_every_command_before_work(dataset: Path, tmp_path: Path, monkeypatch) -> None:
+    (tmp_path / "a-file").write_text("not a directory")
+    under_a_file = tmp_path / "a-file" / "out"
+    train = ["train", "--model", "dcnn", "--dataset", dataset, "--epochs", "1", "--no-progress"]
+    _fails([*train, "--out", under_a_file], "cannot create the run directory", "Not a directory")
+    _fails(["reproduce", "paper", "--scale", "tiny", "--out", under_a_file], "cannot create the output directory")
+    _fails(["reproduce", "paper", "--scale", "tiny", "--device", "banana", "--out", tmp_path / "rp"], "device 'banana'")
+    assert not (tmp_path / "rp").exists()
+    for command in (RUN, train, ["dataset", "build", "--preset", "tiny-grid16"], ["reproduce", "paper", "--scale", "tiny"]):
+        _fails([*command, "--out", ""], "'--out'", "an empty path names no directory")
+    (tmp_path / "empty").mkdir()
+    monkeypatch.chdir(tmp_path / "empty")
+    _fails(["dataset", "build", "--preset", "tiny-grid16", "--out", "."], "holds the working directory")
+
+
+def test_training_on_a_dataset_without_test_maps_is_one_line(tmp_path: Path) -> None:
+    out = tmp_path / "two-maps"
+    _succeeds(["dataset", "build", "--generator", "grid-rects-v1", "--size", "16", "--maps", "2", "--no-progress", "--out", out])
+    _fails(["train", "--model", "dcnn", "--dataset", out, "--epochs", "1", "--out", tmp_path / "run"], "the test split has no maps")
+
+
 # ------------------------------------------------------------------ row 10: read-only experiments
 
 

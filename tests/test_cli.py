@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
 import subprocess
 import sys
 
+import pytest
 from click.testing import CliRunner
 
 from compare.cli.main import cli
@@ -39,3 +41,25 @@ def test_python_dash_m_compare_is_the_same_entry():
     done = subprocess.run([sys.executable, "-m", "compare", "list"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "astar" in done.stdout
+
+
+def _interrupt(*args, **kwargs):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize(
+    ("arguments", "target", "said"),
+    [
+        (["train", "--model", "dcnn", "--dataset", "d", "--out", "run"], "learned.training.train", "with --resume to continue"),
+        (["reproduce", "paper", "--scale", "tiny", "--out", "rp"], "compare.reproduce.reproduce", "run the same command again"),
+        (["dataset", "build", "--preset", "tiny-grid16", "--out", "ds"], "learned.datasets.build_dataset", "no dataset was written"),
+        (["list", "--terrain"], "terrain.available_generators", "nothing was left half-written"),
+    ],
+)
+def test_an_interrupted_command_says_what_it_kept_and_exits_130(tmp_path, monkeypatch, arguments, target, said):
+    module, name = target.rsplit(".", 1)
+    monkeypatch.setattr(importlib.import_module(module), name, _interrupt)
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(cli, arguments)
+    assert result.exit_code == 130, result.output
+    assert result.output.startswith("interrupted: ") and said in result.output and "Aborted" not in result.output

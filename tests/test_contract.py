@@ -99,14 +99,20 @@ def test_registering_a_class_in_process():
     assert isinstance(planners.make("mine-test"), Mine)
     with pytest.raises(ValueError, match="already registered"):
         planners.register("mine-test", Mine)
-    with pytest.raises(TypeError, match="not a planners.Planner"):
+    with pytest.raises(TypeError, match="not a planners.Planner"):  # refused when registered, not when first made
         planners.register("not-a-planner", dict, replace=True)
-        planners.make("not-a-planner")
-    for name in ("mine-test", "not-a-planner"):
-        planners.unregister(name)
-        assert name not in planners.available()
+    for bad_name in ("", "a,b", "rrt:star", "with space", 3):  # names the command line's planner lists could not hold
+        with pytest.raises(ValueError, match="planner name"):
+            planners.register(bad_name, Mine)
+    with pytest.raises(ValueError, match="must be a 'module:Class' path"):
+        planners.register("no-class", "planners.astar")
+    assert not {"not-a-planner", "no-class"} & set(planners.available())
+    planners.unregister("mine-test")
+    assert "mine-test" not in planners.available()
     with pytest.raises(planners.UnknownPlannerError):
         planners.make("mine-test")
+    with pytest.raises(TypeError, match="a planner name is a string"):
+        planners.make(None)
 
 
 def test_unregistering_restores_what_a_replacement_shadowed():

@@ -117,6 +117,12 @@ def test_goals_and_starts_are_free_reachable_and_reproducible(grid_dir):
     assert again.map_seed == data[5].map_seed
 
 
+def test_more_goals_than_a_map_has_cells_are_refused_not_repeated():
+    crowded = DatasetConfig("grid-rects-v1", {"size": 8}, maps=1, goals_per_map=65, starts_per_goal=1)  # 64 cells
+    with pytest.raises(DatasetError, match="no map able to hold 65 goal"):
+        label_map(crowded, 0)
+
+
 def test_starts_respect_the_distance_band(tmp_path):
     config = DatasetConfig(
         "grid-rects-v1", {"size": 20}, maps=6, goals_per_map=2, starts_per_goal=5, start_band=(6.0, 9.0), seed=3

@@ -27,6 +27,8 @@ from planners import PlannerSpec, registry
         (["--planners", "astar:weight"], ("parameter 'weight' must look like name=value",)),
         (["--planners", "astar,,dijkstra"], ("empty entry",)),
         (["--planners", "astar,astar"], ("'astar' is listed twice",)),
+        (["--planners", "rrtstar:range=2,range=3"], ("planner 'rrtstar': parameter 'range' is given twice",)),
+        (["--planners", "rrtstar:range=2,rrtstar:range=2.0"], ("'rrtstar:range=2.0' (the same as 'rrtstar:range=2') is listed twice",)),
         (["--planners", "weight=2,astar"], ("comes before any planner name",)),
         (["--maps", "0"], ("'--maps'", "0 is not in the range x>=1")),
         (["--budget", "-1"], ("'--budget'", "0<x<=3600")),

@@ -317,7 +317,8 @@ def test_train_options_that_cannot_work_are_refused(tiny, tmp_path):
     directory, _, _ = tiny
     args = ["train", "--model", "dcnn", "--dataset", str(directory), "--no-progress", "--threads", "1"]
     for extra, message in ((["--patience", "2", "--validation", "0"], "patience needs a validation"),
-                           (["--precision", "fp16"], "fp16"), (["--validation", "1"], "validation")):  # fmt: skip
+                           (["--precision", "fp16"], "fp16"), (["--validation", "1"], "validation"),
+                           (["--dataset", f"{directory}/."], "is given twice")):  # fmt: skip
         result = CliRunner().invoke(cli, [*args, "--out", str(tmp_path / "x"), *extra])
         assert result.exit_code == 2 and message in result.output and "Traceback" not in result.output, result.output
 

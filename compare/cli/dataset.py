@@ -10,7 +10,7 @@ from rich.table import Table
 
 from compare.cli.executor_options import executor_options
 from compare.cli.progress import progress_bars
-from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageError
+from compare.cli.run import MAX_SEED, FiniteFloat, Folder, OneLineCommand, OneLineUsageError, interrupted
 from compare.execution.selection import check_executor
 
 #: Bounds of a dataset request: far beyond the paper's 10 000 maps, well inside what the manifest and arrays index.
@@ -67,7 +67,7 @@ def dataset() -> None:
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Worker processes, or Ray workers of one CPU each [all CPUs; with --executor ray, all of the cluster's].")
 @executor_options
-@click.option("--out", "out", required=True, type=click.Path(file_okay=False), help="New directory to write.")
+@click.option("--out", "out", required=True, type=Folder(), help="New directory to write.")
 @click.option("--progress/--no-progress", default=True, help="Show a progress bar.")
 def build_command(
     preset_name: str | None, generator: str | None, size: int | list[int] | None, params: dict, maps: int | None,
@@ -111,6 +111,8 @@ def build_command(
                 data = build_dataset(config, out, workers=workers, progress=bars, preset_name=preset_name)
     except (DatasetError, TerrainError, ClusterError) as error:
         raise OneLineUsageError(str(error)) from None
+    except KeyboardInterrupt:
+        interrupted(f"no dataset was written to {out} (a build is whole or absent); run the command again to build it")
     counts = data.manifest["counts"]
     click.echo(
         f"wrote {counts['maps']} maps x {counts['goals_per_map']} goals ({config.generator}) to {out} "
@@ -119,7 +121,7 @@ def build_command(
 
 
 @dataset.command("info")
-@click.argument("directory", type=click.Path(file_okay=False))
+@click.argument("directory", type=Folder())
 @click.option("--verify", is_flag=True, help="Also hash every array against the manifest (reads everything).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def info_command(directory: str, verify: bool, as_json: bool) -> None:

@@ -1,7 +1,8 @@
 """The ``compare`` command line.
 
 Errors a user can fix (unknown names, bad parameters, bad files) end with a
-one-line message and exit code 2, never a traceback.
+one-line message and exit code 2, never a traceback; an interruption (Ctrl-C,
+SIGTERM) ends with one line and exit code 130.
 """
 
 from __future__ import annotations
@@ -12,12 +13,27 @@ from rich.table import Table
 
 from compare.cli.dataset import dataset
 from compare.cli.reproduce import reproduce_group
-from compare.cli.run import export_command, report_command, run_command
+from compare.cli.run import export_command, interrupted, report_command, run_command, sigterm_interrupts
 from compare.cli.train import train_command
 from planners.versions import roverbench_version
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Commands(click.Group):
+    """The command group: Ctrl-C or SIGTERM ends any command with one line and exit code 130, not click's "Aborted!".
+
+    Commands that keep work say where it is and how to resume
+    (:func:`compare.cli.run.interrupted`) before this fallback is reached.
+    """
+
+    def invoke(self, ctx: click.Context) -> object:
+        try:
+            with sigterm_interrupts():
+                return super().invoke(ctx)
+        except KeyboardInterrupt:
+            interrupted("nothing was left half-written")
+
+
+@click.group(cls=_Commands, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(roverbench_version(), "--version", "-V", prog_name="roverbench")
 def cli() -> None:
     """roverbench: classical and learned planetary-rover planners, compared on identical maps."""

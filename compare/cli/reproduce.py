@@ -8,7 +8,7 @@ import click
 
 from compare.cli.executor_options import executor_options
 from compare.cli.progress import ProgressBars, progress_bars
-from compare.cli.run import OneLineCommand, OneLineUsageError
+from compare.cli.run import Folder, OneLineCommand, OneLineUsageError, interrupted
 from compare.reproduce import SCALES
 
 
@@ -22,11 +22,11 @@ def reproduce_group() -> None:
     "--scale",
     required=True,
     type=click.Choice(list(SCALES)),
-    help="tiny (CI smoke test), small (CPU, ~1 h), full (the paper's protocol, GPU).",
+    help="tiny (CI smoke test), small (2-core CPU, about 1 h), medium (2-core CPU, many hours), full (the paper's protocol, GPU).",
 )
 @click.option("--device", default="auto", show_default=True, help="Torch device for training and scoring: auto, cpu, cuda ...")
 @click.option(
-    "--out", "out", default=None, type=click.Path(file_okay=False), help="Output directory [default: reproduction/<scale>]."
+    "--out", "out", default=None, type=Folder(), help="Output directory [default: reproduction/<scale>]."
 )
 @click.option("--workers", default=None, type=click.IntRange(min=1),
               help="Dataset-build workers [all CPUs] and harness workers [half the CPUs]; with --ray-address, the cluster's CPUs.")
@@ -52,6 +52,8 @@ def paper_command(scale: str, device: str, out: str | None, workers: int | None,
                                 executor=executor, ray_address=ray_address)  # fmt: skip
     except (ReproduceError, TrainingError, DatasetError, CheckpointError, WeightsError, ClusterError) as error:
         raise OneLineUsageError(str(error)) from None
+    except KeyboardInterrupt:
+        interrupted(f"finished steps, and the epochs of a training step, are kept in {out}; run the same command again to resume")
     click.echo(
         f"{len(outcome.ran)} steps run, {len(outcome.skipped)} already done; table in {outcome.out}/table.md, figures in {outcome.out}/figures"
     )

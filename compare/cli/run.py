@@ -15,7 +15,7 @@ import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 import click
 from click.core import ParameterSource
@@ -64,6 +64,18 @@ class FiniteFloat(click.FloatRange):
         if not math.isfinite(number):
             self.fail(f"{value!r} is not a finite number", param, ctx)
         return number
+
+
+class Folder(click.Path):
+    """A directory path that is not a file, and not the empty string, which would quietly mean the working directory."""
+
+    def __init__(self, **options: object) -> None:
+        super().__init__(file_okay=False, **options)
+
+    def convert(self, value: object, param: click.Parameter | None, ctx: click.Context | None) -> object:
+        if isinstance(value, str) and not value.strip():
+            self.fail("an empty path names no directory", param, ctx)
+        return super().convert(value, param, ctx)
 
 
 #: Upper bounds of the command line's numbers: far beyond any sensible run, well inside what the clocks and SQLite hold.
@@ -122,9 +134,15 @@ def _check_device(device: str | None) -> None:
         fail(f"--{error}")
 
 
+def interrupted(kept: str) -> NoReturn:
+    """End a command that Ctrl-C or SIGTERM stopped: one line saying what was kept, and exit code 130."""
+    click.echo(f"interrupted: {kept}", err=True)
+    sys.exit(INTERRUPTED)
+
+
 @contextlib.contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """While running, treat SIGTERM like Ctrl-C, so the invocation is recorded as interrupted."""
+def sigterm_interrupts() -> Iterator[None]:
+    """While running, treat SIGTERM like Ctrl-C, so work in progress is kept and the invocation recorded as interrupted."""
 
     def handler(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -166,11 +184,11 @@ def _sigterm_interrupts() -> Iterator[None]:
 @click.option("--map", "map_mode", type=click.Choice(MAP_MODES), default=None,
               help="What non-learned planners see: the true cost grid (oracle) or one estimated from the image (perceived); "
                    "learned planners read the image either way [default: the suite's].")  # fmt: skip
-@click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first listed].")
+@click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the experiment's first planner, the first listed when it began].")
 @click.option("--task-timeout", type=FiniteFloat(0, MAX_TASK_TIMEOUT_S, min_open=True), default=None,
               help="Seconds before a task's worker is killed [default: 60 + 3 x budget x (K + 2)].")  # fmt: skip
 @click.option("--retry-failed", is_flag=True, help="Run again the tasks of these planners that failed (crashed, timed out, raised).")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--out", type=Folder(path_type=Path), default=None,
               help="Experiment directory [default: results/<suite>_s<seed>_m<maps>_k<rovers>_b<budget>_<map>].")  # fmt: skip
 def run_command(planner_list: str, suite_name: str, buckets: Buckets | None, max_problems: int | None, maps: int | None,
                 rovers: tuple[int, ...] | None, seed: int | None, budget: float, budget_count: int | None, workers: int | None,
@@ -307,8 +325,7 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
             if len(todo) < total:
                 errors.print(f"resuming {config.out}: {total - len(todo)} of {total} tasks already done", highlight=False, soft_wrap=True)
             running = True
-            with _sigterm_interrupts():
-                return runner.run()
+            return runner.run()
     except (HarnessError, StoreError, SuiteUnavailableError, QuerySamplingError, TerrainError, DatasetError) as error:
         fail(f"{error} (the tasks finished so far are saved in {config.out})" if running else str(error))
     except KeyboardInterrupt:
@@ -318,11 +335,11 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
 
 
 @click.command("report", cls=OneLineCommand)
-@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("directory", type=Folder(path_type=Path))
 @click.option("--baseline", default=None, help="Planner the paired differences compare with [default: the first of the run].")
-@click.option("--to", "target", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--to", "target", type=Folder(path_type=Path), default=None,
               help="Output folder, e.g. for a read-only experiment [default: DIR].")
-@click.option("--site", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--site", type=Folder(path_type=Path), default=None,
               help="Directory of a site suite's image and DEM, for the site overview in colour [default: the run's --suite "
                    "directory, from here; without it the overview uses the stored gray].")  # fmt: skip
 def report_command(directory: Path, baseline: str | None, target: Path | None, site: Path | None) -> None:
@@ -345,10 +362,10 @@ def _unwritable(folder: Path, error: OSError) -> str:
 
 
 @click.command("export", cls=OneLineCommand)
-@click.argument("directory", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("directory", type=Folder(path_type=Path))
 @click.option("--csv", "as_csv", is_flag=True, help="CSV tables: queries, runs, aggregates, paired.")
 @click.option("--ompl", "as_ompl", is_flag=True, help="OMPL benchmark logs (one per K) for ompl_benchmark_statistics.py / Planner Arena.")
-@click.option("--to", "target", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder [default: DIR/export].")
+@click.option("--to", "target", type=Folder(path_type=Path), default=None, help="Output folder [default: DIR/export].")
 def export_command(directory: Path, as_csv: bool, as_ompl: bool, target: Path | None) -> None:
     """Export a stored experiment as CSV and/or OMPL benchmark logs."""
     from compare.presentation.export import export_csv, export_ompl

@@ -52,29 +52,34 @@ def parse_planners(text: str) -> list[tuple[str, dict]]:
         if "=" in item and ":" not in item.partition("=")[0]:
             if not entries:
                 raise PlannerSpecError(f"parameter {item!r} comes before any planner name in {text!r}")
-            key, value = _parameter(item, entries[-1][0])
-            entries[-1][1][key] = value
+            _add_parameter(entries[-1], _parameter(item, entries[-1][0]))
             continue
         name, _, rest = item.partition(":")
         name = name.strip()
         if not name:
             raise PlannerSpecError(f"planner entry {item!r} has no name")
-        params: dict = {}
+        entries.append((name, {}))
         if rest.strip():
-            key, value = _parameter(rest, name)
-            params[key] = value
+            _add_parameter(entries[-1], _parameter(rest, name))
         elif ":" in item:
             raise PlannerSpecError(f"planner {name!r}: nothing follows ':'; write {name}:name=value")
-        entries.append((name, params))
     return entries
+
+
+def _add_parameter(entry: tuple[str, dict], parameter: tuple[str, object]) -> None:
+    """Give a planner entry one more parameter; one given twice would silently keep only its last value."""
+    (name, params), (key, value) = entry, parameter
+    if key in params:
+        raise PlannerSpecError(f"planner {name!r}: parameter {key!r} is given twice")
+    params[key] = value
 
 
 def resolve_all(text: str) -> list[planners.PlannerSpec]:
     """Parse a planner list and validate every entry; the same configuration twice is an error."""
     specs = [planners.spec(name, **params) for name, params in parse_planners(text)]
-    seen: set[str] = set()
-    for spec in specs:
-        if spec.label in seen:
-            raise PlannerSpecError(f"planner {spec.label!r} is listed twice")
-        seen.add(spec.label)
+    for index, spec in enumerate(specs):
+        same = next((earlier for earlier in specs[:index] if (earlier.name, earlier.params) == (spec.name, spec.params)), None)
+        if same is not None:  # equal parameters under another spelling (2 and 2.0) are the same configuration
+            twice = repr(spec.label) if same.label == spec.label else f"{spec.label!r} (the same as {same.label!r})"
+            raise PlannerSpecError(f"planner {twice} is listed twice")
     return specs

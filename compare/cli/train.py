@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import click
 
 from compare.cli.progress import progress_bars
-from compare.cli.run import MAX_SEED, FiniteFloat, OneLineCommand, OneLineUsageError
+from compare.cli.run import MAX_SEED, FiniteFloat, Folder, OneLineCommand, OneLineUsageError, interrupted
 from learned.models import trainable
 
 if TYPE_CHECKING:
@@ -46,10 +46,10 @@ def _command_line(config: TrainConfig, datasets: tuple[str, ...], out: str, resu
     "dataset",
     required=True,
     multiple=True,
-    type=click.Path(file_okay=False),
+    type=Folder(),
     help="Expert dataset directory (compare dataset build); repeat it to train on the mixture of several.",
 )
-@click.option("--out", "out", default=None, type=click.Path(file_okay=False), help="Run directory [default: runs/<model>].")
+@click.option("--out", "out", default=None, type=Folder(), help="Run directory [default: runs/<model>].")
 @click.option(
     "--epochs",
     "--max-epochs",
@@ -194,6 +194,8 @@ def train_command(
             sidecar = train(config, dataset, out, resume=resume, progress=bars, command=command)
     except (TrainingError, DatasetError, CheckpointError, WeightsError) as error:
         raise OneLineUsageError(str(error)) from None
+    except KeyboardInterrupt:
+        interrupted(f"every finished epoch is checkpointed in {out}; run the same command with --resume to continue")
     metrics = sidecar.get("metrics", {})
     click.echo(
         f"{model}: {sidecar['training']['epochs_done']} epochs in {sidecar['training']['train_seconds']:.1f} s training; "
