@@ -17,11 +17,14 @@ Run them all with ``check_planner(planner)``, or one test per check with
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import pickle
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,17 +49,60 @@ MANY_ROVERS = 40
 LINE_COST_RTOL = 1e-6
 
 
+#: Wall-clock seconds one check may take before it fails: far above what every shipped planner needs on a 2-core CI
+#: machine, so only a planner that never returns meets it.
+CHECK_TIME_LIMIT_S = 300.0
+
+
+class CheckTimeout(AssertionError):
+    """A check whose planner did not return within the check's time limit."""
+
+
 @dataclass(frozen=True)
 class Check:
     name: str
     run: Callable[[Planner], None]
 
-    def __call__(self, planner: Planner) -> None:
-        self.run(planner)
+    def __call__(self, planner: Planner, time_limit_s: float | None = CHECK_TIME_LIMIT_S) -> None:
+        with _time_limit(time_limit_s):
+            self.run(planner)
 
 
 class PlannerCheckError(AssertionError):
     """One or more conformance checks failed; the message lists them."""
+
+
+@contextlib.contextmanager
+def _time_limit(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`CheckTimeout` inside the check once ``seconds`` have passed, so a planner that hangs fails its check.
+
+    A SIGALRM timer, so only in the main thread (elsewhere, and with
+    ``seconds=None``, there is no limit). A timer already running there (such
+    as pytest-timeout's) is kept: when it is due first, it alone is left to
+    fire, and otherwise it is set again, less the time spent, afterwards.
+    A compiled loop that never returns to Python is not interrupted.
+    """
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    outer, _ = signal.getitimer(signal.ITIMER_REAL)
+    if 0 < outer <= seconds:
+        yield
+        return
+
+    def expire(signum: int, frame: object) -> None:
+        raise CheckTimeout(f"the planner did not return within {seconds:g} s")
+
+    handler = signal.signal(signal.SIGALRM, expire)
+    started = time.monotonic()
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, handler)
+        if outer > 0:
+            signal.setitimer(signal.ITIMER_REAL, max(outer - (time.monotonic() - started), 1e-3))
 
 
 # -- fixtures: small maps with known-reachable queries -------------------------
@@ -462,16 +508,21 @@ def planner_checks(planner: Planner) -> list[Check]:
     return [Check(f.__name__, f) for f in functions]
 
 
-def check_planner(planner: Planner) -> list[str]:
-    """Run every applicable check; raise PlannerCheckError listing each failure.
+def check_planner(planner: Planner, time_limit_s: float | None = CHECK_TIME_LIMIT_S) -> list[str]:
+    """Run every applicable check, each within ``time_limit_s``; raise PlannerCheckError listing each failure.
 
     Returns the names of the checks that ran (all passed).
     """
+    if isinstance(planner, type):
+        raise TypeError(f"check_planner takes a planner instance; got the class {planner.__name__}: pass {planner.__name__}()")
+    if not isinstance(planner, Planner):
+        hint = f": planners.make({planner!r}) builds one" if isinstance(planner, str) else ""
+        raise TypeError(f"check_planner takes a planners.Planner instance; got {planner!r}{hint}")
     failures = []
     checks = planner_checks(planner)
     for check in checks:
         try:
-            check(planner)
+            check(planner, time_limit_s)
         except Exception as error:  # report every broken promise, not only the first
             failures.append(f"{check.name}: {type(error).__name__}: {error}")
     if failures:

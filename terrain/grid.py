@@ -178,5 +178,5 @@ def as_cells(value: Any, what: str = "starts") -> np.ndarray:
     if array.ndim == 1:
         return np.array([as_cell(array, what)], dtype=np.int64)
     if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] == 0 or not np.issubdtype(array.dtype, np.integer):
-        raise TerrainError(f"{what} must be one (row, col) pair or a (K, 2) integer array; got shape {array.shape}")
+        raise TerrainError(f"{what} must be one (row, col) pair or a (K, 2) integer array; got {array.dtype} of shape {array.shape}")
     return np.ascontiguousarray(array, dtype=np.int64)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import time
 
 import networkx as nx
 import numpy as np
@@ -58,6 +59,31 @@ def test_the_suite_catches_a_planner_that_cuts_through_walls():
 def test_the_suite_catches_a_planner_that_loses_rovers():
     with pytest.raises(planners.PlannerCheckError, match="check_valid_paths"):
         check_planner(Forgetful())
+
+
+class Hangs(Planner):
+    """Broken on purpose: never returns from a query."""
+
+    name = "hangs"
+
+    def solve(self, state, start, budget, seed):
+        while True:
+            time.sleep(0.01)
+
+
+def test_the_suite_fails_a_planner_that_never_returns_instead_of_hanging():
+    started = time.monotonic()
+    with pytest.raises(planners.PlannerCheckError) as caught:
+        check_planner(Hangs(), time_limit_s=0.2)
+    assert "check_valid_paths: CheckTimeout: the planner did not return within 0.2 s" in str(caught.value)
+    assert time.monotonic() - started < 60  # every check gave up; the generous bound only guards against a hang
+
+
+def test_the_suite_takes_a_planner_instance():
+    with pytest.raises(TypeError, match=r"got the class Forgetful: pass Forgetful\(\)"):
+        check_planner(Forgetful)
+    with pytest.raises(TypeError, match=r"planners.make\('astar'\) builds one"):
+        check_planner("astar")
 
 
 class FewestSteps(Planner):
