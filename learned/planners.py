@@ -91,19 +91,6 @@ class NetworkPlanner(Planner):
         """A freshly loaded network as this planner runs it; the hook for hyperparameters that change the network."""
         return loaded
 
-
-class LearnedPlanner(NetworkPlanner):
-    """Base of the learned policies; one subclass per model of the table (below) names its ``model``."""
-
-    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says; a rollout makes its path move by move.
-    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget", "path_prefix"})
-
-    def __init__(self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None) -> None:
-        super().__init__(weights=weights, device=device)
-        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 0):
-            raise ValueError(f"max_steps must be a non-negative integer or None; got {max_steps!r}")
-        self.max_steps = None if max_steps is None else int(max_steps)
-
     def plan(
         self,
         terrain: Terrain,
@@ -118,6 +105,19 @@ class LearnedPlanner(NetworkPlanner):
         result = super().plan(terrain, goal, starts, budget=budget, seed=seed, prefix_moves=prefix_moves)
         used = self._networks.get((int(terrain.image.shape[0]), int(terrain.cell_px)))
         return replace(result, device=str(used.device)) if used else result
+
+
+class LearnedPlanner(NetworkPlanner):
+    """Base of the learned policies; one subclass per model of the table (below) names its ``model``."""
+
+    #: One forward pass and rollouts bounded by ``max_steps``, whatever the Budget says; a rollout makes its path move by move.
+    tags = frozenset({"learned", "batched", "needs_weights", "ignores_budget", "path_prefix"})
+
+    def __init__(self, *, weights: str = "auto", device: str = "auto", max_steps: int | None = None) -> None:
+        super().__init__(weights=weights, device=device)
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 0):
+            raise ValueError(f"max_steps must be a non-negative integer or None; got {max_steps!r}")
+        self.max_steps = None if max_steps is None else int(max_steps)
 
     def q_values(self, terrain: Terrain, goal: Cell) -> np.ndarray:
         """Q (8, h, w) for every action at every cell of ``terrain`` with this goal, from one forward pass."""

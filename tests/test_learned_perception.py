@@ -118,8 +118,10 @@ def test_perception_trains_on_every_cell_only():
 
 def test_shipped_weights_load_with_auto_only_where_they_fit():
     mars = terrain.make("mars-synth-v1", size=128, seed=3)
-    planner = AStarLearnedMapPlanner(device="cpu")
+    planner = AStarLearnedMapPlanner()
     assert planner.estimated_costs(mars).shape == mars.shape
+    goal = tuple(int(v) for v in np.argwhere(np.isfinite(mars.cost))[0])
+    assert planner.plan(mars, goal, [goal]).device in ("cpu", "cuda")  # the device it ran on, not "auto"
     grid = terrain.make("grid-rects-v1", size=16, seed=3)
     with pytest.raises(WeightsError, match="no shipped perception weights fit"):
         planner.estimated_costs(grid)
