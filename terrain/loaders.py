@@ -62,7 +62,8 @@ HILLSHADE_AMBIENT = 0.2
 # ---------------------------------------------------------------------- reading
 
 
-def _existing(path: str | Path) -> Path:
+def existing_file(path: str | Path) -> Path:
+    """``path`` as a Path, after checking it names a regular file (the error says what it is instead)."""
     path = Path(path)
     if not path.exists():
         raise TerrainFileError(path, "no such file")
@@ -246,7 +247,7 @@ def read_gray(path: str | Path) -> tuple[np.ndarray, str]:
     brightness a panchromatic camera would record, so the planners see the
     same kind of channel as on gray products.
     """
-    path = _existing(path)
+    path = existing_file(path)
     pixels = _read_raster(path)
     gray, scaling = _as_unit_gray(path, pixels, occupancy=False)
     if gray.max() == gray.min():
@@ -280,7 +281,7 @@ def read_dem(path: str | Path, meters_per_pixel: float | None = None) -> tuple[n
     The pixel size comes from ``meters_per_pixel`` when given, else from the
     file's georeferencing (GeoTIFF ModelPixelScale, or the PDS label).
     """
-    path = _existing(path)
+    path = existing_file(path)
     dem, sx, sy = _read_elevations(path)
     return dem, _pixel_size(path, meters_per_pixel, sx, sy)
 
@@ -361,7 +362,7 @@ def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5
     cell_px = _check_cell_px(cell_px)
     if not 0.0 < threshold < 1.0:
         raise TerrainError(f"threshold must be in (0, 1); got {threshold!r}")
-    path = _existing(path)
+    path = existing_file(path)
     gray, _ = _as_unit_gray(path, _read_raster(path), occupancy=True)
     mid = float(np.mean((gray > 0.25) & (gray < 0.75)))
     if mid > MAX_MID_GRAY:
@@ -420,13 +421,13 @@ def load_orbital(
     ``image_path=None`` the DEM is hillshaded under the given sun instead.
     """
     cell_px = _check_cell_px(cell_px)
-    dem_path = _existing(dem_path)
+    dem_path = existing_file(dem_path)
     if image_path is None:
         dem, mpp = _same_grid_dem(dem_path, meters_per_pixel, cell_px)
         gray = _hillshaded(dem, mpp, sun_azimuth_deg, sun_elevation_deg)
         records: dict = {"hillshade": {"azimuth_deg": sun_azimuth_deg, "elevation_deg": sun_elevation_deg}}
     else:
-        image_path = _existing(image_path)
+        image_path = existing_file(image_path)
         gray, scaling = read_gray(image_path)
         records = {"image": {**_file_record(image_path), "scaling": scaling}}
         if _is_georeferenced(image_path) and _is_georeferenced(dem_path):

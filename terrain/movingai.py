@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .grid import Terrain, file_sha256
-from .loaders import MAX_PIXELS, TerrainFileError
+from .loaders import MAX_PIXELS, TerrainFileError, existing_file
 
 PASSABLE = frozenset(".GS")
 BLOCKED = frozenset("@OTW")
@@ -77,9 +77,7 @@ def _header_number(path: Path, lines: list[str], index: int, key: str) -> int:
 
 def read_map(path: str | Path) -> np.ndarray:
     """The map's obstacle grid, True where blocked, shape (height, width)."""
-    path = Path(path)
-    if not path.is_file():
-        raise TerrainFileError(path, "no such file")
+    path = existing_file(path)
     lines = _lines(path)
     if not lines or lines[0].split() != ["type", "octile"]:
         raise TerrainFileError(path, "line 1: expected 'type octile' (not a MovingAI map)")
@@ -118,9 +116,7 @@ def load_movingai(path: str | Path) -> Terrain:
 
 def read_scenarios(path: str | Path) -> Scenarios:
     """The problems of a ``.scen`` file (version 1), checked field by field."""
-    path = Path(path)
-    if not path.is_file():
-        raise TerrainFileError(path, "no such file")
+    path = existing_file(path)
     lines = _lines(path)
     words = lines[0].split() if lines else []
     if len(words) != 2 or words[0] != "version" or words[1] not in SCENARIO_VERSIONS:

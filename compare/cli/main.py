@@ -13,7 +13,7 @@ from rich.table import Table
 
 from compare.cli.dataset import dataset
 from compare.cli.reproduce import reproduce_group
-from compare.cli.run import export_command, interrupted, report_command, run_command, sigterm_interrupts
+from compare.cli.run import OneLineUsageError, export_command, interrupted, report_command, run_command, sigterm_interrupts
 from compare.cli.train import train_command
 from planners.versions import roverbench_version
 
@@ -44,6 +44,8 @@ def cli() -> None:
 @click.option("--suites", "show_suites", is_flag=True, help="List benchmark suites instead of planners.")
 def list_command(show_terrain: bool, show_suites: bool) -> None:
     """List the registered planners with their tags (or the terrain generators, or the suites)."""
+    if show_terrain and show_suites:
+        raise OneLineUsageError("give --terrain or --suites, not both")
     console = Console()
     if show_suites:
         from compare.cli.console import suites_table

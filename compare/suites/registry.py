@@ -182,7 +182,12 @@ def get_suite(name: str) -> Suite:
     """
     if name in _SUITES:
         return _SUITES[name]
+    if not name.strip():
+        raise UnknownSuiteError(f"an empty suite name; available: {', '.join(sorted(_SUITES))}, or a path (docs/suites.md)")
     path = Path(name)
+    if path.is_file() and path.suffix != ".scen":
+        raise UnknownSuiteError(f"{name!r} is a file but not a MovingAI .scen file; a suite from files is a .scen file, "
+                                "a directory of them, a site directory or an expert dataset directory")  # fmt: skip
     if path.suffix == ".scen" or (path.is_dir() and any(path.glob("*.scen"))):
         from compare.suites.scenario import ScenarioSuite
 
