@@ -23,6 +23,8 @@ def test_list_shows_planners_with_tags():
 def test_list_terrain_shows_generators():
     result = CliRunner().invoke(cli, ["list", "--terrain"])
     assert result.exit_code == 0 and "grid-random-v1" in result.output
+    both = CliRunner().invoke(cli, ["list", "--terrain", "--suites"])
+    assert both.exit_code == 2 and both.output == "error: give --terrain or --suites, not both\n"
 
 
 def test_version_and_help():

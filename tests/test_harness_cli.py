@@ -22,6 +22,8 @@ from planners import PlannerSpec, registry
     [
         (["--planners", "astr"], ("unknown planner 'astr'", "did you mean astar")),
         (["--suite", "grid46-v1"], ("unknown suite 'grid46-v1'", "did you mean grid64-v1")),
+        (["--suite", ""], ("an empty suite name", "grid64-v1")),
+        (["--suite", __file__], ("is a file but not a MovingAI .scen file",)),
         (["--planners", "astar:weight=2"], ("planner 'astar' has no parameter 'weight'", "it takes no parameters")),
         (["--planners", "rrtstar:rnage=2"], ("has no parameter 'rnage'", "it takes range")),
         (["--planners", "astar:weight"], ("parameter 'weight' must look like name=value",)),
