@@ -31,7 +31,7 @@ from terrain.moves import cells_free, drivable_length, path_cost
 from .inputs import terrain_input
 from .models import MODELS, PERCEPTION, Model
 from .rollout import failure_messages, greedy_actions, rollout
-from .weights import LoadedNetwork, load_network, verify
+from .weights import LoadedNetwork, load_network, resolve, verify
 
 
 def check_device(device: object) -> None:
@@ -86,6 +86,14 @@ class NetworkPlanner(Planner):
         if key not in self._networks:
             self._networks[key] = self._prepared(load_network(self.weights, self.model, *key, device=self.device))
         return self._networks[key]
+
+    def check_fits(self, terrain: Terrain) -> None:
+        """Raise WeightsError unless this planner's weights run on maps like ``terrain`` (image channels, cell_px).
+
+        The harness asks before any task starts, so weights made for another
+        kind of map stop the run at once instead of failing each of its tasks.
+        """
+        resolve(self.weights, self.model, int(terrain.image.shape[0]), int(terrain.cell_px))
 
     def _prepared(self, loaded: LoadedNetwork) -> LoadedNetwork:
         """A freshly loaded network as this planner runs it; the hook for hyperparameters that change the network."""
@@ -167,6 +175,14 @@ class ValueIterationPlanner(LearnedPlanner):
         if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1):
             raise ValueError(f"iterations must be a positive integer or None; got {iterations!r}")
         self.iterations = None if iterations is None else int(iterations)
+
+    def check_fits(self, terrain: Terrain) -> None:
+        """Raise WeightsError unless this planner's weights run on maps like ``terrain`` (image channels, cell_px).
+
+        The harness asks before any task starts, so weights made for another
+        kind of map stop the run at once instead of failing each of its tasks.
+        """
+        resolve(self.weights, self.model, int(terrain.image.shape[0]), int(terrain.cell_px))
 
     def _prepared(self, loaded: LoadedNetwork) -> LoadedNetwork:
         """The loaded VIN with K set to ``iterations``; its config says so too (the weights file keeps the trained K)."""

@@ -40,6 +40,7 @@ SMALL = ["--suite", "grid16-v1", "--maps", "1", "--rovers", "3", "--workers", "1
         (["--maps", "100000000"], ("400,000,000 tasks", "at most 2,000,000")),
         (["--planners", "dbcnn:weights=/missing"], ("planner 'dbcnn'", "'/missing'", "neither a shipped name")),
         (["--planners", "dbcnn:weights=vin-grid64"], ("weights of model 'vin'", "the planner is 'dbcnn'")),
+        (["--planners", "dbcnn:weights=dbcnn-mars128"], ("cannot run on suite grid16-v1", "made for 2 image channel(s) at cell_px=4")),
         (["--planners", "dbcnn:max_steps=-3"], ("max_steps must be a non-negative integer",)),
         (["--planners", "dbcnn:device=tpu"], ("device 'tpu'", "expected auto, cpu")),
     ],

@@ -321,7 +321,9 @@ def check_limits(config: RunConfig) -> None:
         raise HarnessError(
             f"this run would hold {tasks:,} tasks ({made_of}); one experiment holds at most {MAX_TASKS:,}: split it over several --out"
         )
-    rows, cols = suite.terrain(0, config.seed).shape
+    first = suite.terrain(0, config.seed)
+    _check_weights_fit(config, first)
+    rows, cols = first.shape
     needed = max(config.rovers) * _bytes_per_rover(rows, cols)
     available = available_memory()
     if available is not None and needed > available / 2:
@@ -329,6 +331,23 @@ def check_limits(config: RunConfig) -> None:
             f"--rovers {max(config.rovers):,} needs about {needed / 2**30:.1f} GiB for one task on {rows}x{cols} maps; "
             f"this machine has {available / 2**30:.1f} GiB available (at most half of it is used for one task)"
         )
+
+
+def _check_weights_fit(config: RunConfig, world: Terrain) -> None:
+    """Refuse a learned planner whose weights cannot run on the suite's maps (their layout, seen on its first map)."""
+    learned = [spec for spec in config.specs if "needs_weights" in spec.tags]
+    if not learned:
+        return
+    from learned.planners import NetworkPlanner
+    from learned.weights import WeightsError
+
+    for spec in learned:
+        planner = spec.build(config.device)
+        try:
+            if isinstance(planner, NetworkPlanner):
+                planner.check_fits(world)
+        except WeightsError as error:
+            raise HarnessError(f"planner {spec.label!r} cannot run on suite {config.suite.id}: {error}") from None
 
 
 def _bytes_per_rover(rows: int, cols: int) -> int:
