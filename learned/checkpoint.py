@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +30,13 @@ from .models import NetworkConfig
 from .networks import build_network, memory_format
 
 FORMAT = "roverbench-checkpoint"
-FORMAT_VERSION = 1
+#: Version 2 names its tensor file by its hash; version 1 (read, never written) kept it as ``checkpoint.safetensors``.
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 STATE = "checkpoint.json"
-#: The tensor file of checkpoints saved before their name carried the hash.
 LEGACY_TENSORS = "checkpoint.safetensors"
+#: Tensor files a save may delete: its own earlier ones, version 1's, and the scratch files of a killed save.
+OWN_TENSOR_FILES = re.compile(r"(checkpoint(-[0-9a-f]{16})?|\.checkpoint-[0-9a-f]{16}\.tmp)\.safetensors")
 
 
 class CheckpointError(ValueError):
@@ -82,8 +86,8 @@ def save_checkpoint(
     directory.mkdir(parents=True, exist_ok=True)
     atomic.write_bytes(directory / document["tensors"], data)
     atomic.write_json(directory / STATE, document)
-    for stale in directory.glob("checkpoint*.safetensors"):
-        if stale.name != document["tensors"]:
+    for stale in directory.glob("*checkpoint*.safetensors"):
+        if stale.name != document["tensors"] and OWN_TENSOR_FILES.fullmatch(stale.name):
             stale.unlink()
 
 
@@ -96,9 +100,11 @@ def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str,
         document = json.loads(state_path.read_text())
     except ValueError as error:
         raise CheckpointError(f"{state_path}: not valid JSON ({error})") from None
-    if not isinstance(document, dict) or document.get("format") != FORMAT or document.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(f"{state_path}: not a roverbench checkpoint of format version {FORMAT_VERSION}")
-    tensors_path = directory / Path(str(document.get("tensors", LEGACY_TENSORS))).name
+    if not isinstance(document, dict) or document.get("format") != FORMAT or document.get("format_version") not in READABLE_VERSIONS:
+        versions = " or ".join(map(str, READABLE_VERSIONS))
+        raise CheckpointError(f"{state_path}: not a roverbench checkpoint of format version {versions}")
+    named = document.get("tensors") if document["format_version"] > 1 else LEGACY_TENSORS
+    tensors_path = directory / Path(str(named)).name
     if not tensors_path.is_file():
         raise CheckpointError(f"{tensors_path}: missing (the tensor file {STATE} names)")
     data = tensors_path.read_bytes()

@@ -35,16 +35,18 @@ from .weights import LoadedNetwork, load_network, resolve, verify
 
 
 def check_device(device: object) -> None:
-    """Refuse a device string torch would not take, without importing torch unless CUDA is asked for."""
+    """Refuse a device string torch would not take, or one this machine lacks, importing torch only for a GPU."""
     text = str(device)
     kind, _, index = text.partition(":")
     if kind not in ("auto", "cpu", "cuda", "mps") or (index and not (kind == "cuda" and index.isdigit())) or text.endswith(":"):
         raise ValueError(f"device {device!r}: expected auto, cpu, cuda, cuda:N or mps")
-    if kind == "cuda":
+    if kind in ("cuda", "mps"):
         import torch
 
-        if not torch.cuda.is_available():
+        if kind == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device {text!r}: torch sees no CUDA device on this machine")
+        if kind == "mps" and not torch.backends.mps.is_available():
+            raise ValueError(f"device {text!r}: torch sees no Apple GPU (MPS) on this machine")
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,14 +177,6 @@ class ValueIterationPlanner(LearnedPlanner):
         if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1):
             raise ValueError(f"iterations must be a positive integer or None; got {iterations!r}")
         self.iterations = None if iterations is None else int(iterations)
-
-    def check_fits(self, terrain: Terrain) -> None:
-        """Raise WeightsError unless this planner's weights run on maps like ``terrain`` (image channels, cell_px).
-
-        The harness asks before any task starts, so weights made for another
-        kind of map stop the run at once instead of failing each of its tasks.
-        """
-        resolve(self.weights, self.model, int(terrain.image.shape[0]), int(terrain.cell_px))
 
     def _prepared(self, loaded: LoadedNetwork) -> LoadedNetwork:
         """The loaded VIN with K set to ``iterations``; its config says so too (the weights file keeps the trained K)."""

@@ -270,7 +270,10 @@ class ArrayStore:
     def take(self, name: str, indices: np.ndarray) -> np.ndarray:
         """A copy of the rows ``indices`` (increasing) of an array's first axis, reading and verifying only their blocks."""
         typed = self.raw(name)
-        indices = np.asarray(indices, dtype=np.int64)
+        indices = np.asarray(indices)
+        if indices.ndim != 1 or not (np.issubdtype(indices.dtype, np.integer) or indices.size == 0):
+            raise IndexError(f"rows of array {name!r} are taken by a 1-D array of integers; got {indices.dtype} of shape {indices.shape}")
+        indices = indices.astype(np.int64)
         if len(indices) and not (0 <= indices[0] and indices[-1] < typed.shape[0] and (np.diff(indices) > 0).all()):
             raise IndexError(f"rows of array {name!r} ({typed.shape[0]} rows) must be increasing indices inside it")
         breaks = np.flatnonzero(np.diff(indices) != 1) + 1

@@ -371,10 +371,6 @@ def fit(
     ``plot=False`` never draws metrics.png.
     """
     out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)  # here, not after the first epoch: a path that cannot be one fails at once
-    except OSError as error:
-        raise TrainingError(f"{out}: cannot create the run directory ({error.strerror or error})") from None
     if not resume and (out / checkpoint.STATE).exists():
         raise TrainingError(
             f"{out}: already holds a run; pass resume=True (--resume) to continue it or choose another output directory"
@@ -394,6 +390,10 @@ def fit(
     except ValueError as error:
         raise TrainingError(str(error)) from None
     precision = _precision(config, device)
+    try:
+        out.mkdir(parents=True, exist_ok=True)  # before the first epoch, not after it: a path that cannot be one fails at once
+    except OSError as error:
+        raise TrainingError(f"{out}: cannot create the run directory ({error.strerror or error})") from None
     net_config = model_config(config.model, train_set.image_channels, train_set.cell_px, config.vin_iterations)
     torch.manual_seed(config.seed)
     network = build_network(net_config)

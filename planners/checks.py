@@ -85,7 +85,7 @@ def _time_limit(seconds: float | None) -> Iterator[None]:
     if seconds is None or threading.current_thread() is not threading.main_thread():
         yield
         return
-    outer, _ = signal.getitimer(signal.ITIMER_REAL)
+    outer, interval = signal.getitimer(signal.ITIMER_REAL)
     if 0 < outer <= seconds:
         yield
         return
@@ -99,10 +99,12 @@ def _time_limit(seconds: float | None) -> Iterator[None]:
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, handler)
-        if outer > 0:
-            signal.setitimer(signal.ITIMER_REAL, max(outer - (time.monotonic() - started), 1e-3))
+        try:
+            signal.setitimer(signal.ITIMER_REAL, 0)  # our alarm may still fire before this line, hence the inner finally
+        finally:
+            signal.signal(signal.SIGALRM, handler)
+            if outer > 0:
+                signal.setitimer(signal.ITIMER_REAL, max(outer - (time.monotonic() - started), 1e-3), interval)
 
 
 # -- fixtures: small maps with known-reachable queries -------------------------

@@ -52,7 +52,8 @@ def _interrupt(*args, **kwargs):
 @pytest.mark.parametrize(
     ("arguments", "target", "said"),
     [
-        (["train", "--model", "dcnn", "--dataset", "d", "--out", "run"], "learned.training.train", "with --resume to continue"),
+        (["train", "--model", "dcnn", "--dataset", "d", "--out", "run"], "learned.training.train", "nothing was checkpointed"),
+        (["train", "--model", "dcnn", "--dataset", "d", "--out", "."], "learned.training.train", "with --resume to continue"),
         (["reproduce", "paper", "--scale", "tiny", "--out", "rp"], "compare.reproduce.reproduce", "run the same command again"),
         (["dataset", "build", "--preset", "tiny-grid16", "--out", "ds"], "learned.datasets.build_dataset", "no dataset was written"),
         (["list", "--terrain"], "terrain.available_generators", "nothing was left half-written"),
@@ -62,6 +63,7 @@ def test_an_interrupted_command_says_what_it_kept_and_exits_130(tmp_path, monkey
     module, name = target.rsplit(".", 1)
     monkeypatch.setattr(importlib.import_module(module), name, _interrupt)
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "checkpoint.json").write_text("{}")  # a run in "." has finished an epoch; one in "run" has not
     result = CliRunner().invoke(cli, arguments)
     assert result.exit_code == 130, result.output
     assert result.output.startswith("interrupted: ") and said in result.output and "Aborted" not in result.output

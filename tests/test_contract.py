@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import signal
 import time
 
 import networkx as nx
@@ -209,3 +210,22 @@ def test_a_path_prefix_tag_needs_solve_prefix_and_is_timed_apart():
     assert timed.prefix_seconds is not None and timed.prefix_seconds >= 0.0
     assert planners.make("dijkstra").plan(world, (0, 0), [(5, 8)]).prefix_seconds is None  # only when asked
     assert planners.make("astar").plan(world, (0, 0), [(5, 8)], prefix_moves=20).prefix_seconds is None  # whole paths only
+
+
+def test_the_check_time_limit_leaves_an_outer_timer_and_its_handler_as_they_were():
+    from planners.checks import _time_limit
+
+    def outer_handler(signum, frame):
+        raise AssertionError("the outer timer fired during the check")
+
+    previous = signal.signal(signal.SIGALRM, outer_handler)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 30.0, 2.0)
+        with pytest.raises(planners.checks.CheckTimeout):
+            with _time_limit(0.05):
+                time.sleep(1)
+        remaining, interval = signal.getitimer(signal.ITIMER_REAL)
+        assert signal.getsignal(signal.SIGALRM) is outer_handler and 25 < remaining < 30 and interval == pytest.approx(2.0)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)

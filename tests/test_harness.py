@@ -488,7 +488,7 @@ def test_tasks_that_waited_for_a_cpu_are_measured_and_flagged(tmp_path: Path) ->
 
 def test_workers_import_the_installed_package_whatever_the_working_directory(tmp_path: Path) -> None:
     """A ``planners.py`` or ``compare/`` in the directory a user runs from must not replace the package in the workers."""
-    (tmp_path / "planners.py").write_text("raise ImportError('a stray planners.py')\n")
+    (tmp_path / "planners.py").write_text("notes = 'a stray planners.py that imports cleanly'\n")
     (tmp_path / "compare").mkdir()
     (tmp_path / "compare" / "__init__.py").write_text("raise SystemExit(3)\n")
     command = [str(Path(sys.executable).with_name("compare")), "run", "--planners", "astar", "--suite", "grid16-v1",
@@ -496,3 +496,27 @@ def test_workers_import_the_installed_package_whatever_the_working_directory(tmp
     result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     assert _rows(tmp_path / "out" / "results.sqlite", "SELECT DISTINCT status FROM runs") == [("done",)], result.stderr
+
+
+def _send_environment(connection) -> None:
+    connection.send({name: os.environ.get(name) for name in ("PYTHONSAFEPATH", "ROVERBENCH_SAFE_PATH_ADDED")})
+
+
+def test_the_fork_servers_start_up_settings_reach_neither_the_caller_nor_the_workers(monkeypatch) -> None:
+    from multiprocessing import forkserver
+
+    from compare.execution.executor import _context, _start_fork_server
+
+    monkeypatch.delenv("PYTHONSAFEPATH", raising=False)
+    context = _context()
+    server = forkserver._forkserver
+    os.kill(server._forkserver_pid, signal.SIGKILL)  # so the next start really starts one, with the settings
+    time.sleep(0.2)
+    before = signal.getsignal(signal.SIGINT)
+    _start_fork_server(server)
+    assert "PYTHONSAFEPATH" not in os.environ and signal.getsignal(signal.SIGINT) is before
+    ours, theirs = context.Pipe()
+    worker = context.Process(target=_send_environment, args=(theirs,))
+    worker.start()
+    assert ours.recv() == {"PYTHONSAFEPATH": None, "ROVERBENCH_SAFE_PATH_ADDED": None}
+    worker.join(timeout=30)

@@ -234,12 +234,14 @@ def test_cluster_bootstrap_equals_explicit_resampling() -> None:
     assert single.low is None and single.high is None and single.n == 3
 
 
-def test_runs_are_paired_by_their_exact_query_even_past_a_million_rovers() -> None:
+@pytest.mark.parametrize("largest_rover", [3 << 20, 1 << 62])  # keys packed into int64; too wide for it
+def test_runs_are_paired_by_their_exact_query_even_past_a_million_rovers(largest_rover: int) -> None:
     from compare.results.summary import _pair_index
 
     fields = ("map_index", "goal_index", "rover_index")
     rng = np.random.default_rng(3)
-    queries = {(int(m), int(g), int(r)) for m, g, r in zip(rng.integers(0, 3, 60), rng.integers(0, 2, 60), rng.integers(0, 3 << 20, 60))}
+    rovers = rng.integers(0, largest_rover, 60)
+    queries = {(int(m), int(g), int(r)) for m, g, r in zip(rng.integers(0, 3, 60), rng.integers(0, 2, 60), rovers)}
     queries |= {(0, 0, 5), (0, 0, 5 + (1 << 20)), (0, 1, 5)}  # equal under 20-bit packing of the rover index
     listed = sorted(queries)
     a = [q for q in listed if rng.random() < 0.7]

@@ -135,8 +135,30 @@ def test_a_checkpoint_save_killed_midway_leaves_a_complete_checkpoint(tmp_path, 
     expected = 1 if killed_in == "writing the JSON" else 2
     assert document["epoch"] == expected
     assert all(torch.equal(saved[k], v) for k, v in network.state_dict().items()) == (expected == 2)
-    checkpoint.save_checkpoint(tmp_path, network, optimizer, {"epoch": 3})  # the next save leaves one tensor file
-    assert [p.name for p in tmp_path.glob("checkpoint*.safetensors")] == [checkpoint.read_checkpoint(tmp_path)[1]["tensors"]]
+    (tmp_path / "checkpoint-kept-by-hand.safetensors").write_bytes(b"a user's file")
+    (tmp_path / f".{checkpoint.tensors_name('f' * 64)[:-12]}.tmp.safetensors").write_bytes(b"a killed save's scratch")
+    checkpoint.save_checkpoint(tmp_path, network, optimizer, {"epoch": 3})  # the next save leaves one tensor file of its own
+    kept = checkpoint.read_checkpoint(tmp_path)[1]["tensors"]
+    assert sorted(p.name for p in tmp_path.glob("*.safetensors")) == sorted([kept, "checkpoint-kept-by-hand.safetensors"])
+    assert not list(tmp_path.glob(".*"))
+
+
+def test_a_checkpoint_of_the_first_format_still_resumes(tiny, tmp_path):
+    """Format 1 kept its tensors in checkpoint.safetensors, which its JSON did not name."""
+    from learned import checkpoint
+
+    _, train_set, test_set = tiny
+    config = TrainConfig("dcnn", epochs=2, batch_size=16, threads=1, eval_maps=4)
+    whole = fit(config, train_set, test_set, tmp_path / "whole", plot=False)
+    fit(replace(config, epochs=1), train_set, test_set, tmp_path / "old", plot=False)
+    state = json.loads((tmp_path / "old" / checkpoint.STATE).read_text())
+    (tmp_path / "old" / state.pop("tensors")).rename(tmp_path / "old" / checkpoint.LEGACY_TENSORS)
+    state["format_version"] = 1
+    (tmp_path / "old" / checkpoint.STATE).write_text(json.dumps(state))
+    resumed = fit(config, train_set, test_set, tmp_path / "old", resume=True, plot=False)
+    strip = lambda row: {k: v for k, v in row.items() if k not in TIME_FIELDS}  # noqa: E731
+    assert strip(resumed["metrics"]) == strip(whole["metrics"])
+    assert not (tmp_path / "old" / checkpoint.LEGACY_TENSORS).exists()  # the new save replaced it
 
 def _compare_train(directory, out, model: str, *options: str, eval_maps: int = 4):
     """``compare train`` on one thread without progress bars; returns (its arguments before those, the result)."""

@@ -120,7 +120,7 @@ def build_command(
     )
 
 
-@dataset.command("info")
+@dataset.command("info", cls=OneLineCommand)
 @click.argument("directory", type=Folder())
 @click.option("--verify", is_flag=True, help="Also hash every array against the manifest (reads everything).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import shlex
 import signal
 import sys
@@ -142,9 +143,19 @@ def interrupted(kept: str) -> NoReturn:
 
 @contextlib.contextmanager
 def sigterm_interrupts() -> Iterator[None]:
-    """While running, treat SIGTERM like Ctrl-C, so work in progress is kept and the invocation recorded as interrupted."""
+    """While running, treat SIGTERM like Ctrl-C, so work in progress is kept and the invocation recorded as interrupted.
+
+    Only in this process: a child forked meanwhile (a dataset build's workers)
+    keeps the handler, and there SIGTERM must still end the process at once,
+    as the pool that sends it expects.
+    """
+    installer = os.getpid()
 
     def handler(signum: int, frame: object) -> None:
+        if os.getpid() != installer:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, handler)
@@ -180,7 +191,7 @@ def sigterm_interrupts() -> Iterator[None]:
               help="Threads each worker's planner may use (torch, numba, OpenMP), the same for every planner; "
                    "recorded with the run.")  # fmt: skip
 @executor_options
-@click.option("--device", default=None, help="Device for planners that take one (cpu, cuda, cuda:N).")
+@click.option("--device", default=None, help="Device for planners that take one (auto, cpu, cuda, cuda:N, mps).")
 @click.option("--map", "map_mode", type=click.Choice(MAP_MODES), default=None,
               help="What non-learned planners see: the true cost grid (oracle) or one estimated from the image (perceived); "
                    "learned planners read the image either way [default: the suite's].")  # fmt: skip
@@ -302,7 +313,7 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
     except ClusterError as error:
         fail(str(error))
     except KeyboardInterrupt:
-        sys.exit(INTERRUPTED)
+        interrupted("no task had started")
     config = replace(config, workers=pool.workers, threads=threads)
     try:
         with pool, task_bar(errors) as bar:

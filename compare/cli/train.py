@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shlex
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
@@ -160,7 +161,7 @@ def train_command(
     progress: bool,
 ) -> None:
     """Train MODEL on DATASET, checkpointing every epoch; writes metrics.csv/json/png and weights.safetensors/json."""
-    from learned.checkpoint import CheckpointError
+    from learned.checkpoint import STATE, CheckpointError
     from learned.storage import DatasetError
     from learned.training import TrainConfig, TrainingError, train
     from learned.weights import WeightsError
@@ -195,7 +196,9 @@ def train_command(
     except (TrainingError, DatasetError, CheckpointError, WeightsError) as error:
         raise OneLineUsageError(str(error)) from None
     except KeyboardInterrupt:
-        interrupted(f"every finished epoch is checkpointed in {out}; run the same command with --resume to continue")
+        if (Path(out) / STATE).exists():
+            interrupted(f"every finished epoch is checkpointed in {out}; run the same command with --resume to continue")
+        interrupted(f"before the first epoch ended, so nothing was checkpointed in {out}; run the command again to start over")
     metrics = sidecar.get("metrics", {})
     click.echo(
         f"{model}: {sidecar['training']['epochs_done']} epochs in {sidecar['training']['train_seconds']:.1f} s training; "

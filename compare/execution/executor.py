@@ -73,19 +73,34 @@ def _start_fork_server(server: object) -> None:
     installs no KeyboardInterrupt handler there, and the main process reports
     the interruption alone.
     """
+    if _running(server):
+        return  # the common case (every poll asks): touch neither the environment nor the signal handlers
     added = "PYTHONSAFEPATH" not in os.environ
     if added:
         os.environ.update({"PYTHONSAFEPATH": "1", SAFE_PATH_MARKER: "1"})
-    main_thread = threading.current_thread() is threading.main_thread()
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    # Only the main thread may set handlers, and one installed from C (None) could not be put back.
+    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if previous is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         server.ensure_running()
     finally:
-        if main_thread:
-            signal.signal(signal.SIGINT, handler)
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
         if added:
             os.environ.pop("PYTHONSAFEPATH", None)
             os.environ.pop(SAFE_PATH_MARKER, None)
+
+
+def _running(server: object) -> bool:
+    """Whether the fork server is alive, asked without reaping it (``ensure_running`` still sees it die)."""
+    pid = getattr(server, "_forkserver_pid", None)
+    if pid is None:
+        return False
+    try:
+        return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is None
+    except ChildProcessError:  # not our child (this process was forked from the one that started it)
+        return False
 
 
 @dataclass(eq=False)
@@ -183,6 +198,7 @@ class LocalProcessExecutor:
     def _start(self, planner: str) -> _Worker:
         parent, child = self._context.Pipe()
         process = self._context.Process(target=serve, args=(child, self.threads), name="roverbench-worker")
+        _fork_server(self._context)  # restarted here if it died unwatched: process.start() would restart it bare
         with _main_module_hidden():
             try:
                 process.start()

@@ -184,12 +184,23 @@ def _estimate(statistic: str, values: np.ndarray, cluster: np.ndarray, weights: 
 
 
 def _pair_index(a: dict[str, np.ndarray], b: dict[str, np.ndarray], fields: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Positions in a and b of the rows with equal ``fields`` (integers; each row's combination unique in its side)."""
+    """Positions in a and b of the rows with equal ``fields`` (non-negative integers; each combination unique in its side).
+
+    Each row's fields are packed into one int64 key, each given the bits its
+    largest value needs (exact, and fast to sort); records, ten times slower
+    to sort, only where they would need more than 63 bits.
+    """
+    widths = [max(int(a[name].max(initial=0)), int(b[name].max(initial=0))).bit_length() for name in fields]
 
     def keys(rows: dict[str, np.ndarray]) -> np.ndarray:
-        key = np.empty(len(rows[fields[0]]), dtype=[(name, np.int64) for name in fields])
-        for name in fields:
-            key[name] = rows[name]
+        if sum(widths) > 63:
+            key = np.empty(len(rows[fields[0]]), dtype=[(name, np.int64) for name in fields])
+            for name in fields:
+                key[name] = rows[name]
+            return key
+        key = np.zeros(len(rows[fields[0]]), dtype=np.int64)
+        for name, width in zip(fields, widths):
+            key = (key << width) | rows[name].astype(np.int64)
         return key
 
     _, ia, ib = np.intersect1d(keys(a), keys(b), assume_unique=True, return_indices=True)
