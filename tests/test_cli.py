@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import importlib
+import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from click.testing import CliRunner
@@ -67,3 +70,20 @@ def test_an_interrupted_command_says_what_it_kept_and_exits_130(tmp_path, monkey
     result = CliRunner().invoke(cli, arguments)
     assert result.exit_code == 130, result.output
     assert result.output.startswith("interrupted: ") and said in result.output and "Aborted" not in result.output
+
+
+def test_sigterm_still_ends_a_child_forked_while_the_command_turns_it_into_an_interruption():
+    """A dataset build's pool ends its workers with SIGTERM; a worker must die of it, not raise and carry on."""
+    from compare.cli.run import sigterm_interrupts
+
+    with sigterm_interrupts():
+        child = os.fork()
+        if child == 0:  # the child: wait to be terminated; whatever happens, never return into pytest
+            try:
+                time.sleep(30)
+            finally:
+                os._exit(0)
+        time.sleep(0.2)
+        os.kill(child, signal.SIGTERM)
+        _, status = os.waitpid(child, 0)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGTERM
