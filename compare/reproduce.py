@@ -27,7 +27,7 @@ import numpy as np
 import planners
 from compare.execution.ray_cluster import session
 from compare.execution.selection import check_executor
-from learned.atomic import replacing, write_json, write_text
+from learned.atomic import write_json, write_text
 from learned.models import MODELS as LEARNED_MODELS
 from learned.progress import Progress
 from planners.plan import Status
@@ -299,20 +299,12 @@ def _test_sample(dataset: Path, index: int = 0):
     return test.subset(slice(index, index + 1))
 
 
-def _save(figure, out: Path) -> Path:
-    from matplotlib import pyplot as plt
-
-    with replacing(out) as scratch:
-        figure.savefig(scratch, dpi=110)
-    plt.close(figure)
-    return out
-
-
 def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     """Fig. 5.1 analogue: each network's and A*'s paths from the stored starts of the first test Mars image."""
     import terrain
     from compare.presentation.figures import sample_paths
     from learned.evaluation import greedy_action_maps
+    from learned.plots import save_figure
     from learned.rollout import SOLVED, rollout
 
     sample = _test_sample(dataset)
@@ -332,7 +324,7 @@ def paths_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     # sample_paths reads only the planner order from its summary argument
     figure = sample_paths(SimpleNamespace(planners=labels), {"cost": cost, "image": sample.images[0, 0]}, starts, goal,
                           paths, solved, "Sample paths on a test Mars image (analogue of the paper's Fig. 5.1)")  # fmt: skip
-    return _save(figure, out)
+    return save_figure(figure, out)
 
 
 def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
@@ -342,6 +334,7 @@ def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
     from compare.presentation.figures import value_maps
     from learned.evaluation import to_device
     from learned.inputs import batch_inputs
+    from learned.plots import save_figure
 
     sample = _test_sample(dataset)
     goal = tuple(int(v) for v in sample.goals[0])
@@ -352,7 +345,7 @@ def value_maps_step(dataset: Path, runs: Path, device: str, out: Path) -> Path:
         with torch.inference_mode():
             entries.append((LEARNED_MODELS[model].label, network(x)[0].float().cpu().numpy().max(axis=0)))
     arrays = {"cost": sample.cost[0], "image": sample.images[0, 0]}
-    return _save(value_maps(entries, arrays, goal, "Value maps on a test Mars image (analogue of Fig. 5.2)"), out)
+    return save_figure(value_maps(entries, arrays, goal, "Value maps on a test Mars image (analogue of Fig. 5.2)"), out)
 
 
 # ------------------------------------------------------------------ table

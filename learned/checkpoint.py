@@ -4,14 +4,14 @@ The tensor file holds the model (``model.*``), the optimizer's per-parameter
 state (``optimizer.<index>.<key>``), torch's RNG state (``rng.*``) and any
 extra tensors the trainer keeps (``best.*``: the best epoch's weights); the
 JSON holds the epoch reached, the run configuration, the metrics history,
-the optimizer's hyperparameters, numpy's RNG state, and the name and sha256
-of the tensor file.
+the optimizer's hyperparameters, numpy's RNG state and the sha256 of the
+tensor file, which also names it.
 
 Why the hash in the name: the two files must agree, and no rename replaces
 two files at once. Each save writes a tensor file under a new name, then
-replaces the JSON that names it, then deletes the tensor files no JSON
-names, so wherever an interruption falls, ``checkpoint.json`` names a
-complete tensor file, the previous one or the new one.
+replaces the JSON whose hash names it, then deletes the older tensor files,
+so wherever an interruption falls, ``checkpoint.json`` names a complete
+tensor file, the previous one or the new one.
 """
 
 from __future__ import annotations
@@ -82,12 +82,12 @@ def save_checkpoint(
         "optimizer": {"param_groups": groups, "params": [len(g["params"]) for g in optimizer_state["param_groups"]]},
         "sha256": hashlib.sha256(data).hexdigest(),
     }
-    document["tensors"] = tensors_name(document["sha256"])
+    kept = tensors_name(document["sha256"])
     directory.mkdir(parents=True, exist_ok=True)
-    atomic.write_bytes(directory / document["tensors"], data)
+    atomic.write_bytes(directory / kept, data)
     atomic.write_json(directory / STATE, document)
-    for stale in directory.glob("*checkpoint*.safetensors"):
-        if stale.name != document["tensors"] and OWN_TENSOR_FILES.fullmatch(stale.name):
+    for stale in directory.iterdir():
+        if stale.name != kept and OWN_TENSOR_FILES.fullmatch(stale.name):
             stale.unlink()
 
 
@@ -103,12 +103,12 @@ def read_checkpoint(directory: Path) -> tuple[dict[str, torch.Tensor], dict[str,
     if not isinstance(document, dict) or document.get("format") != FORMAT or document.get("format_version") not in READABLE_VERSIONS:
         versions = " or ".join(map(str, READABLE_VERSIONS))
         raise CheckpointError(f"{state_path}: not a roverbench checkpoint of format version {versions}")
-    named = document.get("tensors") if document["format_version"] > 1 else LEGACY_TENSORS
-    tensors_path = directory / Path(str(named)).name
+    sha256 = str(document.get("sha256"))
+    tensors_path = directory / (tensors_name(sha256) if document["format_version"] > 1 else LEGACY_TENSORS)
     if not tensors_path.is_file():
         raise CheckpointError(f"{tensors_path}: missing (the tensor file {STATE} names)")
     data = tensors_path.read_bytes()
-    if hashlib.sha256(data).hexdigest() != document.get("sha256"):
+    if hashlib.sha256(data).hexdigest() != sha256:
         raise CheckpointError(f"{tensors_path}: sha256 does not match {STATE} (damaged, or from another save)")
     return load(data), document
 

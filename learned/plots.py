@@ -9,6 +9,16 @@ import numpy as np
 from . import atomic
 
 
+def save_figure(figure, path: str | Path, dpi: int = 110) -> Path:
+    """Write a pyplot figure as a PNG, whole or not at all (:mod:`learned.atomic`), and close it."""
+    from matplotlib import pyplot as plt
+
+    with atomic.replacing(path) as scratch:
+        figure.savefig(scratch, dpi=dpi)
+    plt.close(figure)
+    return Path(path)
+
+
 def _fit_shares(axis, values: list[float]) -> None:
     """Scale a panel of shares (accuracy, success) from the multiple of 0.1 just below its lowest value, to 1.
 
@@ -60,9 +70,7 @@ def plot_history(history: list[dict], path: str | Path, best_epoch: int | None =
         _fit_shares(axis, [row[key] for row in history for key, _ in series])
     last = history[-1]["epoch"]
     figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation accuracy)" if best_epoch else ""))
-    with atomic.replacing(path) as scratch:
-        figure.savefig(scratch, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path)
 
 
 def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: str = "") -> None:
@@ -92,6 +100,4 @@ def plot_histories(histories: dict[str, list[dict]], path: str | Path, title: st
     figure.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", ncol=len(histories), fontsize=8)
     if title:
         figure.suptitle(title)
-    with atomic.replacing(path) as scratch:
-        figure.savefig(scratch, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path)

@@ -513,14 +513,12 @@ def train(config: TrainConfig, dataset: str | Path | Sequence[str | Path], out: 
     directories = [dataset] if isinstance(dataset, (str, Path)) else list(dataset)
     if not directories:
         raise TrainingError("train needs at least one dataset directory")
-    repeated = [str(d) for i, d in enumerate(directories) if Path(d).resolve() in {Path(e).resolve() for e in directories[:i]}]
-    if repeated:
-        raise TrainingError(f"dataset {repeated[0]} is given twice: a mixture holds each dataset once")
-    try:
+    resolved = [Path(directory).resolve() for directory in directories]
+    if len(set(resolved)) < len(resolved):
+        twice = next(directories[i] for i, path in enumerate(resolved) if path in resolved[:i])
+        raise TrainingError(f"dataset {twice} is given twice: a mixture holds each dataset once")
+    try:  # a split with no maps, a damaged or missing dataset, datasets of different layouts
         each = [training_splits(open_dataset(directory), config.validation, config.max_maps) for directory in directories]
-    except ValueError as error:  # a split with no maps, a damaged or missing dataset
-        raise TrainingError(str(error)) from None
-    try:
         splits = {name: concatenate([parts[name] for parts in each]) for name in each[0]}
     except ValueError as error:
         raise TrainingError(str(error)) from None

@@ -91,9 +91,7 @@ def make(id: str, *, seed: int, **params: Any) -> Terrain:
 
 def grid_shape(size: int | tuple[int, int] | list[int]) -> tuple[int, int]:
     """A map size given as one side or (rows, cols)."""
-    if not isinstance(size, (int, np.integer, tuple, list)):
-        raise TerrainError(f"size must be a positive integer or (rows, cols); got {size!r}")
-    shape = (size, size) if isinstance(size, (int, np.integer)) else tuple(size)
+    shape = (size, size) if isinstance(size, (int, np.integer)) else tuple(size) if isinstance(size, (tuple, list)) else ()
     if len(shape) != 2 or not all(isinstance(s, (int, np.integer)) and s >= 1 for s in shape):
         raise TerrainError(f"size must be a positive integer or (rows, cols); got {size!r}")
     return int(shape[0]), int(shape[1])

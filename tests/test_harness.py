@@ -510,6 +510,7 @@ def test_the_fork_servers_start_up_settings_reach_neither_the_caller_nor_the_wor
     monkeypatch.delenv("PYTHONSAFEPATH", raising=False)
     context = _context()
     server = forkserver._forkserver
+    _start_fork_server(server)
     os.kill(server._forkserver_pid, signal.SIGKILL)  # so the next start really starts one, with the settings
     time.sleep(0.2)
     before = signal.getsignal(signal.SIGINT)

@@ -138,7 +138,7 @@ def test_a_checkpoint_save_killed_midway_leaves_a_complete_checkpoint(tmp_path, 
     (tmp_path / "checkpoint-kept-by-hand.safetensors").write_bytes(b"a user's file")
     (tmp_path / f".{checkpoint.tensors_name('f' * 64)[:-12]}.tmp.safetensors").write_bytes(b"a killed save's scratch")
     checkpoint.save_checkpoint(tmp_path, network, optimizer, {"epoch": 3})  # the next save leaves one tensor file of its own
-    kept = checkpoint.read_checkpoint(tmp_path)[1]["tensors"]
+    kept = checkpoint.tensors_name(checkpoint.read_checkpoint(tmp_path)[1]["sha256"])
     assert sorted(p.name for p in tmp_path.glob("*.safetensors")) == sorted([kept, "checkpoint-kept-by-hand.safetensors"])
     assert not list(tmp_path.glob(".*"))
 
@@ -152,7 +152,7 @@ def test_a_checkpoint_of_the_first_format_still_resumes(tiny, tmp_path):
     whole = fit(config, train_set, test_set, tmp_path / "whole", plot=False)
     fit(replace(config, epochs=1), train_set, test_set, tmp_path / "old", plot=False)
     state = json.loads((tmp_path / "old" / checkpoint.STATE).read_text())
-    (tmp_path / "old" / state.pop("tensors")).rename(tmp_path / "old" / checkpoint.LEGACY_TENSORS)
+    (tmp_path / "old" / checkpoint.tensors_name(state["sha256"])).rename(tmp_path / "old" / checkpoint.LEGACY_TENSORS)
     state["format_version"] = 1
     (tmp_path / "old" / checkpoint.STATE).write_text(json.dumps(state))
     resumed = fit(config, train_set, test_set, tmp_path / "old", resume=True, plot=False)

@@ -340,9 +340,7 @@ def _execute(config: RunConfig, retry_failed: bool, executor: str, ray_address: 
     except (HarnessError, StoreError, SuiteUnavailableError, QuerySamplingError, TerrainError, DatasetError) as error:
         fail(f"{error} (the tasks finished so far are saved in {config.out})" if running else str(error))
     except KeyboardInterrupt:
-        errors.print(f"interrupted: finished tasks are saved in {config.out}; run the same command again to resume",
-                     highlight=False, soft_wrap=True)  # fmt: skip
-        sys.exit(INTERRUPTED)
+        interrupted(f"finished tasks are saved in {config.out}; run the same command again to resume")
 
 
 @click.command("report", cls=OneLineCommand)

@@ -53,9 +53,6 @@ def _context() -> multiprocessing.context.BaseContext:
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["compare.execution.worker"])
-        from multiprocessing import forkserver
-
-        _start_fork_server(forkserver._forkserver)  # the process's ForkServer, which Process.start() would use
         return context
     return multiprocessing.get_context("spawn")
 
@@ -198,16 +195,16 @@ class LocalProcessExecutor:
     def _start(self, planner: str) -> _Worker:
         parent, child = self._context.Pipe()
         process = self._context.Process(target=serve, args=(child, self.threads), name="roverbench-worker")
-        _fork_server(self._context)  # restarted here if it died unwatched: process.start() would restart it bare
+        server = _fork_server(self._context)  # started here, as process.start() would start it, but shielded
         with _main_module_hidden():
             try:
                 process.start()
             except (EOFError, ConnectionError):  # the fork server died just now: start it again, once
                 time.sleep(0.1)
-                _fork_server(self._context)
+                server = _fork_server(self._context)
                 process.start()
         child.close()
-        worker = _Worker(process, parent, planner, _fork_server(self._context))
+        worker = _Worker(process, parent, planner, server)
         self._pool.append(worker)
         return worker
 

@@ -187,8 +187,8 @@ def _pair_index(a: dict[str, np.ndarray], b: dict[str, np.ndarray], fields: tupl
     """Positions in a and b of the rows with equal ``fields`` (non-negative integers; each combination unique in its side).
 
     Each row's fields are packed into one int64 key, each given the bits its
-    largest value needs (exact, and fast to sort); records, ten times slower
-    to sort, only where they would need more than 63 bits.
+    largest value needs (exact, and fast to sort); records, much slower to
+    sort, only where they would need more than 63 bits.
     """
     widths = [max(int(a[name].max(initial=0)), int(b[name].max(initial=0))).bit_length() for name in fields]
 
