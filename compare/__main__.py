@@ -4,6 +4,6 @@ ImageMagick installs a program called ``compare`` too; when it comes first on
 PATH, this form always reaches roverbench.
 """
 
-from compare.cli.main import main
+from compare.cli.entry import main
 
 main(prog_name="compare")

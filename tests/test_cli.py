@@ -72,6 +72,37 @@ def test_an_interrupted_command_says_what_it_kept_and_exits_130(tmp_path, monkey
     assert result.output.startswith("interrupted: ") and said in result.output and "Aborted" not in result.output
 
 
+class _InterruptingImport:
+    """An import finder that stands for a Ctrl-C arriving while the command line is being imported."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name == "compare.cli.main":
+            raise KeyboardInterrupt
+        return None
+
+
+def test_an_interruption_while_the_command_line_imports_ends_with_one_line_and_130(monkeypatch, capsys):
+    from compare.cli import entry
+
+    monkeypatch.delitem(sys.modules, "compare.cli.main")
+    monkeypatch.setattr(sys, "meta_path", [_InterruptingImport(), *sys.meta_path])
+    with pytest.raises(SystemExit) as ended:
+        entry.main()
+    assert ended.value.code == 130
+    said = capsys.readouterr()
+    assert said.err == "interrupted: before the command began, nothing was written\n" and said.out == ""
+
+
+def test_the_console_script_and_python_m_compare_start_through_the_guarded_entry():
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    scripts = tomllib.loads((root / "pyproject.toml").read_text())["project"]["scripts"]
+    assert scripts["compare"] == "compare.cli.entry:main"
+    assert "from compare.cli.entry import main" in (root / "compare" / "__main__.py").read_text()
+
+
 def test_sigterm_still_ends_a_child_forked_while_the_command_turns_it_into_an_interruption():
     """A dataset build's pool ends its workers with SIGTERM; a worker must die of it, not raise and carry on."""
     from compare.cli.run import sigterm_interrupts

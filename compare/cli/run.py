@@ -22,6 +22,7 @@ import click
 from click.core import ParameterSource
 from rich.console import Console
 
+from compare.cli.entry import INTERRUPTED
 from compare.cli.executor_options import executor_options
 from compare.suites.map_modes import MAP_MODES
 
@@ -35,7 +36,6 @@ DEFAULT_SUITE = "grid64-v1"
 
 DEFAULT_PLANNERS = "astar,dijkstra"
 DEFAULT_BUDGET_S = 5.0
-INTERRUPTED = 130
 
 
 class OneLineUsageError(click.UsageError):
