@@ -28,6 +28,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -51,17 +52,22 @@ def require_rasterio(path: str | Path, why: str) -> ModuleType:
 
 def read_with_rasterio(path: str | Path, why: str) -> np.ndarray:
     """Every band of a raster GDAL can decode, as (H, W) or (H, W, bands), the layout tifffile gives."""
+    pixels = _with_raster(path, why, lambda source: source.read())
+    return pixels[0] if len(pixels) == 1 else np.moveaxis(pixels, 0, -1)
+
+
+def _with_raster(path: str | Path, why: str, read: Callable[[Any], Any]) -> Any:
+    """``read(source)`` on the file opened by rasterio; a file GDAL cannot open or decode is a TerrainFileError."""
     rasterio = require_rasterio(path, why)
-    from rasterio.errors import NotGeoreferencedWarning, RasterioIOError
+    from rasterio.errors import NotGeoreferencedWarning, RasterioError
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             with rasterio.open(path) as source:
-                pixels = source.read()
-    except RasterioIOError as error:
+                return read(source)
+    except (RasterioError, UnicodeDecodeError) as error:  # GDAL decodes a damaged header's text as UTF-8
         raise TerrainFileError(path, f"not a readable raster ({error})") from None
-    return pixels[0] if len(pixels) == 1 else np.moveaxis(pixels, 0, -1)
 
 
 @dataclass(frozen=True)
@@ -91,16 +97,10 @@ class Placement:
 
 def placement(path: str | Path) -> Placement:
     """The georeferencing of a raster file, refused unless it is a north-up grid in a metric CRS."""
-    rasterio = require_rasterio(path, "co-registering an image and a DEM through their georeferencing")
-    from rasterio.errors import NotGeoreferencedWarning, RasterioIOError
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", NotGeoreferencedWarning)
-            with rasterio.open(path) as source:
-                crs, transform, shape = source.crs, source.transform, (source.height, source.width)
-    except RasterioIOError as error:
-        raise TerrainFileError(path, f"not a readable raster ({error})") from None
+    crs, transform, shape = _with_raster(
+        path, "co-registering an image and a DEM through their georeferencing",
+        lambda source: (source.crs, source.transform, (source.height, source.width)),
+    )  # fmt: skip
     if crs is None:
         raise TerrainFileError(path, "carries no coordinate reference system, so it cannot be co-registered")
     if transform.b != 0 or transform.d != 0 or transform.a <= 0 or transform.e >= 0:

@@ -53,6 +53,10 @@ _MODEL_PIXEL_SCALE = 33550
 _GDAL_NODATA = 42113
 #: GeoTIFF tags that place pixels on the ground: ModelTiepoint and ModelTransformation.
 _PLACEMENT_TAGS = (33922, 34264)
+#: Baseline TIFF tags that say how stored values become the picture, and the two interpretations that need work.
+_BITS_PER_SAMPLE, _PHOTOMETRIC, _COLOR_MAP = 258, 262, 320
+_MIN_IS_WHITE, _PALETTE = 0, 3
+_KEPT_TAGS = (_MODEL_PIXEL_SCALE, _GDAL_NODATA, _PHOTOMETRIC, _COLOR_MAP)
 #: ITU-R BT.601 luma weights of R, G and B: how a colour orbital image becomes the gray channel.
 LUMA_WEIGHTS = (0.299, 0.587, 0.114)
 #: Sky light of the stand-in image hillshaded from a DEM when no orbital image is given.
@@ -132,13 +136,18 @@ def _codec_missing(page: object) -> str:
     try:
         TIFF.DECOMPRESSORS[page.compression]
     except KeyError:
-        missing.append(f"is {page.compression.name}-compressed")
+        missing.append(f"is {_tag_name(page.compression)}-compressed")
     if page.predictor > 1:
         try:
             TIFF.UNPREDICTORS[page.predictor]
         except KeyError:
-            missing.append(f"uses the {page.predictor.name} predictor")
+            missing.append(f"uses the {_tag_name(page.predictor)} predictor")
     return " and ".join(missing)
+
+
+def _tag_name(value: object) -> str:
+    """A TIFF enumeration's name; tifffile gives a bare int for a code it does not know."""
+    return getattr(value, "name", f"unknown code {value}")
 
 
 def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
@@ -149,20 +158,42 @@ def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
         with tifffile.TiffFile(path) as tif:
             page = tif.pages[0]
             _check_pixels(path, int(page.imagelength), int(page.imagewidth))
-            tags = {tag.code: tag.value for tag in page.tags.values() if tag.code in (_MODEL_PIXEL_SCALE, _GDAL_NODATA)}
+            tags = {tag.code: tag.value for tag in page.tags.values() if tag.code in _KEPT_TAGS}
+            tags[_BITS_PER_SAMPLE] = page.bitspersample
             missing = _codec_missing(page)
             if not missing:
                 try:
                     pixels = page.asarray()
                 except ImportError:  # a codec tifffile lists but whose Python module is absent (zstd)
-                    missing = f"is {page.compression.name}-compressed"
+                    missing = f"is {_tag_name(page.compression)}-compressed"
                 else:
                     return (np.moveaxis(pixels, 0, -1) if page.axes.startswith("S") else pixels), tags
     except TerrainFileError:
         raise
-    except (tifffile.TiffFileError, ValueError, OSError, IndexError) as error:
-        raise TerrainFileError(path, f"not a readable TIFF ({error})") from None
+    except Exception as error:  # a damaged file fails inside whichever codec reads it (zlib, lzma, struct, ...)
+        raise TerrainFileError(path, f"not a readable TIFF ({type(error).__name__}: {error})") from None
     return read_with_rasterio(path, f"{missing}; decoding it"), tags
+
+
+def _as_displayed(path: Path, pixels: np.ndarray, tags: dict) -> np.ndarray:
+    """The picture a TIFF viewer shows: palette indices through the colour map (RGB), white-is-zero values inverted.
+
+    1-bit (bilevel) pixels become 8-bit black and white.
+    """
+    photometric = tags.get(_PHOTOMETRIC)
+    if pixels.dtype == bool:
+        white = ~pixels if photometric == _MIN_IS_WHITE else pixels
+        return white.astype(np.uint8) * 255
+    if photometric == _PALETTE:
+        colour_map = np.asarray(tags.get(_COLOR_MAP, ()))
+        if pixels.ndim != 2 or colour_map.ndim != 2 or colour_map.shape[0] != 3 or pixels.max() >= colour_map.shape[1]:
+            raise TerrainFileError(path, "is a palette TIFF whose colour map does not cover its pixel values")
+        return np.moveaxis(colour_map[:, pixels], 0, -1)
+    if photometric == _MIN_IS_WHITE:
+        if not np.issubdtype(pixels.dtype, np.unsignedinteger):
+            raise TerrainFileError(path, f"stores {pixels.dtype} pixels as white-is-zero; expected unsigned integers")
+        return (2 ** int(tags[_BITS_PER_SAMPLE]) - 1 - pixels).astype(pixels.dtype)
+    return pixels
 
 
 def _is_georeferenced(path: Path) -> bool:
@@ -186,7 +217,7 @@ def _read_raster(path: Path) -> np.ndarray:
     with path.open("rb") as handle:
         is_tiff = handle.read(4) in _TIFF_MAGIC
     if is_tiff or path.suffix.lower() in TIFF_SUFFIXES:
-        return _read_tiff(path)[0]
+        return _as_displayed(path, *_read_tiff(path))
     size = _header_size(path)
     if size is None:
         raise TerrainFileError(path, "not a readable image (not a PNG, JPEG, BMP or TIFF file, or a corrupt header)")

@@ -91,6 +91,48 @@ def test_occupancy_bad_files_name_the_file_and_the_problem(tmp_path):
         load_occupancy(tmp_path)
 
 
+def test_tiff_occupancy_maps_read_as_displayed_whatever_their_photometric_interpretation(tmp_path):
+    """White-is-zero and palette TIFFs store other values than they show; black must still mean obstacle."""
+    shown = np.full((8, 8), 255, np.uint8)
+    shown[1, 2] = shown[5, 6] = shown[7, 0] = 0
+    tifffile.imwrite(tmp_path / "black-is-zero.tif", shown, photometric="minisblack")
+    tifffile.imwrite(tmp_path / "white-is-zero.tif", 255 - shown, photometric="miniswhite")
+    tifffile.imwrite(tmp_path / "bilevel.tif", shown == 0, photometric="miniswhite")  # 1 bit: True is black
+    colours = np.zeros((3, 256), np.uint16)
+    colours[:, 1] = 65535  # index 0 black, index 1 white
+    tifffile.imwrite(tmp_path / "palette.tif", (shown == 255).astype(np.uint8), photometric="palette", colormap=colours)
+    for name in ("black-is-zero", "white-is-zero", "bilevel", "palette"):
+        assert np.array_equal(~load_occupancy(tmp_path / f"{name}.tif").free, shown == 0), name
+
+
+def test_a_palette_tiff_image_is_its_colours_not_its_indices(tmp_path):
+    ramp = np.linspace(0, 65535, 256).astype(np.uint16)
+    colours = np.stack([ramp, ramp, ramp])
+    shuffled = np.random.default_rng(3).permutation(256)  # index i shows gray level shuffled[i]
+    indices = np.argsort(shuffled)[np.arange(256).reshape(16, 16)].astype(np.uint8)
+    tifffile.imwrite(tmp_path / "palette.tif", indices, photometric="palette", colormap=colours[:, shuffled])
+    gray, scaling = terrain.loaders.read_gray(tmp_path / "palette.tif")
+    assert scaling.startswith("BT.601 luma of RGB")
+    assert np.corrcoef(gray.ravel(), np.arange(256))[0, 1] > 0.999
+
+
+def test_damaged_tiffs_are_file_errors_naming_the_file(tmp_path):
+    picture = np.random.default_rng(0).integers(0, 255, (64, 64)).astype(np.uint8)
+    tifffile.imwrite(tmp_path / "whole.tif", picture, compression="zlib")
+    whole = (tmp_path / "whole.tif").read_bytes()
+    (tmp_path / "truncated.tif").write_bytes(whole[: len(whole) - 200])
+    with pytest.raises(TerrainFileError, match=r"truncated.tif: not a readable TIFF \(error: "):
+        terrain.loaders.read_gray(tmp_path / "truncated.tif")
+    tifffile.imwrite(tmp_path / "codec.tif", picture)
+    with tifffile.TiffFile(tmp_path / "codec.tif") as tif:
+        offset = tif.pages[0].tags["Compression"].valueoffset
+    damaged = bytearray((tmp_path / "codec.tif").read_bytes())
+    damaged[offset : offset + 2] = (512).to_bytes(2, "little")  # a compression code no codec knows
+    (tmp_path / "codec.tif").write_bytes(bytes(damaged))
+    with pytest.raises(TerrainFileError, match="codec.tif: "):
+        terrain.loaders.read_gray(tmp_path / "codec.tif")
+
+
 # ------------------------------------------------------------------- orbital
 
 
