@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .grid import Terrain, TerrainError
+from .params import in_range, number_pair
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,9 @@ class GeneratorSpec:
 
 
 _GENERATORS: dict[str, GeneratorSpec] = {}
+#: The largest map a generator makes (10 000 x 10 000, the loaders' pixel limit): beyond it a typo in
+#: ``size`` would ask for terabytes rather than fail.
+MAX_CELLS = 100_000_000
 
 
 def register_generator(
@@ -90,11 +94,15 @@ def make(id: str, *, seed: int, **params: Any) -> Terrain:
 
 
 def grid_shape(size: int | tuple[int, int] | list[int]) -> tuple[int, int]:
-    """A map size given as one side or (rows, cols)."""
+    """A map size given as one side or (rows, cols), of at most :data:`MAX_CELLS` cells (or pixels)."""
     shape = (size, size) if isinstance(size, (int, np.integer)) else tuple(size) if isinstance(size, (tuple, list)) else ()
-    if len(shape) != 2 or not all(isinstance(s, (int, np.integer)) and s >= 1 for s in shape):
+    sides = all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 1 for s in shape)
+    if len(shape) != 2 or not sides:
         raise TerrainError(f"size must be a positive integer or (rows, cols); got {size!r}")
-    return int(shape[0]), int(shape[1])
+    rows, cols = int(shape[0]), int(shape[1])
+    if rows * cols > MAX_CELLS:
+        raise TerrainError(f"size {rows}x{cols} is above the generators' limit of {MAX_CELLS:,} cells")
+    return rows, cols
 
 
 def _jsonable(params: dict) -> dict:
@@ -111,11 +119,8 @@ def grid_random(
     """Each cell is an obstacle with probability ``density``; free cells cost
     uniformly in ``cost_range`` (``(1, 1)``: a uniform grid)."""
     shape = grid_shape(size)
-    if not 0.0 <= density < 1.0:
-        raise TerrainError(f"density must be in [0, 1); got {density!r}")
-    low, high = cost_range
-    if not 1.0 <= low <= high:
-        raise TerrainError(f"cost_range must satisfy 1 <= low <= high; got {cost_range!r}")
+    density = in_range(density, "density", 0.0, 1.0, open_high=True)
+    low, high = number_pair(cost_range, "cost_range", 1.0)
     blocked = rng.random(shape) < density
     costs = low + (high - low) * rng.random(shape) if high > low else np.full(shape, float(low))
     return Terrain(np.where(blocked, np.inf, costs))

@@ -13,7 +13,7 @@ from numba import njit
 
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
-from .params import number_pair
+from .params import flag, in_range, number_pair
 
 
 def _with_border(blocked: np.ndarray) -> np.ndarray:
@@ -44,8 +44,8 @@ def grid_rects(
     ``1 .. max_side_fraction * min(h, w)`` so the family scales with the map."""
     shape = grid_shape(size)
     low, high = number_pair(coverage, "coverage", 0.0, 0.9)
-    if not 0.0 < max_side_fraction <= 1.0:
-        raise TerrainError(f"max_side_fraction must be in (0, 1]; got {max_side_fraction!r}")
+    max_side_fraction = in_range(max_side_fraction, "max_side_fraction", 0.0, 1.0, open_low=True)
+    border = flag(border, "border")
     if border and min(shape) < 3:
         raise TerrainError(f"a map with a border wall needs at least 3x3 cells; got {shape[0]}x{shape[1]}")
     blocked = _with_border(np.zeros(shape, dtype=bool)) if border else np.zeros(shape, dtype=bool)
@@ -75,8 +75,7 @@ def grid_vin(
     shape = grid_shape(size)
     if min(shape) < 3:
         raise TerrainError(f"a gridworld with a border wall needs at least 3x3 cells; got {shape[0]}x{shape[1]}")
-    if not 0.0 <= obstacle_rate <= 1.0:
-        raise TerrainError(f"obstacle_rate must be in [0, 1]; got {obstacle_rate!r}")
+    obstacle_rate = in_range(obstacle_rate, "obstacle_rate", 0.0, 1.0)
     if isinstance(max_obstacle_size, bool) or not isinstance(max_obstacle_size, (int, np.integer)) or max_obstacle_size < 1:
         raise TerrainError(f"max_obstacle_size must be a positive integer; got {max_obstacle_size!r}")
     blocked = _with_border(np.zeros(shape, dtype=bool))
@@ -151,8 +150,7 @@ def grid_maze(
     shape = grid_shape(size)
     if min(shape) < 3:
         raise TerrainError(f"a maze needs at least 3x3 cells; got {shape[0]}x{shape[1]}")
-    if not 0.0 <= decimation <= 1.0:
-        raise TerrainError(f"decimation must be in [0, 1]; got {decimation!r}")
+    decimation = in_range(decimation, "decimation", 0.0, 1.0)
     rows, cols = (shape[0] - 1) // 2, (shape[1] - 1) // 2
     start = int(rng.integers(rows * cols))
     open_east, open_south = _carve_dfs_maze(rows, cols, start, rng.random(rows * cols))

@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 from numba import njit
 
+from .params import in_range
+
 #: Reflectance of flat, lit ground maps to this gray level.
 FLAT_GRAY = 0.45
 #: Canny's hysteresis thresholds (8-bit gray levels) and pre-blur (pixels) for the edge channel.
@@ -98,8 +100,12 @@ def canny_edges(
     high: float = DEFAULT_CANNY_THRESHOLDS[1],
     blur_sigma: float = DEFAULT_CANNY_BLUR_PX,
 ) -> np.ndarray:
-    """Canny edge map (0/1 float32) of a [0, 1] gray image, after a Gaussian blur of ``blur_sigma`` px."""
+    """Canny edge map (0/1 float32) of a [0, 1] gray image, after a Gaussian blur of ``blur_sigma`` px.
+
+    A blur wider than the image is refused: it would flatten the image, and its kernel take minutes.
+    """
     image = np.clip(np.rint(np.asarray(gray) * 255.0), 0, 255).astype(np.uint8)
+    blur_sigma = in_range(blur_sigma, "canny_blur_px", 0.0, float(max(image.shape)))
     if blur_sigma > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigmaX=blur_sigma)
     return (cv2.Canny(image, float(low), float(high), L2gradient=True) > 0).astype(np.float32)

@@ -33,8 +33,10 @@ from . import imagery
 from . import slope as slope_rule
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
-from .params import number_pair, positive_number
+from .params import in_range, number_pair, positive_number
 
+#: The most craters, or rocks, one scene may expect: more describe no real ground and would exhaust memory.
+MAX_FEATURES = 1_000_000
 #: Diameter (m) at which ``crater_density`` counts craters, N(>= 10 m) per km^2.
 CRATER_REFERENCE_DIAMETER_M = 10.0
 #: Rocks as half-ellipsoids whose height is this fraction of their diameter.
@@ -68,8 +70,7 @@ class MarsScene:
 
 def fractal_surface(rng: np.random.Generator, shape: tuple[int, int], hurst: float) -> np.ndarray:
     """A zero-mean Gaussian surface with power spectrum ~ f^-(2H+2), unit RMS height."""
-    if not 0.0 < hurst < 1.0:
-        raise TerrainError(f"hurst must be in (0, 1); got {hurst!r}")
+    hurst = in_range(hurst, "hurst", 0.0, 1.0, open_low=True, open_high=True)
     f_row = np.fft.fftfreq(shape[0])[:, None]
     f_col = np.fft.rfftfreq(shape[1])[None, :]
     frequency = np.hypot(f_row, f_col)
@@ -93,7 +94,10 @@ def rms_slope_deg(dem: np.ndarray, meters_per_pixel: float) -> float:
 def crater_expected_count(area_km2: float, density: float, sfd_slope: float, d_min: float, d_max: float) -> float:
     """Mean number of craters with d_min <= D < d_max under N(>=D) = density (D / 10 m)^-b per km^2."""
     ref = CRATER_REFERENCE_DIAMETER_M
-    return area_km2 * density * ((d_min / ref) ** -sfd_slope - (d_max / ref) ** -sfd_slope)
+    try:
+        return area_km2 * density * ((d_min / ref) ** -sfd_slope - (d_max / ref) ** -sfd_slope)
+    except OverflowError:  # a slope so steep that small craters would be uncountable
+        return math.inf
 
 
 def sample_crater_diameters(rng: np.random.Generator, n: int, sfd_slope: float, d_min: float, d_max: float) -> np.ndarray:
@@ -179,10 +183,20 @@ def _rock_cumulative_table(k: float, d_min: float, d_max: float) -> tuple[np.nda
     return diameters, at_least
 
 
+def feature_count(rng: np.random.Generator, mean: float, what: str, density: str) -> int:
+    """A Poisson count of craters or rocks, refused above :data:`MAX_FEATURES` expected in one scene."""
+    if not mean <= MAX_FEATURES:  # NaN included
+        raise TerrainError(
+            f"these parameters expect {mean:,.0f} {what} in one scene, above the limit of {MAX_FEATURES:,}; "
+            f"lower {density}, meters_per_pixel or size"
+        )
+    return int(rng.poisson(mean))
+
+
 def sample_rocks(rng: np.random.Generator, area_m2: float, k: float, d_min: float, d_max: float) -> np.ndarray:
     """Diameters (m) of the rocks on ``area_m2`` of ground: Poisson count, inverse-CDF sizes."""
     diameters, at_least = _rock_cumulative_table(k, d_min, d_max)
-    n = int(rng.poisson(at_least[0] * area_m2))
+    n = feature_count(rng, at_least[0] * area_m2, "rocks", "rock_abundance")
     u = rng.random(n) * at_least[0]
     return np.interp(u, at_least[::-1], diameters[::-1])
 
@@ -270,21 +284,19 @@ def synthesize(
     if shape[0] % cell_px or shape[1] % cell_px or min(shape) < 2 * cell_px:
         raise TerrainError(f"an image of {shape[0]}x{shape[1]} px must split into at least 2x2 cells of {cell_px} px")
     mpp = positive_number(meters_per_pixel, "meters_per_pixel")
-    d_lo, d_hi = number_pair(crater_diameter_m, "crater_diameter_m", 1e-6, math.inf)
+    d_lo, d_hi = number_pair(crater_diameter_m, "crater_diameter_m", 1e-6)
     if d_lo == d_hi:
         raise TerrainError(f"crater_diameter_m needs low < high; got {crater_diameter_m!r}")
     depth_lo, depth_hi = number_pair(depth_ratio, "depth_ratio", 0.0, 1.0)
-    rock_lo, rock_hi = number_pair(rock_diameter_m, "rock_diameter_m", 1e-6, math.inf)
-    if not 0.0 <= degraded_fraction <= 1.0:
-        raise TerrainError(f"degraded_fraction must be in [0, 1]; got {degraded_fraction!r}")
-    if not 0.0 <= rock_abundance < 1.0:
-        raise TerrainError(f"rock_abundance must be in [0, 1); got {rock_abundance!r}")
-    if not 0.0 <= ambient < 1.0:
-        raise TerrainError(f"ambient must be in [0, 1); got {ambient!r}")
+    rock_lo, rock_hi = number_pair(rock_diameter_m, "rock_diameter_m", 1e-6)
+    degraded_fraction = in_range(degraded_fraction, "degraded_fraction", 0.0, 1.0)
+    rock_abundance = in_range(rock_abundance, "rock_abundance", 0.0, 1.0, open_high=True)
+    ambient = in_range(ambient, "ambient", 0.0, 1.0, open_high=True)
+    albedo_contrast = positive_number(albedo_contrast, "albedo_contrast", allow_zero=True)
     azimuth = _draw(rng, number_pair(sun_azimuth_deg, "sun_azimuth_deg", 0.0, 360.0))
     elevation = _draw(rng, number_pair(sun_elevation_deg, "sun_elevation_deg", 1.0, 90.0))
     low, high = number_pair(canny_thresholds, "canny_thresholds", 0.0, 1e4)
-    slope_scale = math.tan(math.radians(positive_number(base_rms_slope_deg, "base_rms_slope_deg", allow_zero=True)))
+    slope_scale = math.tan(math.radians(in_range(base_rms_slope_deg, "base_rms_slope_deg", 0.0, 90.0, open_high=True)))
 
     base = fractal_surface(rng, shape, hurst)
     dem = base * (slope_scale / max(math.tan(math.radians(rms_slope_deg(base, mpp))), 1e-12))
@@ -293,11 +305,11 @@ def synthesize(
     mean = crater_expected_count(
         area_km2,
         positive_number(crater_density, "crater_density", allow_zero=True),
-        positive_number(crater_sfd_slope, "crater_sfd_slope"),
+        in_range(crater_sfd_slope, "crater_sfd_slope", 0.0, 10.0, open_low=True),
         d_lo,
         d_hi,
     )
-    n = int(rng.poisson(mean))
+    n = feature_count(rng, mean, "craters", "crater_density")
     diameters = sample_crater_diameters(rng, n, crater_sfd_slope, d_lo, d_hi)
     rows, cols = rng.uniform(0, shape[0], n), rng.uniform(0, shape[1], n)
     depths = diameters * rng.uniform(depth_lo, depth_hi, n)
@@ -327,7 +339,7 @@ def synthesize(
         albedo_contrast,
         positive_number(sensor_noise, "sensor_noise", allow_zero=True),
     )
-    edges = imagery.canny_edges(gray, low, high, positive_number(canny_blur_px, "canny_blur_px", allow_zero=True))
+    edges = imagery.canny_edges(gray, low, high, canny_blur_px)
     cost, steepest = slope_rule.slope_cost(dem, mpp, int(cell_px), max_slope_deg, slope_cost)
     return MarsScene(
         dem=dem,

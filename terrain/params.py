@@ -13,15 +13,33 @@ def _is_number(value: object) -> bool:
     return isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
 
 
-def number_pair(value: object, name: str, low: float, high: float) -> tuple[float, float]:
-    """A ``(low, high)`` range (tuple or JSON list) inside ``[low, high]``, as floats."""
+def number_pair(value: object, name: str, low: float, high: float = math.inf) -> tuple[float, float]:
+    """A ``(low, high)`` range (tuple or JSON list) of finite numbers inside ``[low, high]``, as floats."""
     pair = tuple(value) if isinstance(value, (tuple, list)) else ()
-    if len(pair) != 2 or not all(_is_number(v) for v in pair):
-        raise TerrainError(f"{name} must be a pair of numbers (low, high); got {value!r}")
+    if len(pair) != 2 or not all(_is_number(v) and math.isfinite(v) for v in pair):
+        raise TerrainError(f"{name} must be a pair of finite numbers (low, high); got {value!r}")
     lo, hi = float(pair[0]), float(pair[1])
     if not low <= lo <= hi <= high:
-        raise TerrainError(f"{name} must satisfy {low:g} <= low <= high <= {high:g}; got {value!r}")
+        bounds = f"{low:g} <= low <= high" + (f" <= {high:g}" if math.isfinite(high) else "")
+        raise TerrainError(f"{name} must satisfy {bounds}; got {value!r}")
     return lo, hi
+
+
+def in_range(value: object, name: str, low: float, high: float, open_low: bool = False, open_high: bool = False) -> float:
+    """A finite number between ``low`` and ``high`` (each end included unless opened), as a float."""
+    inside = _is_number(value) and math.isfinite(value)
+    inside = inside and (low < value if open_low else low <= value) and (value < high if open_high else value <= high)
+    if not inside:
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+        raise TerrainError(f"{name} must be in {interval}; got {value!r}")
+    return float(value)
+
+
+def flag(value: object, name: str) -> bool:
+    """A true/false switch; anything else (1, "no", None) is refused rather than read by its truthiness."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TerrainError(f"{name} must be true or false; got {value!r}")
+    return bool(value)
 
 
 def positive_number(value: object, name: str, allow_zero: bool = False) -> float:

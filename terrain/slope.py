@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .grid import TerrainError
+from .params import in_range, positive_number
 
 #: The default rover's slope limit (degrees) and the extra cost of a cell at that limit, for every map made or read here.
 DEFAULT_MAX_SLOPE_DEG = 25.0
@@ -51,10 +52,8 @@ def slope_cost(
 
     The DEM's height and width must be multiples of ``cell_px``.
     """
-    if not 0.0 < max_slope_deg < 90.0:
-        raise TerrainError(f"max_slope_deg must be in (0, 90); got {max_slope_deg!r}")
-    if not (slope_cost >= 0 and np.isfinite(slope_cost)):
-        raise TerrainError(f"slope_cost must be a non-negative number; got {slope_cost!r}")
+    max_slope_deg = in_range(max_slope_deg, "max_slope_deg", 0.0, 90.0, open_low=True, open_high=True)
+    slope_cost = positive_number(slope_cost, "slope_cost", allow_zero=True)
     if dem.shape[0] % cell_px or dem.shape[1] % cell_px:
         raise TerrainError(f"a {dem.shape[0]}x{dem.shape[1]} DEM does not split into {cell_px}x{cell_px}-pixel cells")
     steepest = cell_max(slope_degrees(dem, meters_per_pixel), cell_px)

@@ -131,3 +131,22 @@ def test_every_generator_is_registered_with_a_description():
     listed = terrain.available_generators()
     for generator in (*GRID_IDS, "mars-synth-v1"):
         assert listed[generator]
+
+
+WRONG_VALUES = ["0.3", None, True, -1, 10**9, float("nan"), float("inf"), [1, 2, 3], [1.0, float("inf")], {"a": 1}]
+SMALL_SIZE = {"mars-synth-v1": 64}
+
+
+@pytest.mark.parametrize("generator", [*GRID_IDS, "mars-synth-v1"])
+def test_a_parameter_of_the_wrong_type_or_range_is_a_terrain_error_naming_it(generator):
+    """Every parameter of every built-in generator, given values a JSON --param can carry: refused by name, or accepted."""
+    import inspect
+
+    function = terrain.generators._GENERATORS[generator].function
+    names = [name for name in inspect.signature(function).parameters if name != "rng"]
+    for name, value in ((name, value) for name in names for value in WRONG_VALUES):
+        params = {"size": SMALL_SIZE.get(generator, 16), name: value}
+        try:
+            terrain.make(generator, seed=0, **params)
+        except TerrainError as error:
+            assert name in str(error) or "goal" in str(error) or "cells" in str(error), (name, value, str(error))
