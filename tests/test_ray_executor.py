@@ -168,6 +168,19 @@ def test_an_unreachable_cluster_or_a_stray_address_is_one_line(monkeypatch: pyte
         closed = f"127.0.0.1:{probe.getsockname()[1]}"  # nothing listens there once the socket is closed
     fails_with_one_line(["run", "--executor", "ray", "--ray-address", closed, "--out", str(tmp_path / "a")], f"--ray-address {closed}", "cannot reach")
     fails_with_one_line(["run", "--ray-address", "auto", "--out", str(tmp_path / "b")], "--ray-address needs --executor ray")
+    ipv6 = fails_with_one_line(["run", "--executor", "ray", "--ray-address", f"[::1]:{closed.rsplit(':')[1]}", "--out", str(tmp_path / "f")],
+                               "cannot reach")  # fmt: skip
+    assert "Name or service not known" not in ipv6  # the brackets are not part of the host
+    with monkeypatch.context() as environment:  # Ray's own variable names the cluster: joined, not sized with num_cpus
+        environment.setenv("RAY_ADDRESS", closed)
+        fails_with_one_line(["run", "--executor", "ray", "--workers", "1", "--out", str(tmp_path / "g")], f"RAY_ADDRESS={closed}", "cannot reach")
+    def client_missing(**options):
+        raise ValueError("Ray Client requires pip package `ray[client]`. If you installed the minimal Ray ...\nmore")
+
+    with monkeypatch.context() as without_client:  # what ray.init raises for ray:// without the ray[client] extra
+        without_client.setattr(ray, "init", client_missing)
+        fails_with_one_line(["run", "--executor", "ray", "--ray-address", "ray://127.0.0.1:1", "--out", str(tmp_path / "h")],
+                            "--ray-address ray://127.0.0.1:1: Ray Client requires")  # fmt: skip
     fails_with_one_line(["run", "--executor", "nonsense", "--out", str(tmp_path / "c")], "'--executor'", "'local', 'ray'")
     import torch
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import socket
 from collections.abc import Iterator
 from types import ModuleType
@@ -32,36 +33,42 @@ def import_ray() -> ModuleType:
     return ray
 
 
-def _check_reachable(address: str) -> None:
+def _check_reachable(address: str, named: str) -> None:
     """Fail fast on a host:port nobody answers on (Ray itself retries for about 20 s, logging every second)."""
     host, sep, port = address.rpartition(":")
+    host = host.removeprefix("[").removesuffix("]")  # an IPv6 address, [::1]:6379
     if not sep or not host or not port.isdigit():
-        raise ClusterError(f"--ray-address {address!r}: expected auto, HOST:PORT or ray://HOST:PORT")
+        raise ClusterError(f"{named}: expected auto, HOST:PORT or ray://HOST:PORT")
     try:
         socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
     except OSError as error:
-        raise ClusterError(f"--ray-address {address}: cannot reach a Ray cluster there ({error})") from None
+        raise ClusterError(f"{named}: cannot reach a Ray cluster there ({error})") from None
 
 
 def connect(address: str | None, cpus: int | None) -> bool:
     """Connect to Ray unless already connected; returns True when this call started a local instance or joined one.
 
-    ``address`` None starts a local instance with ``cpus`` CPUs (unless the
-    ``RAY_ADDRESS`` environment variable names a cluster, as Ray documents);
-    ``"auto"`` joins the cluster running on this machine; ``HOST:PORT`` or
-    ``ray://HOST:PORT`` joins that one.  A process already connected (a test
-    session, a reproduction connecting once for all its steps) keeps its connection.
+    ``address`` None starts a local instance with ``cpus`` CPUs, unless the
+    ``RAY_ADDRESS`` environment variable names a cluster (as Ray documents),
+    which is then joined like an ``address``: ``"auto"`` joins the cluster
+    running on this machine; ``HOST:PORT`` or ``ray://HOST:PORT`` joins that
+    one.  A process already connected (a test session, a reproduction
+    connecting once for all its steps) keeps its connection.
     """
     ray = import_ray()
     if ray.is_initialized():
         return False
-    if address is not None and address != "auto" and not address.startswith("ray://"):
-        _check_reachable(address)
-    local = {"num_cpus": cpus, "include_dashboard": False} if address is None else {}
+    from_environment = os.environ.get("RAY_ADDRESS", "") if address is None else ""
+    joining = address or (from_environment if from_environment not in ("", "local") else None)
+    named = f"--ray-address {joining}" if address is not None else f"RAY_ADDRESS={joining}"
+    if joining is not None and joining != "auto" and not joining.startswith("ray://"):
+        _check_reachable(joining, named)
+    # a cluster joined brings its own CPUs (Ray refuses num_cpus then); only a local instance is sized here
+    local = {} if joining is not None else {"address": "local", "num_cpus": cpus, "include_dashboard": False}
     try:
-        ray.init(address=address, logging_level=logging.WARNING, **local)
-    except ConnectionError as error:
-        raise ClusterError(f"--ray-address {address}: {str(error).splitlines()[0]}") from None
+        ray.init(**({"address": joining} if joining is not None else local), logging_level=logging.WARNING)
+    except (ConnectionError, ValueError) as error:  # ValueError: ray:// without the ray[client] extra, a bad address
+        raise ClusterError(f"{named}: {str(error).splitlines()[0]}") from None
     return True
 
 
