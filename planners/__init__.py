@@ -11,6 +11,7 @@ from .plan import STATUSES, Budget, Plan, RoverBatch, RoverPlan, Status
 from .registry import (
     ENTRY_POINT_GROUP,
     PlannerInfo,
+    PlannerLoadError,
     UnknownParameterError,
     UnknownPlannerError,
     available,
@@ -31,6 +32,7 @@ __all__ = [
     "PlannerCheckError",
     "PlannerConfigError",
     "PlannerInfo",
+    "PlannerLoadError",
     "PlannerSpec",
     "RoverBatch",
     "RoverPlan",

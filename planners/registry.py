@@ -48,6 +48,14 @@ class UnknownPlannerError(KeyError):
         return str(self.args[0])
 
 
+class PlannerLoadError(UnknownPlannerError):
+    """Registered, but its class cannot be loaded (a plugin whose import fails, a target that is no Planner).
+
+    To every caller but the listing it is as unavailable as an unknown name;
+    the message says which registration failed and why.
+    """
+
+
 class UnknownParameterError(TypeError):
     """The planner takes no parameter of that name; the message lists those it takes."""
 
@@ -107,15 +115,19 @@ def _targets() -> dict[str, tuple[str | type[Planner], str]]:
 
 
 def _load(name: str, target: str | type[Planner]) -> type[Planner]:
+    """The class at ``target``; any failure to import or find it is a :class:`PlannerLoadError`."""
     if isinstance(target, str):
         module_name, _, attribute = target.partition(":")
-        cls = importlib.import_module(module_name)
-        for part in attribute.split("."):
-            cls = getattr(cls, part)
+        try:
+            cls = importlib.import_module(module_name)
+            for part in attribute.split("."):
+                cls = getattr(cls, part)
+        except Exception as error:  # a plugin's import can fail in any way its module's top level can
+            raise PlannerLoadError(f"planner {name!r} ({target}) cannot be loaded: {type(error).__name__}: {error}") from None
     else:
         cls = target
     if not (isinstance(cls, type) and issubclass(cls, Planner)):
-        raise TypeError(f"planner {name!r} points to {cls!r}, which is not a planners.Planner subclass")
+        raise PlannerLoadError(f"planner {name!r} points to {cls!r}, which is not a planners.Planner subclass")
     return cls
 
 
@@ -152,6 +164,9 @@ def available() -> dict[str, PlannerInfo]:
         except Exception as error:  # a broken plugin must not break the listing
             infos[name] = PlannerInfo(name, shown, source, error=f"{type(error).__name__}: {error}")
             continue
-        reason = cls.unavailable_reason() if hasattr(cls, "unavailable_reason") else ""
+        try:
+            reason = cls.unavailable_reason() if hasattr(cls, "unavailable_reason") else ""
+        except Exception as error:  # its own check of what it needs failed: that is its reason
+            reason = f"unavailable_reason() raised {type(error).__name__}: {error}"
         infos[name] = PlannerInfo(name, shown, source, frozenset(cls.tags), cls.description, error=reason)
     return infos

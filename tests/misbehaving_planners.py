@@ -94,3 +94,15 @@ class KillsForkServer(DijkstraPlanner):
     def setup(self, terrain, goal, budget, seed):
         os.kill(os.getppid(), signal.SIGKILL)
         time.sleep(30)
+
+
+class BrokenAvailabilityCheck(DijkstraPlanner):
+    """Its check of what it needs fails itself, as a plugin's probe for a missing runtime can."""
+
+    @classmethod
+    def unavailable_reason(cls) -> str:
+        raise ModuleNotFoundError("No module named 'missing_gpu_runtime'")
+
+
+class NotAPlanner:
+    """A class a registration can point to by mistake."""

@@ -134,3 +134,24 @@ def test_a_poisoned_store_is_reported_not_crashed_on(tmp_path: Path) -> None:
         db.execute("UPDATE runs SET setup_s = 'fast' WHERE id = 1")
         assert db.execute("SELECT typeof(setup_s) FROM runs WHERE id = 1").fetchone()[0] == "text"
     fails_with_one_line(["report", str(out)], "'setup_s' holds 'fast', which is not a number")
+
+
+def test_a_registered_planner_that_cannot_be_loaded_is_one_line_in_run_and_listed_as_unavailable(tmp_path: Path) -> None:
+    broken = {
+        "missing-module": ("no_such_module_anywhere:Planner", "ModuleNotFoundError"),
+        "missing-class": ("misbehaving_planners:NoSuchClass", "AttributeError"),
+        "not-a-planner": ("misbehaving_planners:NotAPlanner", "not a planners.Planner subclass"),
+    }
+    for name, (target, _) in broken.items():
+        planners.register(name, target)
+    planners.register("broken-check", "misbehaving_planners:BrokenAvailabilityCheck")
+    for name, (_, why) in broken.items():
+        fails_with_one_line(["run", *SMALL, "--planners", f"astar,{name}", "--out", str(tmp_path / name)], f"planner {name!r}", why)
+        with pytest.raises(planners.PlannerLoadError, match=why):
+            planners.make(name)
+    assert not any(tmp_path.iterdir())
+    listed = CliRunner().invoke(cli, ["list"], terminal_width=400)
+    assert listed.exit_code == 0, listed.output
+    infos = planners.available()
+    assert infos["broken-check"].error.startswith("unavailable_reason() raised ModuleNotFoundError")
+    assert all(why in infos[name].error for name, (_, why) in broken.items())
