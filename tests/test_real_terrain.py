@@ -352,6 +352,9 @@ def test_bad_site_directories_exit_2_with_one_line(tmp_path: Path, analytic: tup
     fails_with_one_line(
         ["run", "--suite", str(site), "--out", str(tmp_path / "x")], "site.json: field 'tile_cells' must be an integer"
     )
+    for checksum in (5, None):
+        (site / "site.json").write_text(json.dumps({**manifest, "sha256": {"image": checksum}}))
+        fails_with_one_line(["run", "--suite", str(site), "--out", str(tmp_path / "x")], "field 'sha256' must map")
     far = write_geotiff(site / "far.tif", np.eye(20, dtype=np.uint8) * 99, Affine(1, 0, 5000, 0, -1, 2000))
     (site / "site.json").write_text(json.dumps({**manifest, "image": far.name, "dem": str(analytic[1])}))
     fails_with_one_line(["run", "--suite", str(site), "--out", str(tmp_path / "x")], "far.tif: does not overlap the DEM dem.tif")

@@ -99,8 +99,8 @@ def check_manifest(path: Path, manifest: dict[str, Any]) -> dict[str, Any]:
         if manifest[key] <= 0:
             raise TerrainFileError(path, f"field {key!r} must be positive; got {manifest[key]!r}")
     sha256 = manifest.get("sha256", {})
-    if not isinstance(sha256, dict) or set(sha256) - {"image", "dem"}:
-        raise TerrainFileError(path, "field 'sha256' must map 'image' and/or 'dem' to the files' checksums")
+    if not isinstance(sha256, dict) or set(sha256) - {"image", "dem"} or not all(isinstance(v, str) for v in sha256.values()):
+        raise TerrainFileError(path, "field 'sha256' must map 'image' and/or 'dem' to the files' checksums (hex strings)")
     return manifest
 
 
