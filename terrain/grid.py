@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -98,6 +98,14 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _unpickled(cls: type[Terrain], values: dict) -> Terrain:
+    """A Terrain rebuilt from the fields of a valid one: not validated again, but with its arrays frozen again."""
+    world = object.__new__(cls)
+    for name, value in values.items():
+        object.__setattr__(world, name, _frozen(value) if isinstance(value, np.ndarray) else value)
+    return world
+
+
 @dataclass(frozen=True, eq=False)
 class Terrain:
     """A planning grid and the orbital image it was made from.
@@ -134,6 +142,10 @@ class Terrain:
         object.__setattr__(self, "image", _frozen(image))
         object.__setattr__(self, "cell_px", int(self.cell_px))
         object.__setattr__(self, "spec", spec)
+
+    def __reduce__(self) -> tuple:
+        """Pickles and copies come back read-only too (unpickled arrays would be writeable, and no check runs)."""
+        return _unpickled, (type(self), {f.name: getattr(self, f.name) for f in fields(self)})
 
     @classmethod
     def from_obstacles(cls, obstacles: Any, **kwargs: Any) -> Terrain:

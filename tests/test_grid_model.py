@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import pickle
 
@@ -56,8 +57,11 @@ def test_terrain_is_read_only_and_defaults_its_image_to_the_obstacle_map():
     cost[0, 0] = 9.0
     assert t.cost[0, 0] == 1.0  # the terrain holds its own copy
     assert t.image.dtype == np.float32 and t.image.tolist() == [[[0.0, 1.0], [0.0, 0.0]]]
-    clone = pickle.loads(pickle.dumps(t))
-    assert np.array_equal(clone.cost, t.cost) and clone.spec == t.spec
+    for clone in (pickle.loads(pickle.dumps(t)), copy.deepcopy(t), copy.copy(t)):  # as a worker or a user's copy receives it
+        assert np.array_equal(clone.cost, t.cost) and np.array_equal(clone.image, t.image) and clone.spec == t.spec
+        for array in (clone.cost, clone.image):
+            with pytest.raises(ValueError, match="read-only"):
+                array[0, 0] = 0.25
     with pytest.raises(TerrainError, match="JSON"):
         Terrain(np.ones((2, 2)), spec={"bad": object()})
 

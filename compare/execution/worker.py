@@ -93,13 +93,6 @@ def _value_map(planner: Planner, world: Terrain, goal: tuple[int, int]) -> tuple
     return values, ""
 
 
-def _read_only(world: Terrain) -> Terrain:
-    """The received map with its arrays read-only again (unpickling makes them writeable)."""
-    world.cost.flags.writeable = False
-    world.image.flags.writeable = False
-    return world
-
-
 class MalformedPlan(Exception):
     """A planner returned something the harness cannot score or store."""
 
@@ -177,7 +170,7 @@ def match_torch_threads(threads: int) -> None:
 def run_task(task: Task, planners_built: dict[str, Planner], threads: int = 1) -> TaskResult:
     """Run one task; an exception from the planner becomes an ERROR result with its traceback."""
     started = time.perf_counter()
-    world = _read_only(task.terrain)
+    world = task.terrain
     init_seconds = 0.0
     try:
         planner = planners_built.get(task.spec.label)
