@@ -13,7 +13,7 @@ from numba import njit
 
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
-from .params import flag, in_range, number_pair
+from .params import flag, in_range, number_pair, positive_integer
 
 
 def _with_border(blocked: np.ndarray) -> np.ndarray:
@@ -76,8 +76,7 @@ def grid_vin(
     if min(shape) < 3:
         raise TerrainError(f"a gridworld with a border wall needs at least 3x3 cells; got {shape[0]}x{shape[1]}")
     obstacle_rate = in_range(obstacle_rate, "obstacle_rate", 0.0, 1.0)
-    if isinstance(max_obstacle_size, bool) or not isinstance(max_obstacle_size, (int, np.integer)) or max_obstacle_size < 1:
-        raise TerrainError(f"max_obstacle_size must be a positive integer; got {max_obstacle_size!r}")
+    max_obstacle_size = positive_integer(max_obstacle_size, "max_obstacle_size")
     blocked = _with_border(np.zeros(shape, dtype=bool))
     inner = blocked[1:-1, 1:-1]
     count = int(rng.integers(0, round(obstacle_rate * inner.size) + 1))

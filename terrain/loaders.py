@@ -30,7 +30,8 @@ import numpy as np
 from . import imagery
 from . import slope as slope_rule
 from .georef import coregister, read_with_rasterio, require_rasterio
-from .grid import Terrain, TerrainError, TerrainFileError, file_sha256
+from .grid import Terrain, TerrainFileError, file_sha256
+from .params import in_range, positive_integer
 
 #: Elevations at or below this are "no data" markers (HiRISE DTMs use -3.4028e38).
 NODATA_BELOW = -1e30
@@ -376,11 +377,6 @@ def _crop(array: np.ndarray, cell_px: int) -> np.ndarray:
     return array[: array.shape[0] // cell_px * cell_px, : array.shape[1] // cell_px * cell_px]
 
 
-def _check_cell_px(cell_px: int) -> int:
-    if isinstance(cell_px, bool) or not isinstance(cell_px, (int, np.integer)) or cell_px < 1:
-        raise TerrainError(f"cell_px must be a positive integer; got {cell_px!r}")
-    return int(cell_px)
-
 
 def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5) -> Terrain:
     """An occupancy picture (black = obstacle) as a uniform-cost grid.
@@ -390,9 +386,8 @@ def load_occupancy(path: str | Path, *, cell_px: int = 1, threshold: float = 0.5
     is.  Colour pictures are averaged to gray; trailing rows and columns that
     do not fill a cell are cropped (and recorded in ``spec``).
     """
-    cell_px = _check_cell_px(cell_px)
-    if not 0.0 < threshold < 1.0:
-        raise TerrainError(f"threshold must be in (0, 1); got {threshold!r}")
+    cell_px = positive_integer(cell_px, "cell_px")
+    threshold = in_range(threshold, "threshold", 0.0, 1.0, open_low=True, open_high=True)
     path = existing_file(path)
     gray, _ = _as_unit_gray(path, _read_raster(path), occupancy=True)
     mid = float(np.mean((gray > 0.25) & (gray < 0.75)))
@@ -451,7 +446,7 @@ def load_orbital(
     ``meters_per_pixel`` supplies or overrides the DEM's pixel size.  With
     ``image_path=None`` the DEM is hillshaded under the given sun instead.
     """
-    cell_px = _check_cell_px(cell_px)
+    cell_px = positive_integer(cell_px, "cell_px")
     dem_path = existing_file(dem_path)
     if image_path is None:
         dem, mpp = _same_grid_dem(dem_path, meters_per_pixel, cell_px)

@@ -33,7 +33,7 @@ from . import imagery
 from . import slope as slope_rule
 from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError
-from .params import in_range, number_pair, positive_number
+from .params import in_range, number_pair, positive_integer, positive_number
 
 #: The most craters, or rocks, one scene may expect: more describe no real ground and would exhaust memory.
 MAX_FEATURES = 1_000_000
@@ -279,8 +279,7 @@ def synthesize(
     scene (give ``(x, x)`` for a fixed value).
     """
     shape = grid_shape(size)
-    if isinstance(cell_px, bool) or not isinstance(cell_px, (int, np.integer)) or cell_px < 1:
-        raise TerrainError(f"cell_px must be a positive integer; got {cell_px!r}")
+    cell_px = positive_integer(cell_px, "cell_px")
     if shape[0] % cell_px or shape[1] % cell_px or min(shape) < 2 * cell_px:
         raise TerrainError(f"an image of {shape[0]}x{shape[1]} px must split into at least 2x2 cells of {cell_px} px")
     mpp = positive_number(meters_per_pixel, "meters_per_pixel")

@@ -32,6 +32,7 @@ from .generators import grid_shape, register_generator
 from .grid import Terrain, TerrainError, file_sha256
 from .moves import largest_region
 from .movingai import read_map
+from .params import flag, in_range, positive_integer
 
 GENERATOR = "movingai-crops-v1"
 _SHA256 = re.compile(r"[0-9a-f]{64}")
@@ -143,11 +144,6 @@ def family(params: dict, seed: int) -> str:
     return Path(names[_source_index(np.random.default_rng(seed), len(names))]).stem
 
 
-def _fraction(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 1.0:
-        raise TerrainError(f"{name} must be a number in (0, 1]; got {value!r}")
-    return float(value)
-
 
 @register_generator(
     GENERATOR, "windows of MovingAI benchmark maps (source=PATH), seeded and connected enough, border wall", family=family
@@ -171,13 +167,12 @@ def movingai_crops(
     if not isinstance(source, str) or not source:
         raise TerrainError(f"{GENERATOR} needs source=PATH: a MovingAI .map file or a directory of .map files")
     shape = grid_shape(size)
-    if not isinstance(border, bool):
-        raise TerrainError(f"border must be true or false; got {border!r}")
+    border = flag(border, "border")
     if border and min(shape) < 3:
         raise TerrainError(f"a crop with a border wall needs at least 3x3 cells; got {shape[0]}x{shape[1]}")
-    least = (_fraction(min_region_fraction, "min_region_fraction"), _fraction(min_region_share, "min_region_share"))
-    if isinstance(tries, bool) or not isinstance(tries, int) or tries < 1:
-        raise TerrainError(f"tries must be a positive integer; got {tries!r}")
+    least = tuple(in_range(value, name, 0.0, 1.0, open_low=True)
+                  for value, name in ((min_region_fraction, "min_region_fraction"), (min_region_share, "min_region_share")))
+    tries = positive_integer(tries, "tries")
     window = (shape[0] - 2, shape[1] - 2) if border else shape
     found = _found(source)
     wanted = _wanted(files, found, source)

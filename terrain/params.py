@@ -47,3 +47,10 @@ def positive_number(value: object, name: str, allow_zero: bool = False) -> float
     if not _is_number(value) or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
         raise TerrainError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number; got {value!r}")
     return float(value)
+
+
+def positive_integer(value: object, name: str) -> int:
+    """An integer >= 1 (not a bool, not a float that happens to be whole), as an int."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise TerrainError(f"{name} must be a positive integer; got {value!r}")
+    return int(value)

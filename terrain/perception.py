@@ -34,6 +34,7 @@ import numpy as np
 from . import slope as slope_rule
 from .grid import Terrain, TerrainError
 from .imagery import canny_edges
+from .params import in_range, positive_integer, positive_number
 
 #: Robust gradient units per unit tangent of slope, fitted on mars-synth-v1.
 DEFAULT_GAIN = 1.8
@@ -83,12 +84,11 @@ def perceive(
         pixels = pixels[None] if pixels.ndim == 2 else pixels
         if cell_px is None:
             raise TerrainError("perceive() of a bare image needs cell_px (pixels per planning cell)")
+    cell_px = positive_integer(cell_px, "cell_px")
     if pixels.ndim != 3 or pixels.shape[1] % cell_px or pixels.shape[2] % cell_px:
         raise TerrainError(f"an image of shape {pixels.shape} does not split into {cell_px}x{cell_px}-pixel cells")
-    if not 0.0 < max_slope_deg < 90.0:
-        raise TerrainError(f"max_slope_deg must be in (0, 90); got {max_slope_deg!r}")
-    if not gain > 0:
-        raise TerrainError(f"gain must be positive; got {gain!r}")
+    max_slope_deg = in_range(max_slope_deg, "max_slope_deg", 0.0, 90.0, open_low=True, open_high=True)
+    gain = positive_number(gain, "gain")
     params = {
         "max_slope_deg": max_slope_deg,
         "slope_cost": slope_cost,

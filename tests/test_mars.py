@@ -256,6 +256,13 @@ def test_perceive_reads_binary_images_as_occupancy_and_checks_inputs():
         perceive(np.zeros((2, 8, 8)))
     with pytest.raises(TerrainError, match="split"):
         perceive(np.zeros((2, 10, 8)), cell_px=4)
+    for cell_px in (0, -4, 2.0, True):
+        with pytest.raises(TerrainError, match="cell_px must be a positive integer"):
+            perceive(np.zeros((8, 8)), cell_px=cell_px)
+        with pytest.raises(TerrainError, match="cell_px must be a positive integer"):
+            perceive(grid, cell_px=cell_px)
+    with pytest.raises(TerrainError, match="gain must be a positive number"):
+        perceive(grid, gain="2")
 
 
 def test_obstacle_recovery_counts_by_hand():
