@@ -98,6 +98,10 @@ def _jpeg_size(handle: BinaryIO) -> tuple[int, int] | None:
         marker = handle.read(2)
         if len(marker) < 2 or marker[0] != 0xFF:
             return None
+        while marker[1] == 0xFF:  # fill bytes may precede any marker (ITU-T T.81, B.1.1.2)
+            marker = marker[1:] + handle.read(1)
+            if len(marker) < 2:
+                return None
         if marker[1] in (0x01, *range(0xD0, 0xD8)):  # markers without a length
             continue
         length = handle.read(2)

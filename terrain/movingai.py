@@ -87,7 +87,7 @@ def read_map(path: str | Path) -> np.ndarray:
         raise TerrainFileError(path, f"declares {height}x{width} cells, more than the limit of {MAX_PIXELS:,}")
     if len(lines) < 4 or lines[3].strip() != "map":
         raise TerrainFileError(path, "line 4: expected 'map'")
-    rows = lines[4 : 4 + height]
+    rows = [line.rstrip(" \t") for line in lines[4 : 4 + height]]  # a blank is no terrain character: trailing ones are padding
     if len(rows) < height:
         raise TerrainFileError(path, f"has {len(rows)} map rows; its header says height {height}")
     extra = [i for i, line in enumerate(lines[4 + height :], start=5 + height) if line.strip()]

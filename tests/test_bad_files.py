@@ -399,6 +399,16 @@ def test_the_pixel_limit_reads_each_formats_header(suffix: str, tmp_path: Path, 
         load_occupancy(path)
 
 
+def test_a_jpeg_with_fill_bytes_before_a_marker_is_read_and_its_size_checked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    encoded = cv2.imencode(".jpg", np.full((20, 30), 255, np.uint8))[1].tobytes()
+    path = tmp_path / "filled.jpg"
+    path.write_bytes(encoded[:2] + b"\xff\xff" + encoded[2:])  # two fill bytes after SOI, which T.81 allows
+    assert cv2.imread(str(path)) is not None and load_occupancy(path).shape == (20, 30)
+    monkeypatch.setattr(loaders, "MAX_PIXELS", 599)
+    with pytest.raises(TerrainFileError, match="filled.jpg: is 20x30 px"):
+        load_occupancy(path)
+
+
 def test_an_image_format_without_a_size_check_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "map.pgm"
     cv2.imwrite(str(path), np.full((4, 4), 255, np.uint8))

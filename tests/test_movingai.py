@@ -38,6 +38,8 @@ def test_crlf_line_endings_read_as_lf(tmp_path: Path) -> None:
     lf = load_movingai(_write(tmp_path, "lf.map", SMALL_MAP))
     crlf = load_movingai(_write(tmp_path, "crlf.map", SMALL_MAP, newline="\r\n"))
     assert np.array_equal(lf.cost, crlf.cost)
+    padded = "\n".join(line + (" \t" if i >= 4 else "") for i, line in enumerate(SMALL_MAP.splitlines()))  # blanks after map rows
+    assert np.array_equal(lf.cost, load_movingai(_write(tmp_path, "padded.map", padded, newline="\r\n")).cost)
 
 
 @pytest.mark.parametrize(
