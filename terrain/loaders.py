@@ -20,9 +20,12 @@ naming the file and what is wrong with it.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+from collections.abc import Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import cv2
 import numpy as np
@@ -155,12 +158,25 @@ def _tag_name(value: object) -> str:
     return getattr(value, "name", f"unknown code {value}")
 
 
-def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
-    """Pixels ((H, W) or (H, W, samples)) and the ModelPixelScale and GDAL_NODATA tags of a TIFF's first image."""
+@contextlib.contextmanager
+def _opened_tiff(path: Path) -> Iterator[Any]:
+    """The TIFF open in tifffile, its log lines about damaged tags held back: what matters is raised, in one line."""
     import tifffile
 
+    logger = logging.getLogger("tifffile")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)  # tifffile logs a damaged tag it skips as an ERROR, and reads on
     try:
         with tifffile.TiffFile(path) as tif:
+            yield tif
+    finally:
+        logger.setLevel(level)
+
+
+def _read_tiff(path: Path) -> tuple[np.ndarray, dict]:
+    """Pixels ((H, W) or (H, W, samples)) and the ModelPixelScale and GDAL_NODATA tags of a TIFF's first image."""
+    try:
+        with _opened_tiff(path) as tif:
             page = tif.pages[0]
             _check_pixels(path, int(page.imagelength), int(page.imagewidth))
             tags = {tag.code: tag.value for tag in page.tags.values() if tag.code in _KEPT_TAGS}
@@ -211,7 +227,7 @@ def _is_georeferenced(path: Path) -> bool:
     import tifffile
 
     try:
-        with tifffile.TiffFile(path) as tif:
+        with _opened_tiff(path) as tif:
             return any(code in tif.pages[0].tags for code in _PLACEMENT_TAGS)
     except (tifffile.TiffFileError, ValueError, OSError, IndexError):
         return False

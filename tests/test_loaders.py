@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 import types
 
@@ -131,6 +132,21 @@ def test_damaged_tiffs_are_file_errors_naming_the_file(tmp_path):
     (tmp_path / "codec.tif").write_bytes(bytes(damaged))
     with pytest.raises(TerrainFileError, match="codec.tif: "):
         terrain.loaders.read_gray(tmp_path / "codec.tif")
+
+
+def test_a_damaged_tag_tifffile_skips_prints_nothing(tmp_path, caplog):
+    """tifffile logs a tag it cannot read as an ERROR and reads on; on the command line that was a stray line."""
+    picture = np.random.default_rng(0).integers(0, 255, (16, 16)).astype(np.uint8)
+    tifffile.imwrite(tmp_path / "tag.tif", picture, software="roverbench test")
+    with tifffile.TiffFile(tmp_path / "tag.tif") as tif:
+        entry = tif.pages[0].tags["Software"].offset
+    damaged = bytearray((tmp_path / "tag.tif").read_bytes())
+    damaged[entry + 2 : entry + 4] = (176).to_bytes(2, "little")  # no TIFF data type has this number
+    (tmp_path / "tag.tif").write_bytes(bytes(damaged))
+    with caplog.at_level(logging.DEBUG, logger="tifffile"):
+        gray, _ = terrain.loaders.read_gray(tmp_path / "tag.tif")
+        assert logging.getLogger("tifffile").level == logging.DEBUG  # the caller's level is back
+    assert gray.shape == (16, 16) and not [record for record in caplog.records if record.name == "tifffile"]
 
 
 # ------------------------------------------------------------------- orbital
