@@ -123,7 +123,7 @@ def _load(name: str, target: str | type[Planner]) -> type[Planner]:
             for part in attribute.split("."):
                 cls = getattr(cls, part)
         except Exception as error:  # a plugin's import can fail in any way its module's top level can
-            raise PlannerLoadError(f"planner {name!r} ({target}) cannot be loaded: {type(error).__name__}: {error}") from None
+            raise PlannerLoadError(f"planner {name!r} ({target}) cannot be loaded: {type(error).__name__}: {error}") from error
     else:
         cls = target
     if not (isinstance(cls, type) and issubclass(cls, Planner)):
@@ -162,7 +162,8 @@ def available() -> dict[str, PlannerInfo]:
         try:
             cls = _load(name, target)
         except Exception as error:  # a broken plugin must not break the listing
-            infos[name] = PlannerInfo(name, shown, source, error=f"{type(error).__name__}: {error}")
+            why = str(error) if isinstance(error, PlannerLoadError) else f"{type(error).__name__}: {error}"
+            infos[name] = PlannerInfo(name, shown, source, error=why)
             continue
         try:
             reason = cls.unavailable_reason() if hasattr(cls, "unavailable_reason") else ""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -99,7 +99,7 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 
 
 def _unpickled(cls: type[Terrain], values: dict) -> Terrain:
-    """A Terrain rebuilt from the fields of a valid one: not validated again, but with its arrays frozen again."""
+    """A Terrain rebuilt from the attributes of a valid one: not validated again, but with its arrays frozen again."""
     world = object.__new__(cls)
     for name, value in values.items():
         object.__setattr__(world, name, _frozen(value) if isinstance(value, np.ndarray) else value)
@@ -145,7 +145,7 @@ class Terrain:
 
     def __reduce__(self) -> tuple:
         """Pickles and copies come back read-only too (unpickled arrays would be writeable, and no check runs)."""
-        return _unpickled, (type(self), {f.name: getattr(self, f.name) for f in fields(self)})
+        return _unpickled, (type(self), dict(vars(self)))
 
     @classmethod
     def from_obstacles(cls, obstacles: Any, **kwargs: Any) -> Terrain:

@@ -224,12 +224,10 @@ def _is_georeferenced(path: Path) -> bool:
     with path.open("rb") as handle:
         if handle.read(4) not in _TIFF_MAGIC:
             return False
-    import tifffile
-
     try:
         with _opened_tiff(path) as tif:
             return any(code in tif.pages[0].tags for code in _PLACEMENT_TAGS)
-    except (tifffile.TiffFileError, ValueError, OSError, IndexError):
+    except Exception:  # damaged in any way: not readable as georeferenced; reading it then says what is wrong
         return False
 
 

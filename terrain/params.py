@@ -10,13 +10,21 @@ from .grid import TerrainError
 
 
 def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+def _is_finite_number(value: object) -> bool:
+    """A real number a float holds (an int of 400 digits does not)."""
+    try:
+        return _is_number(value) and math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 def number_pair(value: object, name: str, low: float, high: float = math.inf) -> tuple[float, float]:
     """A ``(low, high)`` range (tuple or JSON list) of finite numbers inside ``[low, high]``, as floats."""
     pair = tuple(value) if isinstance(value, (tuple, list)) else ()
-    if len(pair) != 2 or not all(_is_number(v) and math.isfinite(v) for v in pair):
+    if len(pair) != 2 or not all(_is_finite_number(v) for v in pair):
         raise TerrainError(f"{name} must be a pair of finite numbers (low, high); got {value!r}")
     lo, hi = float(pair[0]), float(pair[1])
     if not low <= lo <= hi <= high:
@@ -27,11 +35,11 @@ def number_pair(value: object, name: str, low: float, high: float = math.inf) ->
 
 def in_range(value: object, name: str, low: float, high: float, open_low: bool = False, open_high: bool = False) -> float:
     """A finite number between ``low`` and ``high`` (each end included unless opened), as a float."""
-    inside = _is_number(value) and math.isfinite(value)
+    inside = _is_finite_number(value)
     inside = inside and (low < value if open_low else low <= value) and (value < high if open_high else value <= high)
     if not inside:
         interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
-        raise TerrainError(f"{name} must be in {interval}; got {value!r}")
+        raise TerrainError(f"{name} must be a number in {interval}; got {value!r}")
     return float(value)
 
 
@@ -44,13 +52,13 @@ def flag(value: object, name: str) -> bool:
 
 def positive_number(value: object, name: str, allow_zero: bool = False) -> float:
     """A finite number > 0 (or >= 0 with ``allow_zero``), as a float."""
-    if not _is_number(value) or not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+    if not _is_finite_number(value) or value < 0 or (value == 0 and not allow_zero):
         raise TerrainError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} number; got {value!r}")
     return float(value)
 
 
 def positive_integer(value: object, name: str) -> int:
-    """An integer >= 1 (not a bool, not a float that happens to be whole), as an int."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    """An integer from 1 to 2**63 - 1 (not a bool, not a float that happens to be whole), as an int."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value < 2**63:
         raise TerrainError(f"{name} must be a positive integer; got {value!r}")
     return int(value)

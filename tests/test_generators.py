@@ -133,20 +133,37 @@ def test_every_generator_is_registered_with_a_description():
         assert listed[generator]
 
 
-WRONG_VALUES = ["0.3", None, True, -1, 10**9, float("nan"), float("inf"), [1, 2, 3], [1.0, float("inf")], {"a": 1}]
+#: Values a JSON ``--param`` can carry that no parameter of a built-in generator takes.
+NEVER_VALID = ["0.3", None, float("nan"), {"a": 1}, 10**400]
+#: Values some parameters take and others must refuse.
+SOMETIMES_VALID = [True, -1, 10**9, float("inf"), [1, 2, 3], [1.0, float("inf")]]
 SMALL_SIZE = {"mars-synth-v1": 64}
 
 
 @pytest.mark.parametrize("generator", [*GRID_IDS, "mars-synth-v1"])
 def test_a_parameter_of_the_wrong_type_or_range_is_a_terrain_error_naming_it(generator):
-    """Every parameter of every built-in generator, given values a JSON --param can carry: refused by name, or accepted."""
+    """Every parameter of every built-in generator: values no parameter takes are refused by name, others refused or used."""
     import inspect
 
     function = terrain.generators._GENERATORS[generator].function
-    names = [name for name in inspect.signature(function).parameters if name != "rng"]
-    for name, value in ((name, value) for name in names for value in WRONG_VALUES):
-        params = {"size": SMALL_SIZE.get(generator, 16), name: value}
-        try:
-            terrain.make(generator, seed=0, **params)
-        except TerrainError as error:
-            assert name in str(error) or "goal" in str(error) or "cells" in str(error), (name, value, str(error))
+    for name in (name for name in inspect.signature(function).parameters if name != "rng"):
+        for value in NEVER_VALID:
+            with pytest.raises(TerrainError, match=name):
+                terrain.make(generator, seed=0, **{"size": SMALL_SIZE.get(generator, 16), name: value})
+        for value in SOMETIMES_VALID:
+            try:
+                terrain.make(generator, seed=0, **{"size": SMALL_SIZE.get(generator, 16), name: value})
+            except TerrainError as error:
+                assert name in str(error) or "goal" in str(error) or "cells" in str(error), (name, value, str(error))
+
+
+def test_switches_and_feature_counts_are_refused_where_they_would_be_read_wrongly():
+    for border in (1, 0, "no", None):  # read by truthiness before
+        with pytest.raises(TerrainError, match="border must be true or false"):
+            terrain.make("grid-rects-v1", seed=0, size=16, border=border)
+    with pytest.raises(TerrainError, match="rocks in one scene, .* lower rock_abundance"):
+        terrain.make("mars-synth-v1", seed=0, size=64, meters_per_pixel=1000.0, crater_density=0.0, rock_abundance=0.3)
+    with pytest.raises(TerrainError, match="craters in one scene, .* lower crater_density"):
+        terrain.make("mars-synth-v1", seed=0, size=64, meters_per_pixel=1000.0)
+    with pytest.raises(TerrainError, match="above the generators' limit"):
+        terrain.make("grid-random-v1", seed=0, size=(20_000, 10_000))

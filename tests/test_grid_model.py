@@ -49,6 +49,20 @@ def test_image_must_match_the_grid_and_cell_size():
     assert Terrain(np.ones((2, 3)), image=np.zeros((2, 8, 12)), cell_px=4).image.shape == (2, 8, 12)
 
 
+class _NotedTerrain(Terrain):
+    """A subclass with an attribute of its own, set after the fields (a pickle must keep both)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "note", "kept")
+
+
+def test_a_terrain_subclass_keeps_its_type_and_attributes_through_pickling_and_copying():
+    t = _NotedTerrain(np.ones((2, 3)))
+    for clone in (pickle.loads(pickle.dumps(t)), copy.deepcopy(t)):
+        assert type(clone) is _NotedTerrain and clone.note == "kept" and not clone.cost.flags.writeable
+
+
 def test_terrain_is_read_only_and_defaults_its_image_to_the_obstacle_map():
     cost = np.array([[1.0, np.inf], [2.0, 1.0]])
     t = Terrain(cost, spec={"generator": "hand"})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import sys
 import types
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -99,10 +100,12 @@ def test_tiff_occupancy_maps_read_as_displayed_whatever_their_photometric_interp
     tifffile.imwrite(tmp_path / "black-is-zero.tif", shown, photometric="minisblack")
     tifffile.imwrite(tmp_path / "white-is-zero.tif", 255 - shown, photometric="miniswhite")
     tifffile.imwrite(tmp_path / "bilevel.tif", shown == 0, photometric="miniswhite")  # 1 bit: True is black
+    deep = (shown == 255).astype(np.uint16) * 65535
+    tifffile.imwrite(tmp_path / "white-is-zero-16.tif", 65535 - deep, photometric="miniswhite")  # inverted from 65535, not 255
     colours = np.zeros((3, 256), np.uint16)
     colours[:, 1] = 65535  # index 0 black, index 1 white
     tifffile.imwrite(tmp_path / "palette.tif", (shown == 255).astype(np.uint8), photometric="palette", colormap=colours)
-    for name in ("black-is-zero", "white-is-zero", "bilevel", "palette"):
+    for name in ("black-is-zero", "white-is-zero", "white-is-zero-16", "bilevel", "palette"):
         assert np.array_equal(~load_occupancy(tmp_path / f"{name}.tif").free, shown == 0), name
 
 
@@ -311,3 +314,14 @@ def test_pds_img_is_read_through_rasterio_with_its_pixel_size_and_no_data(tmp_pa
     (tmp_path / "broken.IMG").write_bytes(b"junk")
     with pytest.raises(TerrainFileError, match="broken.IMG: not a readable PDS/GDAL raster"):
         read_dem(tmp_path / "broken.IMG")
+
+
+def test_a_damaged_dem_beside_a_georeferenced_image_is_a_file_error(tmp_path):
+    """A DEM from a fuzz of real ones, whose damaged tag made the georeferencing probe raise a TypeError."""
+    damaged = Path(__file__).parent / "data" / "damaged" / "dem-with-a-broken-tag.tif"
+    image = tmp_path / "image.tif"
+    placement = [(33550, 12, 3, (1.0, 1.0, 0.0), False), (33922, 12, 6, (0, 0, 0, 0, 0, 0), False)]
+    tifffile.imwrite(image, np.random.default_rng(0).integers(0, 256, (32, 32)).astype(np.uint8), extratags=placement)
+    with pytest.raises(TerrainFileError, match="dem-with-a-broken-tag.tif"):
+        load_orbital(image, damaged)
+

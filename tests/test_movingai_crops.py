@@ -153,7 +153,7 @@ def test_several_maps_label_each_crop_with_its_source_without_reading_it(tmp_pat
         ({"source": str(DEN), "min_region_fraction": 0.9}, "none of its 80 window positions"),
         ({"source": str(DATA), "files": ["den312d.map", "maze.map"]}, "has no maze.map"),
         ({"source": str(DEN), "files": {"den312d.map": "abc"}}, "64 lowercase hex digits"),
-        ({"source": str(DEN), "min_region_share": 0.0}, "min_region_share must be in (0, 1]"),
+        ({"source": str(DEN), "min_region_share": 0.0}, "min_region_share must be a number in (0, 1]"),
         ({"source": str(DEN), "tries": 0}, "tries must be a positive integer"),
         ({"source": str(DEN), "size": 2}, "at least 3x3"),
     ],

@@ -191,6 +191,25 @@ def test_an_unreachable_cluster_or_a_stray_address_is_one_line(monkeypatch: pyte
     assert not any(tmp_path.iterdir())
 
 
+def test_a_cluster_named_by_ray_address_lends_all_its_cpus_as_without_the_variable_a_flag_does(
+    ray_cluster: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from compare.execution.ray_cluster import cluster_cpus
+    from compare.execution.selection import open_executor
+
+    monkeypatch.setattr("compare.execution.runner.default_harness_workers", lambda: 1)  # fewer than the cluster's 2
+    for environment, flag in ((ray_cluster, None), (None, ray_cluster)):
+        if environment is None:
+            monkeypatch.delenv("RAY_ADDRESS", raising=False)
+        else:
+            monkeypatch.setenv("RAY_ADDRESS", environment)
+        with open_executor("ray", None, flag) as pool:
+            assert pool.workers == cluster_cpus() == 2
+    monkeypatch.setenv("RAY_ADDRESS", "local")  # Ray's word for "start your own": the harness's half of the CPUs here
+    with open_executor("ray", None, None) as pool:
+        assert pool.workers == 1
+
+
 def test_datasets_built_on_ray_have_the_local_content_hash_and_the_reproduction_runs_on_ray(
         ray_cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
     from compare import reproduce

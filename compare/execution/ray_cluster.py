@@ -58,18 +58,26 @@ def connect(address: str | None, cpus: int | None) -> bool:
     ray = import_ray()
     if ray.is_initialized():
         return False
-    from_environment = os.environ.get("RAY_ADDRESS", "") if address is None else ""
-    joining = address or (from_environment if from_environment not in ("", "local") else None)
-    named = f"--ray-address {joining}" if address is not None else f"RAY_ADDRESS={joining}"
-    if joining is not None and joining != "auto" and not joining.startswith("ray://"):
-        _check_reachable(joining, named)
-    # a cluster joined brings its own CPUs (Ray refuses num_cpus then); only a local instance is sized here
-    local = {} if joining is not None else {"address": "local", "num_cpus": cpus, "include_dashboard": False}
+    joining = cluster_address(address)
+    if joining is None:
+        named, options = "starting a local Ray instance", {"address": "local", "num_cpus": cpus, "include_dashboard": False}
+    else:  # a cluster joined brings its own CPUs (Ray refuses num_cpus then)
+        named, options = (f"--ray-address {joining}" if address is not None else f"RAY_ADDRESS={joining}"), {"address": joining}
+        if joining != "auto" and not joining.startswith("ray://"):
+            _check_reachable(joining, named)
     try:
-        ray.init(**({"address": joining} if joining is not None else local), logging_level=logging.WARNING)
+        ray.init(**options, logging_level=logging.WARNING)
     except (ConnectionError, ValueError) as error:  # ValueError: ray:// without the ray[client] extra, a bad address
         raise ClusterError(f"{named}: {str(error).splitlines()[0]}") from None
     return True
+
+
+def cluster_address(address: str | None) -> str | None:
+    """The cluster a run joins: ``address``, else the one ``RAY_ADDRESS`` names; None for a local instance of its own."""
+    if address is not None:
+        return address
+    from_environment = os.environ.get("RAY_ADDRESS", "")
+    return from_environment if from_environment not in ("", "local") else None
 
 
 def cluster_cpus() -> int:

@@ -25,15 +25,16 @@ def check_executor(kind: str, ray_address: str | None) -> None:
 def open_executor(kind: str, workers: int | None, ray_address: str | None, threads: int = 1) -> Executor:
     """The executor of a harness run, ``threads`` threads per worker.
 
-    ``workers`` None is half the CPUs here, or every CPU of a cluster joined by address.
+    ``workers`` None is half the CPUs here, or every CPU of a cluster joined (by ``ray_address`` or ``RAY_ADDRESS``).
     """
     from compare.execution.runner import default_harness_workers
 
     check_executor(kind, ray_address)
     if kind == "ray":
+        from compare.execution.ray_cluster import cluster_address
         from compare.execution.ray_executor import RayExecutor
 
-        return RayExecutor(workers or (None if ray_address else default_harness_workers()), ray_address, threads)
+        return RayExecutor(workers or (None if cluster_address(ray_address) else default_harness_workers()), ray_address, threads)
     from compare.execution.executor import LocalProcessExecutor
 
     return LocalProcessExecutor(workers or default_harness_workers(), threads)
