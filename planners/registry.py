@@ -161,9 +161,8 @@ def available() -> dict[str, PlannerInfo]:
         shown = target if isinstance(target, str) else f"{target.__module__}:{target.__qualname__}"
         try:
             cls = _load(name, target)
-        except Exception as error:  # a broken plugin must not break the listing
-            why = str(error) if isinstance(error, PlannerLoadError) else f"{type(error).__name__}: {error}"
-            infos[name] = PlannerInfo(name, shown, source, error=why)
+        except PlannerLoadError as error:  # a broken plugin must not break the listing
+            infos[name] = PlannerInfo(name, shown, source, error=str(error))
             continue
         try:
             reason = cls.unavailable_reason() if hasattr(cls, "unavailable_reason") else ""

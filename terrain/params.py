@@ -9,14 +9,12 @@ import numpy as np
 from .grid import TerrainError
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
-
 def _is_finite_number(value: object) -> bool:
-    """A real number a float holds (an int of 400 digits does not)."""
+    """A real number (not a bool) that a float holds finitely (an int of 400 digits does not)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return False
     try:
-        return _is_number(value) and math.isfinite(float(value))
+        return math.isfinite(float(value))
     except OverflowError:
         return False
 
