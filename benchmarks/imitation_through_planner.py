@@ -2,16 +2,18 @@
 
     python benchmarks/imitation_through_planner.py --dataset data/paper-mars128-m --imitation 0 0.05 1 --json probe.json
 
-The network is "perceive, then plan" made differentiable: the shipped
-perception model (:class:`learned.networks.PerceptionCNN`) estimates each
-cell's obstacle probability p and cost c from the image, and a value
-iteration layer plans on that estimate under the toolkit's move rule.  A
-cell costs ``c * (1 + risk * doubt) + block * p`` (``doubt`` as in
+The network is "perceive, then plan" made differentiable,
+:class:`learned.networks.PerceivingVIN` (the shipped ``vin-perception``'s
+network) started from the shipped perception model's weights: each cell's
+obstacle probability p and cost c are estimated from the image, a cell
+costs ``c * (1 + risk * doubt) + block * p`` (``doubt`` as in
 :func:`learned.perception.doubt`), a diagonal move pays ``block`` times the
 larger p of the two cells beside it, and K sweeps of
 ``V(s) = min_a [move cost + V(s')]`` from the goal give
 ``Q(s, a) = -beta * (move cost + V(s'))``, which the policies' scoring
 (:func:`learned.evaluation.evaluate`) rolls out greedily on the true map.
+The probe's rule prices entering and passing a likely obstacle alike
+(``--block``); ``vin-perception`` prices them apart, as chosen on validation maps.
 
 From those same starting weights, each run trains the whole network on the
 training maps with the loss ``imitation * tie_loss(Q) + perception_loss``
@@ -30,61 +32,33 @@ import time
 
 import numpy as np
 import torch
-from torch import nn
-from torch.nn import functional as F
 
 from learned.datasets import open_dataset
 from learned.evaluation import evaluate
 from learned.inputs import batch_inputs
-from learned.models import PERCEPTION, NetworkConfig
+from learned.models import PERCEPTION, model_config
+from learned.networks import PerceivingVIN, build_network
 from learned.perception import perception_loss
 from learned.training import optimal_bits, tie_loss
 from learned.trainset import TrainingSet, training_splits
-from learned.weights import load_network
-from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS
+from learned.weights import load_into, resolve
 
-#: The value of a cell no path reaches, and the cost of leaving the map.
-UNREACHED = 1e4
 #: The planning network's rule as measured in docs/models.md: value-iteration sweeps, doubt and obstacle weights.
 ITERATIONS, RISK, BLOCK = 96, 16.0, 32.0
+#: The probe's starting scale of Q (the shipped ``vin-perception`` starts at 4).
+SCALE = 2.0
 
 
-def shifted(grid: torch.Tensor, fill: float) -> torch.Tensor:
-    """(B, 8, h, w): the value of each cell's neighbour one move a away, ``fill`` beyond the map."""
-    h, w = grid.shape[-2:]
-    padded = F.pad(grid, (1, 1, 1, 1), value=fill)
-    return torch.stack([padded[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] for dr, dc in ACTION_DELTAS.tolist()], 1)
-
-
-class PlanningNetwork(nn.Module):
-    """Image and goal channel -> Q: a perception network, then value iteration on its estimate (module doc)."""
-
-    def __init__(self, perception: nn.Module, image_channels: int, cell_px: int, iterations: int, risk: float, block: float):
-        super().__init__()
-        self.perception, self.image_channels, self.cell_px = perception, image_channels, cell_px
-        self.iterations, self.risk, self.block = iterations, risk, block
-        self.log_beta = nn.Parameter(torch.tensor(math.log(2.0)))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        q, _ = self.plan(x)
-        return q
-
-    def plan(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(Q, the perception network's raw estimate): the estimate also serves the perception loss."""
-        goal = F.max_pool2d(x[:, self.image_channels : self.image_channels + 1], self.cell_px)[:, 0]
-        estimate = self.perception(x[:, : self.image_channels]).float()
-        p = torch.sigmoid(estimate[:, 0])
-        doubt = torch.cat([p[:, None], shifted(p, 0.0)[:, :4]], 1).amax(1)
-        p = p * (1 - goal)  # the goal itself is free, as perceive-then-plan marks it after the doubt
-        cell = torch.clamp(estimate[:, 1].exp(), min=1.0) * (1 + self.risk * doubt) + self.block * p
-        lengths = torch.as_tensor(ACTION_LENGTHS, dtype=cell.dtype)[None, :, None, None]
-        move = lengths * (cell[:, None] + shifted(cell, UNREACHED)) / 2
-        beside = torch.maximum(shifted(p, 1.0)[:, [1, 3, 1, 3]], shifted(p, 1.0)[:, [0, 0, 2, 2]])  # SE NE SW NW
-        move = torch.cat([move[:, :4], move[:, 4:] + self.block * beside], 1).clamp(max=UNREACHED)
-        value = UNREACHED * (1 - goal)
-        for _ in range(self.iterations):
-            value = torch.minimum(value, (move + shifted(value, UNREACHED)).amin(1)) * (1 - goal)
-        return -self.log_beta.exp() * (move + shifted(value, UNREACHED)), estimate
+def planning_network(weights: str, image_channels: int, cell_px: int, iterations: int, risk: float, block: float) -> PerceivingVIN:
+    """:class:`learned.networks.PerceivingVIN` started from perception ``weights``, under the probe's rule:
+    a cell costs ``c * (1 + risk * doubt) + block * p`` and a diagonal move ``block`` times the larger p beside it."""
+    network = build_network(model_config("vin-perception", image_channels, cell_px, iterations))
+    load_into(network, resolve(weights, PERCEPTION, image_channels, cell_px))
+    with torch.no_grad():
+        for parameter, value in ((network.log_risk, risk), (network.log_price, block), (network.log_corner_price, block),
+                                 (network.log_scale, SCALE)):  # fmt: skip
+            parameter.fill_(math.log(value))
+    return network
 
 
 def probe_splits(dataset: str, threads: int) -> tuple[TrainingSet, TrainingSet]:
@@ -95,7 +69,7 @@ def probe_splits(dataset: str, threads: int) -> tuple[TrainingSet, TrainingSet]:
     return splits["train"], splits["validation"]
 
 
-def train_round(network: PlanningNetwork, optimizer, data, rows: np.ndarray, imitation: float, batch_size: int) -> float:
+def train_round(network: PerceivingVIN, optimizer, data, rows: np.ndarray, imitation: float, batch_size: int) -> float:
     """One pass over ``rows`` of ``data``; returns the mean batch loss."""
     network.train()
     losses = []
@@ -103,12 +77,12 @@ def train_round(network: PlanningNetwork, optimizer, data, rows: np.ndarray, imi
         batch = rows[begin : begin + batch_size]
         x = torch.from_numpy(batch_inputs(data.images[batch], data.goals[batch], data.cell_px, False))
         if imitation:
-            q, estimate = network.plan(x)
+            q, estimate = network(x, with_estimate=True)
             optimal = torch.from_numpy(optimal_bits(data.action_mask[batch]))
             policy_loss = imitation * tie_loss(q, optimal, torch.from_numpy(data.action_mask[batch] != 0))
         else:  # the control: no planning to run
-            estimate, policy_loss = network.perception(x[:, : data.image_channels]).float(), 0.0
-        loss = perception_loss(estimate, torch.from_numpy(data.cost[batch])) + policy_loss
+            estimate, policy_loss = network.estimate(x), 0.0
+        loss = perception_loss(estimate.float(), torch.from_numpy(data.cost[batch])) + policy_loss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -135,15 +109,13 @@ def main() -> None:
     if args.rounds < 1 or args.maps < 1:
         parser.error(f"--rounds and --maps must be at least 1; got {args.rounds} and {args.maps}")
     train, validation = probe_splits(args.dataset, args.threads)
-    # evaluate() builds a policy's inputs (image + goal channel) from a config; any policy without coordinates will do
-    scoring = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)
+    scoring = model_config("vin-perception", train.image_channels, train.cell_px, args.iterations)
     device = torch.device("cpu")
 
-    def fresh() -> PlanningNetwork:
-        perception = load_network(args.weights, PERCEPTION, train.image_channels, train.cell_px, "cpu").network
-        return PlanningNetwork(perception, train.image_channels, train.cell_px, args.iterations, args.risk, args.block)
+    def fresh() -> PerceivingVIN:
+        return planning_network(args.weights, train.image_channels, train.cell_px, args.iterations, args.risk, args.block)
 
-    def scores(network: PlanningNetwork) -> dict:
+    def scores(network: PerceivingVIN) -> dict:
         s = evaluate(network, scoring, validation, device)
         return {name: s[name] for name in ("accuracy", "path_accuracy", "success", "optimal")}
 

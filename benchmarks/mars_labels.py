@@ -34,42 +34,20 @@ import time
 
 import numpy as np
 import torch
-from imitation_through_planner import (  # a sibling script: run this one as a file
-    BLOCK,
-    ITERATIONS,
-    RISK,
-    PlanningNetwork,
-    probe_splits,
-)
+from imitation_through_planner import BLOCK, ITERATIONS, RISK, planning_network, probe_splits  # a sibling script
 from scipy.ndimage import maximum_filter
 
 from learned.evaluation import greedy_action_maps, score_actions, to_device
-from learned.models import PERCEPTION, NetworkConfig
+from learned.models import NetworkConfig, model_config
 from learned.rollout import COLLISION, LOOP, rollout
 from learned.training import l2_penalty, network_inputs, optimal_bits, tie_loss
 from learned.trainset import TrainingSet
 from learned.weights import load_network
 from planners.dijkstra import cost_to_go
 from terrain import Terrain
-from terrain.moves import ACTION_DELTAS
+from terrain.moves import forbidden_moves
 
 ARMS = ("expert", "legal", "margin", "teacher")
-
-
-def legal_moves(cost: np.ndarray) -> np.ndarray:
-    """(N, 8, h, w) bool: the moves the move rule allows from each cell of (N, h, w) true maps."""
-    n, h, w = cost.shape
-    free = np.zeros((n, h + 2, w + 2), dtype=bool)
-    free[:, 1:-1, 1:-1] = np.isfinite(cost)
-
-    def free_at(dr: int, dc: int) -> np.ndarray:
-        return free[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
-
-    out = np.empty((n, len(ACTION_DELTAS), h, w), dtype=bool)
-    for action, (dr, dc) in enumerate(ACTION_DELTAS.tolist()):
-        # the target, and for a diagonal move the two cells beside it (for a straight move these are the target and the start)
-        out[:, action] = free_at(0, 0) & free_at(dr, dc) & free_at(dr, 0) & free_at(0, dc)
-    return out
 
 
 def margin_masks(data: TrainingSet, margin: float) -> np.ndarray:
@@ -150,11 +128,8 @@ def main() -> None:
     if args.epochs < 0:
         parser.error(f"--epochs must be 0 (score the starting weights only) or more; got {args.epochs}")
     train, validation = probe_splits(args.dataset, args.threads)
-    perception = load_network("auto", PERCEPTION, train.image_channels, train.cell_px, "cpu").network
-    teacher = PlanningNetwork(
-        perception, train.image_channels, train.cell_px, iterations=ITERATIONS, risk=RISK, block=BLOCK
-    ).eval()
-    teacher_config = NetworkConfig("vin", image_channels=train.image_channels, cell_px=train.cell_px)  # its inputs: image + goal
+    teacher = planning_network("auto", train.image_channels, train.cell_px, ITERATIONS, RISK, BLOCK).eval()
+    teacher_config = model_config("vin-perception", train.image_channels, train.cell_px, ITERATIONS)
 
     def teacher_actions(data: TrainingSet) -> np.ndarray:
         return greedy_action_maps(teacher, teacher_config, data, torch.device("cpu"))
@@ -190,7 +165,7 @@ def main() -> None:
     for arm in args.arms:
         network, config = starting_network()
         masks = labels[arm]()
-        legal = legal_moves(train.cost) if arm == "legal" else None
+        legal = ~forbidden_moves(train.cost) if arm == "legal" else None
         optimizer = torch.optim.Adam(network.parameters(), lr=args.lr)
         for epoch, order in enumerate(orders, start=1):
             started = time.perf_counter()

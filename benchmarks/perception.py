@@ -2,12 +2,21 @@
 
     python benchmarks/perception.py --dataset data/paper-mars128-m --weights auto --json perception.json
     python benchmarks/perception.py --dataset data/paper-mars128-m --split validation --threshold 0.5 0.35 --risk 0 2 4
+    python benchmarks/perception.py --dataset data/paper-mars128-m --split validation --vi-risk 2 16 --corner-price 16 256
+    python benchmarks/perception.py --dataset data/paper-mars128-m --vin-perception auto
 
 The second form scores the learned estimate under each (threshold, risk)
 rule of ``astar-learned-map`` on the validation maps (10 % of the training
 split, never trained on), which is where its defaults were chosen.  Each
 risk weight above 0 is also applied to ``terrain.perceive``'s map, its
 obstacles read as certain: the same margin beside obstacles, for fairness.
+The third scores ``vin-perception``'s network started from the perception
+weights, untrained, under each (``--vi-risk``, ``--corner-price``) of its
+rule, where its defaults were chosen; the fourth scores trained
+``vin-perception`` weights (``auto``: the shipped ones) beside the rest.
+These rows are greedy rollouts of the network's Q, not plans; their
+obstacle precision and recall are those of the learned estimate at
+threshold 0.5.
 
 For every test sample, each estimate of the cost grid from the image alone
 (``terrain.perceive``'s, the learned model's; and the true map as the
@@ -23,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 import numpy as np
@@ -30,12 +40,15 @@ import torch
 
 import terrain
 from learned.datasets import open_dataset
-from learned.models import PERCEPTION
+from learned.evaluation import greedy_action_maps, score_actions
+from learned.models import PERCEPTION, model_config
+from learned.networks import build_network
 from learned.perception import costs_from_output, doubt, network_outputs, planned_actions, score_estimate
 from learned.policy_scores import NO_ACTION
 from learned.rollout import COLLISION, CUTS_CORNER, ENTERS_OBSTACLE, failure_messages, rollout
 from learned.trainset import held_out_split
-from learned.weights import load_network
+from learned.weights import load_into, load_network, resolve
+from terrain.perception import obstacle_recovery
 
 FAILURES = ("no plan", "enters", "cuts corner")
 
@@ -67,6 +80,17 @@ def with_margin(costs: np.ndarray, risk: float) -> np.ndarray:
     return costs * (1.0 + risk * doubt((~np.isfinite(costs)).astype(np.float64)))
 
 
+def untrained_value_iteration(weights: str, layout: tuple[int, int], risk: float, corner_price: float):
+    """(network, config): ``vin-perception``'s network started from perception ``weights``, with this risk and corner price."""
+    config = model_config("vin-perception", *layout)
+    network = build_network(config).eval()
+    load_into(network, resolve(weights, PERCEPTION, *layout))
+    with torch.no_grad():
+        network.log_risk.fill_(math.log(risk))
+        network.log_corner_price.fill_(math.log(corner_price))
+    return network, config
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--dataset", required=True)
@@ -78,6 +102,10 @@ def main() -> None:
                         help="with --split validation: the --max-maps the weights were trained with")
     parser.add_argument("--threshold", type=float, nargs="+", default=[0.5], help="obstacle probability thresholds")
     parser.add_argument("--risk", type=float, nargs="+", default=[0.0], help="risk weights")
+    parser.add_argument("--vi-risk", type=float, nargs="+", default=[2.0], help="vin-perception's risk weights, with --corner-price")
+    parser.add_argument("--corner-price", type=float, nargs="*", default=[],
+                        help="vin-perception's prices of passing a likely obstacle's corner: rows of its untrained network")
+    parser.add_argument("--vin-perception", nargs="*", default=[], help="trained vin-perception weights to score (auto: shipped)")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
@@ -85,7 +113,8 @@ def main() -> None:
     dataset = open_dataset(args.dataset)
     data = held_out_split(dataset, args.split, args.validation, args.max_maps)
     max_slope = dataset.manifest["generator"].get("params", {}).get("max_slope_deg")
-    network, config, device = load_network(args.weights, PERCEPTION, data.image_channels, data.cell_px, "cpu")
+    layout = (data.image_channels, data.cell_px)
+    network, config, device = load_network(args.weights, PERCEPTION, *layout, "cpu")
     output = network_outputs(network, config, data.images, device)
     perceived = classical_estimates(data, max_slope)
     estimates = {"true map": data.cost, "terrain.perceive": perceived}
@@ -98,10 +127,21 @@ def main() -> None:
     print(f"{args.dataset}: {len(data)} {args.split} samples, {data.starts.shape[1]} starts each")
     print(f"  {'map planned on':26s} {'accuracy':>9s} {'success':>8s} {'%Opt':>6s} {'obst. P':>8s} {'obst. R':>8s} {'F1':>6s}"
           + "".join(f" {kind:>11s}" for kind in FAILURES) + f" {'s':>6s}")  # fmt: skip
-    for name, costs in estimates.items():
+    policies = {f"vin-perception {weights}": load_network(weights, "vin-perception", *layout, "cpu")[:2]
+                for weights in args.vin_perception}  # fmt: skip
+    for risk in args.vi_risk if args.corner_price else ():
+        for corner in args.corner_price:
+            policies[f"value iteration, r={risk:g} c={corner:g}"] = untrained_value_iteration(args.weights, layout, risk, corner)
+    recovered = obstacle_recovery(data.cost, costs_from_output(output, 0.5))
+    learned_obstacles = {f"obstacle_{name}": recovered[name] for name in ("precision", "recall", "f1")}
+    for name, costs in {**estimates, **policies}.items():
         started = time.perf_counter()
-        actions = planned_actions(costs, data.goals)
-        rows[name] = {**score_estimate(costs, data, actions), **failure_kinds(actions, data)}
+        if name in policies:
+            actions = greedy_action_maps(*costs, data, torch.device("cpu"))
+            rows[name] = {**learned_obstacles, **score_actions(actions, data), **failure_kinds(actions, data)}
+        else:
+            actions = planned_actions(costs, data.goals)
+            rows[name] = {**score_estimate(costs, data, actions), **failure_kinds(actions, data)}
         r = rows[name]
         print(f"  {name:26s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
               f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f}" + "".join(f" {r[kind]:11.1%}" for kind in FAILURES)

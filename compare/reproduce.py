@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from learned.training import TrainConfig
 
 #: Networks trained on each dataset, in the table's column order: every model of ``learned.models.MODELS``.
-MODELS = tuple(LEARNED_MODELS)
+MODELS = tuple(model for model, row in LEARNED_MODELS.items() if row.in_reproduction)
 CLASSICAL = ("astar", "dijkstra")
 SUITES = ("grid", "mars")
 #: Map modes of the harness runs per suite: Mars rovers are also scored planning on the perceived map.

@@ -11,7 +11,7 @@ import torch
 
 from .inputs import batch_inputs
 from .models import MODELS, model_config
-from .networks import build_network, parameter_count
+from .networks import PerceivingVIN, build_network, parameter_count
 
 #: Module paths -> the paper's layer names (Table 3.1); VIN's follow Tamar et al.
 PAPER_NAMES = {
@@ -48,6 +48,12 @@ PAPER_NAMES = {
     "context.features.7": "Ctx-Res-7",
     "context.features.8": "Ctx-Res-8",
     "context.out": "Ctx-Out (then bilinear up, added to Conv-20)",
+    "features.0": "Per-Conv",
+    "features.1": "Per-Res-1",
+    "features.2": "Per-Res-2",
+    "features.3": "Per-Res-3",
+    "features.4": "Per-Res-4",
+    "out": "Per-Out (obstacle logit, log cost)",
     "fc3": "Fc-3 (Q)",
     "h": "h",
     "downsample": "pool to cells",
@@ -94,6 +100,9 @@ def layer_rows(
                 parameter_count(fc3),
             )
         )
+    if isinstance(network, PerceivingVIN):  # its planning layers have no module: value iteration on the estimate
+        scalars = sum(p.numel() for name, p in network.named_parameters(recurse=False))
+        rows.append(("VI (x K)", "Bellman-Ford sweep of the move rule on the estimate; Q", tuple(q.shape[1:]), scalars))
     return [row for row in rows if row[1] != "Identity"]
 
 

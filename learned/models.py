@@ -5,7 +5,10 @@ A *model id* names an architecture plus its input choices: ``dbcnn``,
 DB-CNN fed goal-relative coordinate channels as well (see
 :mod:`learned.inputs`), the variant the paper's network needs to see a
 distant goal; ``dbcnn-coord-ctx`` adds a coarse context branch to it, so
-each cell sees the obstacles of the whole map.
+each cell sees the obstacles of the whole map; ``vin-perception`` plans by
+value iteration on the cost map its perception layers estimate (it starts
+from the perception model's weights, so the reproduction, which trains no
+perception model, leaves it out).
 
 :data:`MODELS` is the only list of them: the planner classes
 (:mod:`learned.planners`), the training command's choices, the
@@ -28,7 +31,9 @@ from dataclasses import asdict, dataclass
 
 from .inputs import input_channels
 
-ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn", "perception")
+ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn", "perception", "vin-perception")
+#: The architectures that plan by K value iterations (K can be changed at inference).
+VALUE_ITERATION_ARCHS = ("vin", "vin-perception")
 #: The perception model's id (and architecture): image -> obstacle and cost estimate per cell.
 PERCEPTION = "perception"
 #: Where the planner classes made from :data:`MODELS` live (the module their entry points name).
@@ -51,6 +56,8 @@ class Model:
     planner_class: str
     #: drawn in the reproduction's value-map figure (the Fig. 5.2 analogue)
     value_map: bool = True
+    #: trained and tabled by ``compare reproduce paper`` (the paper's networks and their variants)
+    in_reproduction: bool = True
 
     def __post_init__(self) -> None:
         if self.arch not in ARCHITECTURES:
@@ -84,6 +91,9 @@ MODELS: dict[str, Model] = _by_id(
           description="DB-CNN without branch one (local residual features only)"),
     Model(id="dcnn", arch="dcnn", coords=False, label="DCNN", planner_class="DCNNPlanner", value_map=False,
           description="ResNet with its residual layers replaced by plain convolutions"),
+    Model(id="vin-perception", arch="vin-perception", coords=False, label="VIN on learned perception",
+          planner_class="VINPerceptionPlanner", in_reproduction=False,
+          description="value iterations of the move rule on the cost map its perception layers estimate from the image"),
 )  # fmt: skip
 
 

@@ -12,6 +12,7 @@ This module imports torch; import it only where a network is needed.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import torch
@@ -20,7 +21,7 @@ from torch.nn import functional as F
 
 from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS, N_ACTIONS
 
-from .models import NetworkConfig
+from .models import VALUE_ITERATION_ARCHS, NetworkConfig
 from .weights import WeightsFile, load_state
 
 
@@ -249,7 +250,7 @@ def run_vin_with(network: nn.Module, config: NetworkConfig, iterations: int) -> 
     it can be changed at inference without retraining: the VIN planner's
     ``iterations`` and ``benchmarks/families.py --vin-iterations`` both come here.
     """
-    if config.arch != "vin":
+    if config.arch not in VALUE_ITERATION_ARCHS:
         raise ValueError(f"only a VIN has value iterations to set; this network is {config.arch!r}")
     network.iterations = iterations
     return replace(config, vin_iterations=iterations)
@@ -313,7 +314,7 @@ class PerceptionCNN(nn.Module):
 
     def __init__(self, config: NetworkConfig, channels: int = 32, layers: int = 4) -> None:
         super().__init__()
-        self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
+        self.reprocessing = Reprocessing(config.image_channels, config.cell_px)
         self.features = nn.Sequential(ConvReLU(12, channels, 3), *[Residual(channels) for _ in range(layers)])
         self.out = nn.Conv2d(channels, 2, 1)
 
@@ -322,10 +323,108 @@ class PerceptionCNN(nn.Module):
         return self.out(self.features(self.reprocessing(x)))
 
 
+#: A cost-to-go no path reaches (in cost units): the value of a cell the iterations have not reached.
+UNREACHED = 1e4
+#: Where in a 3x3 neighbourhood (row-major) each action's destination s + d_a lies, and the two cells a
+#: diagonal move passes (s + (d_row, 0) and s + (0, d_col); a straight move passes its own destination twice).
+_DESTINATION = [(1 + d_row) * 3 + (1 + d_col) for d_row, d_col in ACTION_DELTAS.tolist()]
+_PASSED = ([(1 + d_row) * 3 + 1 if d_col else (1 + d_row) * 3 + (1 + d_col) for d_row, d_col in ACTION_DELTAS.tolist()],
+           [3 + (1 + d_col) if d_row else (1 + d_row) * 3 + (1 + d_col) for d_row, d_col in ACTION_DELTAS.tolist()])
+_DIAGONAL = [float(bool(d_row and d_col)) for d_row, d_col in ACTION_DELTAS.tolist()]
+
+
+def _neighbourhoods(grid: torch.Tensor, fill: float) -> torch.Tensor:
+    """(B, 9, h, w): the 3x3 neighbourhood of every cell of ``grid`` (B, 1, h, w), row-major, ``fill`` off the map."""
+    b, _, h, w = grid.shape
+    return F.unfold(F.pad(grid, (1, 1, 1, 1), value=fill), 3).view(b, 9, h, w)
+
+
+def at_destinations(grid: torch.Tensor, fill: float) -> torch.Tensor:
+    """(B, 8, h, w) from (B, 1, h, w): at each cell s, the value of ``grid`` at s + d_a for every action a; ``fill`` off the map."""
+    return _neighbourhoods(grid, fill)[:, _DESTINATION]
+
+
+def passed_max(grid: torch.Tensor) -> torch.Tensor:
+    """(B, 8, h, w): for each diagonal move, the larger value of ``grid`` at the two cells it passes; 0 for straight moves."""
+    neighbourhoods = _neighbourhoods(grid, 0.0)
+    passed = torch.maximum(neighbourhoods[:, _PASSED[0]], neighbourhoods[:, _PASSED[1]])
+    return passed * torch.tensor(_DIAGONAL, dtype=grid.dtype, device=grid.device).view(1, N_ACTIONS, 1, 1)
+
+
+def cross_max(grid: torch.Tensor) -> torch.Tensor:
+    """(B, 1, h, w) the largest value of each cell and its four neighbours (:func:`learned.perception.doubt` in torch)."""
+    padded = F.pad(grid, (1, 1, 1, 1))
+    return torch.stack([grid, padded[..., 1:-1, 2:], padded[..., 1:-1, :-2], padded[..., 2:, 1:-1], padded[..., :-2, 1:-1]]).amax(0)
+
+
+class PerceivingVIN(PerceptionCNN):
+    """``vin-perception``: the perception model's cost estimate, planned on by K value iterations of the move rule.
+
+    The convolutional layers are :class:`PerceptionCNN`'s, under the same
+    names, so the ``perception`` weights start it.  From the obstacle
+    probability p (0 at the goal) and the log cost l of every cell, a cell
+    costs ``max(1, exp l) * (1 + risk * doubt) + price * p`` (doubt: the
+    largest p of the cell and its four neighbours, as ``astar-learned-map``
+    charges); a move costs its length times the mean of its two cells'
+    costs, a diagonal one ``corner_price`` times the larger p of the two
+    cells it passes as well (the move rule forbids cutting an obstacle's
+    corner); and K Bellman-Ford sweeps from the goal (value 0;
+    :data:`UNREACHED` elsewhere) give each cell's cost-to-go v.
+    Q_a(s) = -scale * (move cost + v(s + d_a)).  Unlike VIN's, the
+    recurrence has no learned weights: it is value iteration, exact on the
+    estimated map once K exceeds the longest path's moves, so training
+    shapes only the map and the four scalars, learned in log space; their
+    defaults were chosen on validation maps (docs/models.md).  The planning
+    part runs in fp32 whatever the precision: costs summed over a path need
+    more digits than bf16's.
+    """
+
+    def __init__(self, config: NetworkConfig, risk: float = 2.0, price: float = 64.0, corner_price: float = 256.0,
+                 scale: float = 4.0) -> None:
+        super().__init__(config)
+        self.image_channels = config.image_channels
+        self.cell_px = config.cell_px
+        self.iterations = config.vin_iterations
+        self.log_risk = nn.Parameter(torch.tensor(float(math.log(risk))))
+        self.log_price = nn.Parameter(torch.tensor(float(math.log(price))))
+        self.log_corner_price = nn.Parameter(torch.tensor(float(math.log(corner_price))))
+        self.log_scale = nn.Parameter(torch.tensor(float(math.log(scale))))
+        self.register_buffer("lengths", torch.tensor(ACTION_LENGTHS, dtype=torch.float32).view(1, N_ACTIONS, 1, 1))
+
+    def estimate(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 2, h, w) obstacle logit and log cost per cell, from the image channels of the policy input ``x``."""
+        return super().forward(x[:, : self.image_channels])
+
+    def forward(self, x: torch.Tensor, with_estimate: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        estimate = self.estimate(x)
+        goal = F.max_pool2d(x[:, self.image_channels : self.image_channels + 1], self.cell_px) > 0.5
+        with torch.autocast(x.device.type, enabled=False):
+            q = self.plan(estimate.float(), goal)
+        return (q, estimate) if with_estimate else q
+
+    def plan(self, estimate: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """Q (B, 8, h, w) by K Bellman-Ford sweeps on the estimated map towards the goal cells ``goal`` (B, 1, h, w).
+
+        The goal is free whatever the estimate says, as ``astar-learned-map`` marks it.
+        """
+        obstacle = torch.sigmoid(estimate[:, :1]).masked_fill(goal, 0.0)
+        cost = estimate[:, 1:].exp().clamp(min=1.0) * (1 + self.log_risk.exp() * cross_max(obstacle))
+        cost = cost + self.log_price.exp() * obstacle
+        corner = self.log_corner_price.exp() * passed_max(obstacle)
+        move = self.lengths * (cost + at_destinations(cost, UNREACHED)) / 2 + corner
+        value = torch.full_like(cost, UNREACHED).masked_fill(goal, 0.0)
+        for _ in range(self.iterations):
+            value = torch.minimum(value, (move + at_destinations(value, UNREACHED)).amin(dim=1, keepdim=True))
+            value = value.masked_fill(goal, 0.0)
+        return -self.log_scale.exp() * (move + at_destinations(value, UNREACHED))
+
+
 def build_network(config: NetworkConfig) -> nn.Module:
     """A freshly initialised network for ``config`` (seed torch first for repeatable weights)."""
     if config.arch == "perception":
         return PerceptionCNN(config)
+    if config.arch == "vin-perception":
+        return PerceivingVIN(config)
     if config.arch in ("dbcnn", "dbcnn-ctx"):
         return DBCNN(config)
     if config.arch == "vin":

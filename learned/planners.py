@@ -29,7 +29,7 @@ from terrain import Cell, Terrain
 from terrain.moves import cells_free, drivable_length, path_cost
 
 from .inputs import terrain_input
-from .models import MODELS, PERCEPTION, Model
+from .models import MODELS, PERCEPTION, VALUE_ITERATION_ARCHS, Model
 from .rollout import failure_messages, greedy_actions, rollout
 from .weights import LoadedNetwork, load_network, resolve, verify
 
@@ -197,7 +197,7 @@ def _planner_class(model: Model) -> type[LearnedPlanner]:
         "model": model.id,
         "description": model.description,
     }
-    base = ValueIterationPlanner if model.arch == "vin" else LearnedPlanner
+    base = ValueIterationPlanner if model.arch in VALUE_ITERATION_ARCHS else LearnedPlanner
     return type(model.planner_class, (base,), namespace)
 
 

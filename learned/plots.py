@@ -36,11 +36,12 @@ def _integer_epochs(axis) -> None:
     axis.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
-def plot_history(history: list[dict], path: str | Path, best_epoch: int | None = None) -> None:
+def plot_history(history: list[dict], path: str | Path, best_epoch: int | None = None, watched: str = "accuracy") -> None:
     """Loss, accuracy, success rate and epoch time per epoch, for every scored split, as one PNG.
 
     ``best_epoch``, when given, is marked in every panel: the validation
-    epoch whose weights the run keeps (early stopping's choice).
+    epoch whose weights the run keeps (early stopping's choice, by its
+    validation ``watched`` score).
     """
     import matplotlib
 
@@ -69,7 +70,7 @@ def plot_history(history: list[dict], path: str | Path, best_epoch: int | None =
     for axis, _, series in panels[1:3]:  # accuracy and success
         _fit_shares(axis, [row[key] for row in history for key, _ in series])
     last = history[-1]["epoch"]
-    figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation accuracy)" if best_epoch else ""))
+    figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation {watched})" if best_epoch else ""))
     save_figure(figure, path)
 
 

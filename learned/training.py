@@ -16,6 +16,12 @@ epochs as fast as early ones on the CPU.  ``precision`` (:mod:`learned.precision
 runs the forward pass in bf16 autocast where the hardware has bf16; the loss
 and Adam stay in fp32.
 
+``vin-perception`` is the exception: it plans by value iteration, so it is
+not taught the optimal move; its loss is the perception loss of its cost
+estimate plus :func:`safe_move_loss`, which asks only that no move the true
+map forbids be likely, and early stopping watches its validation success
+(:func:`watched_metric`).
+
 Validation: :func:`train` holds out the last ``validation`` fraction of the
 training split's maps (whole maps, so no map is on both sides); they are
 scored after every epoch and never trained on.  With ``patience=N`` training
@@ -50,6 +56,7 @@ import numpy as np
 import torch
 
 from planners.versions import roverbench_version
+from terrain.moves import forbidden_moves
 
 from . import atomic, checkpoint
 from .datasets import open_dataset
@@ -76,6 +83,10 @@ COLLAPSED_SHARE = 0.95
 POLICY_LOSS = "mean over labelled cells of -log(sum of softmax over optimal actions) + l2 * sum(weights**2)"
 PERCEPTION_LOSS = ("mean over cells of the obstacle logit's binary cross-entropy + mean over free cells of "
                    "(log cost - estimate)**2 + l2 * sum(weights**2)")  # fmt: skip
+#: The architecture trained on safe moves rather than by imitation (:func:`safe_move_loss`).
+SAFE_MOVES = "vin-perception"
+SAFE_MOVES_LOSS = ("the perception loss of its estimate + mean over labelled cells of -log(1 - softmax probability "
+                   "of the moves the true map forbids) + l2 * sum(weights**2)")  # fmt: skip
 #: metrics.png is redrawn after an epoch at most this often (drawing it took 2-7 s here) and always at the end.
 PLOT_INTERVAL_S = 60.0
 #: Early stopping: the least gain in best validation accuracy (0.2 points) over ``patience`` epochs that continues a run.
@@ -188,6 +199,18 @@ def tie_loss(q: torch.Tensor, optimal: torch.Tensor, cells: torch.Tensor) -> tor
     return (log_all - log_optimal)[cells].mean()
 
 
+def safe_move_loss(q: torch.Tensor, forbidden: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+    """Mean over ``cells`` of -log(1 - total softmax probability of the moves the true map forbids).
+
+    ``forbidden`` (B, 8, h, w) bool (:func:`terrain.moves.forbidden_moves`).
+    A greedy rollout fails by such a move; this loss asks only that none be
+    likely, not which legal move is best (the value iteration decides that).
+    """
+    log_p = torch.log_softmax(q, dim=1)
+    log_forbidden = torch.logsumexp(log_p.masked_fill(~forbidden, float("-inf")), dim=1)
+    return -torch.log1p(-log_forbidden.exp().clamp(max=1 - 1e-6))[cells].mean()
+
+
 def optimal_bits(action_mask: np.ndarray) -> np.ndarray:
     """(B, 8, h, w) bool from (B, h, w) 8-bit optimal-action masks (bit a = action a)."""
     bits = np.unpackbits(action_mask[..., None], axis=-1, bitorder="little")
@@ -230,8 +253,9 @@ def train_one_epoch(
     for batch, begin in enumerate(range(0, len(order), batch_size)):
         rows = order[begin : begin + batch_size]
         with autocast(step.precision, step.device):
-            output = step.network(to_device(network_inputs(data, rows, step.config), step.device, step.config))
-        loss = batch_loss(output.float(), data, rows, cells, step)
+            x = to_device(network_inputs(data, rows, step.config), step.device, step.config)
+            output = step.network(x, with_estimate=True) if step.config.arch == SAFE_MOVES else step.network(x)
+        loss = batch_loss(output, data, rows, cells, step)
         if step.l2:
             loss = loss + step.l2 * l2_penalty(step.network)
         step.optimizer.zero_grad(set_to_none=True)
@@ -252,12 +276,32 @@ def network_inputs(data: TrainingSet, rows: np.ndarray, config: NetworkConfig) -
     return batch_inputs(data.images[rows], data.goals[rows], data.cell_px, config.coords)
 
 
-def batch_loss(output: torch.Tensor, data: TrainingSet, rows: np.ndarray, cells: np.ndarray, step: Step) -> torch.Tensor:
-    """The tie-aware policy loss on the ``cells`` of these samples, or the perception loss on their true costs."""
+def batch_loss(
+    output: torch.Tensor | tuple[torch.Tensor, torch.Tensor], data: TrainingSet, rows: np.ndarray, cells: np.ndarray, step: Step
+) -> torch.Tensor:
+    """The loss of these samples (:func:`loss_description` says which): the tie-aware policy loss on their ``cells``,
+    the perception loss on their true costs, or for ``vin-perception`` (Q, estimate) both of its terms."""
+    cost = torch.from_numpy(data.cost[rows]).to(step.device)
+    labelled = torch.from_numpy(cells[rows]).to(step.device)
     if step.config.arch == PERCEPTION:
-        return perception_loss(output, torch.from_numpy(data.cost[rows]).to(step.device))
+        return perception_loss(output.float(), cost)
+    if step.config.arch == SAFE_MOVES:
+        q, estimate = output
+        forbidden = torch.from_numpy(forbidden_moves(data.cost[rows])).to(step.device)
+        return perception_loss(estimate.float(), cost) + safe_move_loss(q.float(), forbidden, labelled)
     optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
-    return tie_loss(output, optimal, torch.from_numpy(cells[rows]).to(step.device))
+    return tie_loss(output.float(), optimal, labelled)
+
+
+def loss_description(arch: str) -> str:
+    """What :func:`batch_loss` minimises for this architecture, in words (the weights sidecar records it)."""
+    return {PERCEPTION: PERCEPTION_LOSS, SAFE_MOVES: SAFE_MOVES_LOSS}.get(arch, POLICY_LOSS)
+
+
+def watched_metric(arch: str) -> str:
+    """The validation score that early stopping watches and that picks the saved epoch: success for ``vin-perception``
+    (its value iteration fixes the route; training only keeps it off forbidden moves), accuracy for the rest."""
+    return "success" if arch == SAFE_MOVES else "accuracy"
 
 
 def start_from(network: torch.nn.Module, source: str) -> dict:
@@ -279,21 +323,21 @@ def spread_rows(rows: int, count: int) -> np.ndarray:
     return np.unique(np.linspace(0, rows - 1, min(count, rows)).round().astype(np.int64))
 
 
-def stop_reason(history: list[dict], patience: int | None) -> str | None:
-    """``"patience"`` once the best validation accuracy gained less than :data:`MIN_GAIN` over the last ``patience`` epochs."""
+def stop_reason(history: list[dict], patience: int | None, metric: str = "accuracy") -> str | None:
+    """``"patience"`` once the best validation ``metric`` gained less than :data:`MIN_GAIN` over the last ``patience`` epochs."""
     if patience is None or len(history) <= patience:
         return None
-    scores = [row["validation_accuracy"] for row in history]
+    scores = [row[f"validation_{metric}"] for row in history]
     return "patience" if max(scores) - max(scores[:-patience]) < MIN_GAIN else None
 
 
-def best_epoch(history: list[dict]) -> int:
-    """The (1-based) epoch of the highest validation accuracy, the earliest on a tie."""
-    scores = [row["validation_accuracy"] for row in history]
+def best_epoch(history: list[dict], metric: str = "accuracy") -> int:
+    """The (1-based) epoch of the highest validation ``metric``, the earliest on a tie."""
+    scores = [row[f"validation_{metric}"] for row in history]
     return int(np.argmax(scores)) + 1
 
 
-def _write_history(out: Path, history: list[dict], plot: bool, marked: int | None) -> None:
+def _write_history(out: Path, history: list[dict], plot: bool, marked: int | None, watched: str = "accuracy") -> None:
     with atomic.replacing(out / "metrics.csv") as scratch, scratch.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=HISTORY_FIELDS)
         writer.writeheader()
@@ -302,7 +346,7 @@ def _write_history(out: Path, history: list[dict], plot: bool, marked: int | Non
     if plot:
         from .plots import plot_history
 
-        plot_history(history, out / "metrics.png", best_epoch=marked)
+        plot_history(history, out / "metrics.png", best_epoch=marked, watched=watched)
 
 
 def _ignore(label: str, done: int, total: int, note: str) -> None:
@@ -428,9 +472,10 @@ def fit(
     batches = -(-len(train_set) // config.batch_size)
     report = progress or _ignore
     step = Step(network, optimizer, net_config, device, config.l2, precision, config.grad_clip)
+    watched = watched_metric(net_config.arch)
     last_plot = -math.inf
     for epoch in range(first_epoch, config.epochs):
-        if stop_reason(history, config.patience):
+        if stop_reason(history, config.patience, watched):
             break
         order = rng.permutation(len(train_set))
         for group in optimizer.param_groups:
@@ -453,7 +498,7 @@ def fit(
         row = _epoch_row(epoch + 1, epoch_seconds, time.perf_counter() - started, total_loss / batches, scores)
         history.append(row)
         report(label, batches, batches, _scores_note(row))
-        if validation_set is not None and best_epoch(history) == epoch + 1:
+        if validation_set is not None and best_epoch(history, watched) == epoch + 1:
             best = {name: tensor.detach().cpu().clone() for name, tensor in network.state_dict().items()}
         state = {
             "epoch": epoch + 1,
@@ -469,11 +514,11 @@ def fit(
         extra = {f"best.{name}": tensor for name, tensor in (best or {}).items()}
         checkpoint.save_checkpoint(out, network, optimizer, state, extra)
         redraw = plot and time.perf_counter() - last_plot >= PLOT_INTERVAL_S
-        _write_history(out, history, redraw, best_epoch(history) if validation_set is not None else None)
+        _write_history(out, history, redraw, best_epoch(history, watched) if validation_set is not None else None, watched)
         last_plot = time.perf_counter() if redraw else last_plot
     if history:
-        _write_history(out, history, plot, best_epoch(history) if validation_set is not None else None)
-    chosen = best_epoch(history) if validation_set is not None and history else len(history)
+        _write_history(out, history, plot, best_epoch(history, watched) if validation_set is not None else None, watched)
+    chosen = best_epoch(history, watched) if validation_set is not None and history else len(history)
     weights = best if validation_set is not None and best is not None else network.state_dict()
     info = {
         "dataset": train_set.source,
@@ -483,7 +528,7 @@ def fit(
             **asdict(config),
             "epochs_done": len(history),
             "weights_epoch": chosen,
-            "stopped_by": stop_reason(history, config.patience) or "epochs",
+            "stopped_by": stop_reason(history, config.patience, watched) or "epochs",
             "collapsed": collapsed(history[chosen - 1]) if history else None,
             "precision_used": precision,
             "train_seconds": round(sum(r["epoch_seconds"] for r in history), 3),
@@ -492,7 +537,8 @@ def fit(
             "threads": torch.get_num_threads(),
             "command": command,
             "init": init,
-            "loss": PERCEPTION_LOSS if net_config.arch == PERCEPTION else POLICY_LOSS,
+            "loss": loss_description(net_config.arch),
+            "watched": watched,
         },
         "metrics": history[chosen - 1] if history else {},
         "parameters_total": parameter_count(network),

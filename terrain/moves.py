@@ -68,6 +68,24 @@ def move_allowed(cost: np.ndarray, r: int, c: int, action: int) -> bool:
     return True
 
 
+def forbidden_moves(cost: np.ndarray) -> np.ndarray:
+    """(N, 8, h, w) bool for a stack of cost grids (N, h, w): where each action's move breaks the rule.
+
+    :func:`move_allowed` for every cell and action at once, as numpy arrays
+    (off the map, into an obstacle, or past an obstacle's corner); at an
+    obstacle cell itself every move counts as forbidden.
+    """
+    blocked = np.pad(~np.isfinite(np.asarray(cost)), ((0, 0), (1, 1), (1, 1)), constant_values=True)
+    n, h, w = blocked.shape[0], blocked.shape[1] - 2, blocked.shape[2] - 2
+    out = np.empty((n, len(ACTION_DELTAS), h, w), dtype=bool)
+    here = blocked[:, 1 : 1 + h, 1 : 1 + w]
+    for action, (dr, dc) in enumerate(ACTION_DELTAS.tolist()):
+        out[:, action] = here | blocked[:, 1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+        if dr and dc:
+            out[:, action] |= blocked[:, 1 + dr : 1 + dr + h, 1 : 1 + w] | blocked[:, 1 : 1 + h, 1 + dc : 1 + dc + w]
+    return out
+
+
 @njit(cache=True)
 def cells_free(cost: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """(K,) bool: whether each (row, col) of a (K, 2) array is inside the map and free."""

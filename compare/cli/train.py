@@ -10,7 +10,7 @@ import click
 
 from compare.cli.progress import progress_bars
 from compare.cli.run import MAX_SEED, FiniteFloat, Folder, OneLineCommand, OneLineUsageError, interrupted
-from learned.models import trainable
+from learned.models import MODELS, VALUE_ITERATION_ARCHS, trainable
 
 if TYPE_CHECKING:
     from learned.training import TrainConfig
@@ -27,8 +27,10 @@ def _command_line(config: TrainConfig, datasets: tuple[str, ...], out: str, resu
     words += ["--seed", str(config.seed), "--cells", config.cells, "--eval-maps", str(config.eval_maps)]
     if config.max_maps is not None:
         words += ["--max-maps", str(config.max_maps)]
+    if config.model in MODELS and MODELS[config.model].arch in VALUE_ITERATION_ARCHS:
+        words += ["--vin-iterations", str(config.vin_iterations)]
     if config.model == "vin":
-        words += ["--vin-iterations", str(config.vin_iterations), "--vin-init", config.vin_init]
+        words += ["--vin-init", config.vin_init]
     if config.init is not None:
         words += ["--init", config.init]
     words += ["--optimizer", config.optimizer] + (["--grad-clip", repr(config.grad_clip)] if config.grad_clip else [])
@@ -41,7 +43,7 @@ def _command_line(config: TrainConfig, datasets: tuple[str, ...], out: str, resu
 
 @click.command("train", cls=OneLineCommand)
 @click.option("--model", required=True, type=click.Choice(list(trainable())),
-              help="Network to train: a policy, or perception (the cost-grid estimate astar-learned-map plans on).")  # fmt: skip
+              help="Network to train: a policy, or perception (the cost-grid estimate astar-learned-map plans on, and vin-perception starts from).")  # fmt: skip
 @click.option(
     "--dataset",
     "dataset",
@@ -115,7 +117,7 @@ def _command_line(config: TrainConfig, datasets: tuple[str, ...], out: str, resu
 @click.option(
     "--eval-maps", default=128, show_default=True, type=click.IntRange(min=1), help="Samples of the training and test splits scored after each epoch (the validation split is scored whole)."
 )
-@click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN.")
+@click.option("--vin-iterations", default=80, show_default=True, type=click.IntRange(min=1), help="K for VIN and vin-perception.")
 @click.option(
     "--vin-init",
     default="bellman",
