@@ -50,14 +50,17 @@ SCALE = 2.0
 
 
 def planning_network(weights: str, image_channels: int, cell_px: int, iterations: int, risk: float, block: float) -> PerceivingVIN:
-    """:class:`learned.networks.PerceivingVIN` started from perception ``weights``, under the probe's rule:
-    a cell costs ``c * (1 + risk * doubt) + block * p`` and a diagonal move ``block`` times the larger p beside it."""
+    """:class:`learned.networks.PerceivingVIN` started from perception ``weights``, under the probe's fixed rule:
+    a cell costs ``c * (1 + risk * doubt) + block * p`` and a diagonal move ``block`` times the larger p beside it.
+    Of the rule's scalars only the scale of Q is trained, so training changes the estimate, not the rule."""
     network = build_network(model_config("vin-perception", image_channels, cell_px, iterations))
     load_into(network, resolve(weights, PERCEPTION, image_channels, cell_px))
     with torch.no_grad():
         for parameter, value in ((network.log_risk, risk), (network.log_price, block), (network.log_corner_price, block),
                                  (network.log_scale, SCALE)):  # fmt: skip
             parameter.fill_(math.log(value))
+    for fixed in (network.log_risk, network.log_price, network.log_corner_price):
+        fixed.requires_grad_(False)
     return network
 
 

@@ -35,7 +35,7 @@ from planners.plan import Status
 if TYPE_CHECKING:
     from learned.training import TrainConfig
 
-#: Networks trained on each dataset, in the table's column order: every model of ``learned.models.MODELS``.
+#: Networks trained on each dataset, in the table's column order: the models of ``learned.models.MODELS`` marked ``in_reproduction``.
 MODELS = tuple(model for model, row in LEARNED_MODELS.items() if row.in_reproduction)
 CLASSICAL = ("astar", "dijkstra")
 SUITES = ("grid", "mars")

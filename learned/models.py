@@ -6,9 +6,9 @@ DB-CNN fed goal-relative coordinate channels as well (see
 :mod:`learned.inputs`), the variant the paper's network needs to see a
 distant goal; ``dbcnn-coord-ctx`` adds a coarse context branch to it, so
 each cell sees the obstacles of the whole map; ``vin-perception`` plans by
-value iteration on the cost map its perception layers estimate (it starts
-from the perception model's weights, so the reproduction, which trains no
-perception model, leaves it out).
+value iteration on the cost map its perception layers estimate (on Mars
+images it starts from the perception model's weights, which the
+reproduction does not train, so the reproduction leaves it out).
 
 :data:`MODELS` is the only list of them: the planner classes
 (:mod:`learned.planners`), the training command's choices, the

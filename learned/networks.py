@@ -319,7 +319,8 @@ class PerceptionCNN(nn.Module):
         self.out = nn.Conv2d(channels, 2, 1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = F.instance_norm(x, eps=1e-3)
+        # instance_norm refuses a single pixel, whose deviation from its own mean is 0 anyway
+        x = F.instance_norm(x, eps=1e-3) if x.shape[-2] * x.shape[-1] > 1 else torch.zeros_like(x)
         return self.out(self.features(self.reprocessing(x)))
 
 
@@ -362,7 +363,7 @@ class PerceivingVIN(PerceptionCNN):
 
     The convolutional layers are :class:`PerceptionCNN`'s, under the same
     names, so the ``perception`` weights start it.  From the obstacle
-    probability p (0 at the goal) and the log cost l of every cell, a cell
+    probability p (0 at the goal, once the doubt is taken) and the log cost l of every cell, a cell
     costs ``max(1, exp l) * (1 + risk * doubt) + price * p`` (doubt: the
     largest p of the cell and its four neighbours, as ``astar-learned-map``
     charges); a move costs its length times the mean of its two cells'
@@ -389,7 +390,8 @@ class PerceivingVIN(PerceptionCNN):
         self.log_price = nn.Parameter(torch.tensor(float(math.log(price))))
         self.log_corner_price = nn.Parameter(torch.tensor(float(math.log(corner_price))))
         self.log_scale = nn.Parameter(torch.tensor(float(math.log(scale))))
-        self.register_buffer("lengths", torch.tensor(ACTION_LENGTHS, dtype=torch.float32).view(1, N_ACTIONS, 1, 1))
+        lengths = torch.tensor(ACTION_LENGTHS, dtype=torch.float32).view(1, N_ACTIONS, 1, 1)
+        self.register_buffer("lengths", lengths, persistent=False)  # a constant of the move rule, not a weight
 
     def estimate(self, x: torch.Tensor) -> torch.Tensor:
         """(B, 2, h, w) obstacle logit and log cost per cell, from the image channels of the policy input ``x``."""
@@ -405,10 +407,13 @@ class PerceivingVIN(PerceptionCNN):
     def plan(self, estimate: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """Q (B, 8, h, w) by K Bellman-Ford sweeps on the estimated map towards the goal cells ``goal`` (B, 1, h, w).
 
-        The goal is free whatever the estimate says, as ``astar-learned-map`` marks it.
+        The goal is free whatever the estimate says (no price for entering or
+        passing it), but its p still counts in its neighbours' doubt, as in
+        ``astar-learned-map``, which frees the goal of the estimate it made.
         """
-        obstacle = torch.sigmoid(estimate[:, :1]).masked_fill(goal, 0.0)
+        obstacle = torch.sigmoid(estimate[:, :1])
         cost = estimate[:, 1:].exp().clamp(min=1.0) * (1 + self.log_risk.exp() * cross_max(obstacle))
+        obstacle = obstacle.masked_fill(goal, 0.0)  # freed after the doubt, as astar-learned-map frees it
         cost = cost + self.log_price.exp() * obstacle
         corner = self.log_corner_price.exp() * passed_max(obstacle)
         move = self.lengths * (cost + at_destinations(cost, UNREACHED)) / 2 + corner

@@ -70,7 +70,8 @@ def plot_history(history: list[dict], path: str | Path, best_epoch: int | None =
     for axis, _, series in panels[1:3]:  # accuracy and success
         _fit_shares(axis, [row[key] for row in history for key, _ in series])
     last = history[-1]["epoch"]
-    figure.suptitle(f"{last} epochs" + (f"; weights of epoch {best_epoch} (best validation {watched})" if best_epoch else ""))
+    kept = "" if best_epoch is None else f"; weights of epoch {best_epoch}" + (", the start" if best_epoch == 0 else "")
+    figure.suptitle(f"{last} epochs{kept}" + (f" (best validation {watched})" if kept else ""))
     save_figure(figure, path)
 
 

@@ -28,6 +28,8 @@ scored after every epoch and never trained on.  With ``patience=N`` training
 stops once the best validation accuracy has gained less than
 :data:`MIN_GAIN` over the last N epochs, and the saved weights are those of
 the best validation epoch (without a validation set: the last epoch's).
+A fine-tuning run (``init``) scores its starting weights first, as epoch 0
+of its history, and keeps them if no epoch beats them.
 
 A run directory holds ``checkpoint.json`` and the tensor file it names
 (``checkpoint-<hash>.safetensors``, :mod:`learned.checkpoint`; written after every epoch), ``metrics.csv`` / ``metrics.json`` / ``metrics.png``
@@ -85,11 +87,12 @@ PERCEPTION_LOSS = ("mean over cells of the obstacle logit's binary cross-entropy
                    "(log cost - estimate)**2 + l2 * sum(weights**2)")  # fmt: skip
 #: The architecture trained on safe moves rather than by imitation (:func:`safe_move_loss`).
 SAFE_MOVES = "vin-perception"
-SAFE_MOVES_LOSS = ("the perception loss of its estimate + mean over labelled cells of -log(1 - softmax probability "
-                   "of the moves the true map forbids) + l2 * sum(weights**2)")  # fmt: skip
+SAFE_MOVES_LOSS = ("the perception loss of its estimate + mean over labelled cells of -log(sum of softmax over "
+                   "the moves the true map allows) + l2 * sum(weights**2)")  # fmt: skip
 #: metrics.png is redrawn after an epoch at most this often (drawing it took 2-7 s here) and always at the end.
 PLOT_INTERVAL_S = 60.0
-#: Early stopping: the least gain in best validation accuracy (0.2 points) over ``patience`` epochs that continues a run.
+#: Early stopping: the least gain in the best validation score (0.2 points of accuracy, or of success where
+#: :func:`watched_metric` says so) over ``patience`` epochs that continues a run.
 MIN_GAIN = 0.002
 #: Fields of :class:`TrainConfig` a resume may change: how long to train and on what, not what is trained.
 RESUMABLE_CHANGES = ("epochs", "device", "threads", "patience", "precision", "validation")
@@ -200,15 +203,19 @@ def tie_loss(q: torch.Tensor, optimal: torch.Tensor, cells: torch.Tensor) -> tor
 
 
 def safe_move_loss(q: torch.Tensor, forbidden: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
-    """Mean over ``cells`` of -log(1 - total softmax probability of the moves the true map forbids).
+    """Mean over ``cells`` of -log(total softmax probability of the moves the true map allows).
 
     ``forbidden`` (B, 8, h, w) bool (:func:`terrain.moves.forbidden_moves`).
-    A greedy rollout fails by such a move; this loss asks only that none be
-    likely, not which legal move is best (the value iteration decides that).
+    A greedy rollout fails by a forbidden move; this loss asks only that none
+    be likely, not which legal move is best (the value iteration decides
+    that).  Computed from the allowed moves, not as log(1 - P(forbidden)),
+    which loses its gradient exactly where a forbidden move is near certain.
+    As in :func:`tie_loss`, cells outside ``cells`` allow every move, so their
+    term is exactly 0.
     """
-    log_p = torch.log_softmax(q, dim=1)
-    log_forbidden = torch.logsumexp(log_p.masked_fill(~forbidden, float("-inf")), dim=1)
-    return -torch.log1p(-log_forbidden.exp().clamp(max=1 - 1e-6))[cells].mean()
+    allowed = ~forbidden | ~cells[:, None]
+    log_allowed = torch.logsumexp(q.masked_fill(~allowed, float("-inf")), dim=1)
+    return (torch.logsumexp(q, dim=1) - log_allowed)[cells].mean()
 
 
 def optimal_bits(action_mask: np.ndarray) -> np.ndarray:
@@ -332,9 +339,9 @@ def stop_reason(history: list[dict], patience: int | None, metric: str = "accura
 
 
 def best_epoch(history: list[dict], metric: str = "accuracy") -> int:
-    """The (1-based) epoch of the highest validation ``metric``, the earliest on a tie."""
+    """The epoch of the highest validation ``metric``, the earliest on a tie (0: a fine-tuning run's starting weights)."""
     scores = [row[f"validation_{metric}"] for row in history]
-    return int(np.argmax(scores)) + 1
+    return int(history[int(np.argmax(scores))]["epoch"])
 
 
 def _write_history(out: Path, history: list[dict], plot: bool, marked: int | None, watched: str = "accuracy") -> None:
@@ -347,6 +354,11 @@ def _write_history(out: Path, history: list[dict], plot: bool, marked: int | Non
         from .plots import plot_history
 
         plot_history(history, out / "metrics.png", best_epoch=marked, watched=watched)
+
+
+def _state_copy(network: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """The network's tensors, detached and on the CPU: the best epoch's weights, kept while training goes on."""
+    return {name: tensor.detach().cpu().clone() for name, tensor in network.state_dict().items()}
 
 
 def _ignore(label: str, done: int, total: int, note: str) -> None:
@@ -366,8 +378,10 @@ def _precision(config: TrainConfig, device: torch.device) -> str:
         raise TrainingError(str(error)) from None
 
 
-def _epoch_row(epoch: int, epoch_seconds: float, eval_seconds: float, loss: float, scores: dict[str, dict]) -> dict:
-    row = {"epoch": epoch, "epoch_seconds": round(epoch_seconds, 3), "eval_seconds": round(eval_seconds, 3), "loss": loss}
+def _epoch_row(epoch: int, epoch_seconds: float | None, eval_seconds: float, loss: float | None, scores: dict[str, dict]) -> dict:
+    """One row of the history; epoch 0 (the starting weights, not trained) has no epoch time and no loss."""
+    seconds = None if epoch_seconds is None else round(epoch_seconds, 3)
+    row = {"epoch": epoch, "epoch_seconds": seconds, "eval_seconds": round(eval_seconds, 3), "loss": loss}
     for split in SPLITS:
         for metric in METRICS:
             row[f"{split}_{metric}"] = scores[split][metric] if split in scores else None
@@ -388,7 +402,8 @@ def collapsed(row: dict) -> bool | None:
 
 def _scores_note(row: dict) -> str:
     split = watched_split(row)
-    note = f"loss {row['loss']:.4f}, {split} acc {row[f'{split}_accuracy']:.3f}, {split} success {row[f'{split}_success']:.3f}"
+    loss = "starting weights" if row["loss"] is None else f"loss {row['loss']:.4f}"
+    note = f"{loss}, {split} acc {row[f'{split}_accuracy']:.3f}, {split} success {row[f'{split}_success']:.3f}"
     return note + (f", one action at {row['modal_action_share']:.0%} of its cells: collapsed" if collapsed(row) else "")
 
 
@@ -473,6 +488,15 @@ def fit(
     report = progress or _ignore
     step = Step(network, optimizer, net_config, device, config.l2, precision, config.grad_clip)
     watched = watched_metric(net_config.arch)
+    scorer = evaluate_perception if net_config.arch == PERCEPTION else evaluate
+    if init is not None and not resume and validation_set is not None:
+        # Fine-tuning can make its start worse: epoch 0 scores the starting weights, kept if no epoch beats them.
+        report(f"{config.model} start", 0, 1, "scoring the starting weights")
+        started = time.perf_counter()
+        scores = {name: scorer(network, net_config, data, device) for name, data in scored.items()}
+        history.append(_epoch_row(0, None, time.perf_counter() - started, None, scores))
+        report(f"{config.model} start", 1, 1, _scores_note(history[-1]))
+        best = _state_copy(network)
     last_plot = -math.inf
     for epoch in range(first_epoch, config.epochs):
         if stop_reason(history, config.patience, watched):
@@ -493,13 +517,12 @@ def fit(
         epoch_seconds = time.perf_counter() - started
         report(label, batches, batches, f"loss {total_loss / batches:.4f}, evaluating")
         started = time.perf_counter()
-        scorer = evaluate_perception if net_config.arch == PERCEPTION else evaluate
         scores = {name: scorer(network, net_config, data, device) for name, data in scored.items()}
         row = _epoch_row(epoch + 1, epoch_seconds, time.perf_counter() - started, total_loss / batches, scores)
         history.append(row)
         report(label, batches, batches, _scores_note(row))
         if validation_set is not None and best_epoch(history, watched) == epoch + 1:
-            best = {name: tensor.detach().cpu().clone() for name, tensor in network.state_dict().items()}
+            best = _state_copy(network)
         state = {
             "epoch": epoch + 1,
             "model": config.model,
@@ -518,7 +541,8 @@ def fit(
         last_plot = time.perf_counter() if redraw else last_plot
     if history:
         _write_history(out, history, plot, best_epoch(history, watched) if validation_set is not None else None, watched)
-    chosen = best_epoch(history, watched) if validation_set is not None and history else len(history)
+    chosen = best_epoch(history, watched) if validation_set is not None and history else (history[-1]["epoch"] if history else 0)
+    kept = next((row for row in history if row["epoch"] == chosen), None)
     weights = best if validation_set is not None and best is not None else network.state_dict()
     info = {
         "dataset": train_set.source,
@@ -526,12 +550,12 @@ def fit(
         "test_dataset": test_set.source,
         "training": {
             **asdict(config),
-            "epochs_done": len(history),
+            "epochs_done": history[-1]["epoch"] if history else 0,
             "weights_epoch": chosen,
             "stopped_by": stop_reason(history, config.patience, watched) or "epochs",
-            "collapsed": collapsed(history[chosen - 1]) if history else None,
+            "collapsed": collapsed(kept) if kept else None,
             "precision_used": precision,
-            "train_seconds": round(sum(r["epoch_seconds"] for r in history), 3),
+            "train_seconds": round(sum(r["epoch_seconds"] or 0.0 for r in history), 3),
             "eval_seconds": round(sum(r["eval_seconds"] for r in history), 3),
             "device": str(device),
             "threads": torch.get_num_threads(),
@@ -540,7 +564,7 @@ def fit(
             "loss": loss_description(net_config.arch),
             "watched": watched,
         },
-        "metrics": history[chosen - 1] if history else {},
+        "metrics": kept or {},
         "parameters_total": parameter_count(network),
         "roverbench_version": roverbench_version(),
         "torch_version": torch.__version__,

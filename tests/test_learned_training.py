@@ -372,6 +372,24 @@ def test_init_fine_tunes_from_weights_records_them_and_resumes(tiny, tmp_path):
     assert wrong.exit_code == 2 and "reprocessing.0.0.weight" in wrong.output and "Traceback" not in wrong.output
 
 
+def test_a_fine_tuning_run_scores_its_start_and_keeps_it_when_no_epoch_beats_it(tiny, tmp_path):
+    directory, train_set, test_set = tiny
+    base = train(TrainConfig("dcnn", epochs=4, batch_size=8, lr=3e-3, threads=1, eval_maps=4), directory, tmp_path / "base", plot=False)
+    init = str(tmp_path / "base" / "weights.safetensors")
+    # a learning rate this large wrecks the network in its first steps, so the start stays the best validation epoch
+    wrecked = TrainConfig("dcnn", epochs=2, batch_size=8, lr=50.0, threads=1, eval_maps=4, init=init)
+    sidecar = train(wrecked, directory, tmp_path / "wrecked", plot=True)
+    history = json.loads((tmp_path / "wrecked" / "metrics.json").read_text())
+    assert [row["epoch"] for row in history] == [0, 1, 2] and history[0]["loss"] is None
+    assert history[0]["validation_accuracy"] == pytest.approx(base["metrics"]["validation_accuracy"])  # the same weights
+    assert max(row["validation_accuracy"] for row in history[1:]) < history[0]["validation_accuracy"]
+    assert sidecar["training"]["weights_epoch"] == 0 and sidecar["training"]["epochs_done"] == 2
+    assert sidecar["metrics"] == history[0]
+    kept, start = load_file(tmp_path / "wrecked" / "weights.safetensors"), load_file(init)
+    assert all(torch.equal(kept[name], start[name]) for name in start)
+    assert (tmp_path / "wrecked" / "metrics.png").stat().st_size > 0
+
+
 def test_several_datasets_train_on_their_mixture(tiny, tmp_path):
     directory, train_set, test_set = tiny
     mazes = tmp_path / "maze16"

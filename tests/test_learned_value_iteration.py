@@ -107,8 +107,26 @@ def test_safe_move_loss_is_minus_log_of_the_probability_of_legal_moves():
     assert torch.isfinite(q_tensor.grad).all() and float(q_tensor.grad[0, :, 0, 0].abs().max()) == 0.0
 
 
+def test_safe_move_loss_still_pushes_down_a_forbidden_move_that_is_near_certain():
+    q = torch.zeros(1, 8, 1, 1)
+    q[0, 0] = 40.0  # P(forbidden) = 1 - 1e-17: log(1 - P) would have no gradient left
+    forbidden = torch.zeros(1, 8, 1, 1, dtype=torch.bool)
+    forbidden[0, 0] = True
+    q.requires_grad_(True)
+    loss = safe_move_loss(q, forbidden, torch.ones(1, 1, 1, dtype=torch.bool))
+    loss.backward()
+    assert float(loss.detach()) == pytest.approx(40.0 - math.log(7), rel=1e-6)  # -log P(allowed)
+    assert float(q.grad[0, 0]) == pytest.approx(1.0, abs=1e-6) and float(q.grad[0, 1:].max()) < 0
+
+
+def test_a_one_cell_map_is_planned():
+    world = Terrain(np.ones((1, 1)), np.zeros((1, 1, 1), dtype=np.float32), 1)
+    assert planners.make("vin-perception", device="cpu").plan(world, (0, 0), np.array([[0, 0]])).statuses == [Status.SOLVED]
+
+
 def test_early_stopping_and_the_kept_epoch_follow_the_watched_score():
-    history = [{"validation_accuracy": a, "validation_success": s} for a, s in [(0.5, 0.9), (0.6, 0.8), (0.7, 0.8)]]
+    rows = [(0.5, 0.9), (0.6, 0.8), (0.7, 0.8)]
+    history = [{"epoch": e, "validation_accuracy": a, "validation_success": s} for e, (a, s) in enumerate(rows, 1)]
     assert best_epoch(history) == 3 and best_epoch(history, "success") == 1
     assert stop_reason(history, 2) is None and stop_reason(history, 2, "success") == "patience"
 
@@ -121,7 +139,7 @@ def test_it_starts_from_perception_weights_and_keeps_its_best_validation_success
     sidecar = train(config, tiny, tmp_path / "run", plot=False)
     history = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert sidecar["training"]["init"]["tensors"] == len(perception["tensors"])  # every perception layer, by name
-    assert sidecar["training"]["watched"] == "success" and "forbids" in sidecar["training"]["loss"]
+    assert sidecar["training"]["watched"] == "success" and "allows" in sidecar["training"]["loss"]
     assert sidecar["training"]["weights_epoch"] == best_epoch(history, "success")
     assert sidecar["network"]["vin_iterations"] == 40 and sidecar["input"]["channels"] == 2  # image and goal
 

@@ -66,7 +66,7 @@ def _command_line(config: TrainConfig, datasets: tuple[str, ...], out: str, resu
     "--patience",
     default=None,
     type=click.IntRange(min=1),
-    help="Stop once the best validation accuracy gained < 0.2 points over the last N epochs; keep the best epoch's weights.",
+    help="Stop once the best validation accuracy (success for vin-perception) gained < 0.2 points over the last N epochs; keep the best epoch's weights.",
 )
 @click.option(
     "--validation",
