@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 import numpy as np
@@ -36,12 +35,11 @@ import torch
 from learned.datasets import open_dataset
 from learned.evaluation import evaluate
 from learned.inputs import batch_inputs
-from learned.models import PERCEPTION, model_config
-from learned.networks import PerceivingVIN, build_network
-from learned.perception import perception_loss
+from learned.models import model_config
+from learned.networks import PerceivingVIN
+from learned.perception import perception_loss, planning_on_perception
 from learned.training import optimal_bits, tie_loss
 from learned.trainset import TrainingSet, training_splits
-from learned.weights import load_into, resolve
 
 #: The planning network's rule as measured in docs/models.md: value-iteration sweeps, doubt and obstacle weights.
 ITERATIONS, RISK, BLOCK = 96, 16.0, 32.0
@@ -53,12 +51,8 @@ def planning_network(weights: str, image_channels: int, cell_px: int, iterations
     """:class:`learned.networks.PerceivingVIN` started from perception ``weights``, under the probe's fixed rule:
     a cell costs ``c * (1 + risk * doubt) + block * p`` and a diagonal move ``block`` times the larger p beside it.
     Of the rule's scalars only the scale of Q is trained, so training changes the estimate, not the rule."""
-    network = build_network(model_config("vin-perception", image_channels, cell_px, iterations))
-    load_into(network, resolve(weights, PERCEPTION, image_channels, cell_px))
-    with torch.no_grad():
-        for parameter, value in ((network.log_risk, risk), (network.log_price, block), (network.log_corner_price, block),
-                                 (network.log_scale, SCALE)):  # fmt: skip
-            parameter.fill_(math.log(value))
+    network = planning_on_perception(weights, image_channels, cell_px, iterations, risk=risk, price=block, corner_price=block,
+                                     scale=SCALE)  # fmt: skip
     for fixed in (network.log_risk, network.log_price, network.log_corner_price):
         fixed.requires_grad_(False)
     return network

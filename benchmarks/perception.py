@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 
 import numpy as np
@@ -42,12 +41,11 @@ import terrain
 from learned.datasets import open_dataset
 from learned.evaluation import greedy_action_maps, score_actions
 from learned.models import PERCEPTION, model_config
-from learned.networks import build_network
-from learned.perception import costs_from_output, doubt, network_outputs, planned_actions, score_estimate
+from learned.perception import costs_from_output, doubt, network_outputs, planned_actions, planning_on_perception, score_estimate
 from learned.policy_scores import NO_ACTION
 from learned.rollout import COLLISION, CUTS_CORNER, ENTERS_OBSTACLE, failure_messages, rollout
 from learned.trainset import held_out_split
-from learned.weights import load_into, load_network, resolve
+from learned.weights import load_network
 from terrain.perception import obstacle_recovery
 
 FAILURES = ("no plan", "enters", "cuts corner")
@@ -78,17 +76,6 @@ def failure_kinds(actions: np.ndarray, data) -> dict[str, float]:
 def with_margin(costs: np.ndarray, risk: float) -> np.ndarray:
     """A hard estimate under the learned rule's risk term, its obstacles read as certain (p = 1) and free cells as p = 0."""
     return costs * (1.0 + risk * doubt((~np.isfinite(costs)).astype(np.float64)))
-
-
-def untrained_value_iteration(weights: str, layout: tuple[int, int], risk: float, corner_price: float):
-    """(network, config): ``vin-perception``'s network started from perception ``weights``, with this risk and corner price."""
-    config = model_config("vin-perception", *layout)
-    network = build_network(config).eval()
-    load_into(network, resolve(weights, PERCEPTION, *layout))
-    with torch.no_grad():
-        network.log_risk.fill_(math.log(risk))
-        network.log_corner_price.fill_(math.log(corner_price))
-    return network, config
 
 
 def main() -> None:
@@ -131,21 +118,25 @@ def main() -> None:
                 for weights in args.vin_perception}  # fmt: skip
     for risk in args.vi_risk if args.corner_price else ():
         for corner in args.corner_price:
-            policies[f"value iteration, r={risk:g} c={corner:g}"] = untrained_value_iteration(args.weights, layout, risk, corner)
+            untrained = planning_on_perception(args.weights, *layout, risk=risk, corner_price=corner)
+            policies[f"value iteration, r={risk:g} c={corner:g}"] = untrained.eval(), model_config("vin-perception", *layout)
     recovered = obstacle_recovery(data.cost, costs_from_output(output, 0.5))
     learned_obstacles = {f"obstacle_{name}": recovered[name] for name in ("precision", "recall", "f1")}
-    for name, costs in {**estimates, **policies}.items():
-        started = time.perf_counter()
-        if name in policies:
-            actions = greedy_action_maps(*costs, data, torch.device("cpu"))
-            rows[name] = {**learned_obstacles, **score_actions(actions, data), **failure_kinds(actions, data)}
-        else:
-            actions = planned_actions(costs, data.goals)
-            rows[name] = {**score_estimate(costs, data, actions), **failure_kinds(actions, data)}
-        r = rows[name]
-        print(f"  {name:26s} {r['accuracy']:8.1%} {r['success']:8.1%} {r['optimal']:6.1%} {r['obstacle_precision']:8.1%} "
-              f"{r['obstacle_recall']:8.1%} {r['obstacle_f1']:6.3f}" + "".join(f" {r[kind]:11.1%}" for kind in FAILURES)
+
+    def report(name: str, row: dict, started: float) -> None:
+        rows[name] = row
+        print(f"  {name:26s} {row['accuracy']:8.1%} {row['success']:8.1%} {row['optimal']:6.1%} {row['obstacle_precision']:8.1%} "
+              f"{row['obstacle_recall']:8.1%} {row['obstacle_f1']:6.3f}" + "".join(f" {row[kind]:11.1%}" for kind in FAILURES)
               + f" {time.perf_counter() - started:6.1f}")  # fmt: skip
+
+    for name, costs in estimates.items():
+        started = time.perf_counter()
+        actions = planned_actions(costs, data.goals)
+        report(name, {**score_estimate(costs, data, actions), **failure_kinds(actions, data)}, started)
+    for name, (policy, policy_config) in policies.items():
+        started = time.perf_counter()
+        actions = greedy_action_maps(policy, policy_config, data, torch.device("cpu"))
+        report(name, {**learned_obstacles, **score_actions(actions, data), **failure_kinds(actions, data)}, started)
     if args.json:
         with open(args.json, "w") as handle:
             json.dump({"args": vars(args), "scores": rows}, handle, indent=1)

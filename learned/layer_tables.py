@@ -101,7 +101,7 @@ def layer_rows(
             )
         )
     if isinstance(network, PerceivingVIN):  # its planning layers have no module: value iteration on the estimate
-        scalars = sum(p.numel() for name, p in network.named_parameters(recurse=False))
+        scalars = sum(p.numel() for p in network.parameters(recurse=False))
         rows.append(("VI (x K)", "Bellman-Ford sweep of the move rule on the estimate; Q", tuple(q.shape[1:]), scalars))
     return [row for row in rows if row[1] != "Identity"]
 

@@ -32,11 +32,21 @@ from terrain import Terrain
 from terrain.perception import obstacle_recovery, with_free_goal
 
 from .evaluation import score_actions, to_device
-from .models import NetworkConfig
+from .models import PERCEPTION, NetworkConfig, model_config
+from .networks import PerceivingVIN
 from .trainset import TrainingSet
+from .weights import load_into, resolve
 
 #: The cost of a flat free cell; no estimate is cheaper.
 MIN_COST = 1.0
+
+
+def planning_on_perception(weights: str, image_channels: int, cell_px: int, iterations: int = 80, **rule: float) -> PerceivingVIN:
+    """``vin-perception``'s network (:class:`learned.networks.PerceivingVIN`) started from perception ``weights``,
+    under ``rule`` (its ``risk``, ``price``, ``corner_price``, ``scale``; the defaults where not given), untrained."""
+    network = PerceivingVIN(model_config("vin-perception", image_channels, cell_px, iterations), **rule)
+    load_into(network, resolve(weights, PERCEPTION, image_channels, cell_px))
+    return network
 
 
 def perception_loss(output: torch.Tensor, cost: torch.Tensor) -> torch.Tensor:

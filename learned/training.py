@@ -288,16 +288,16 @@ def batch_loss(
 ) -> torch.Tensor:
     """The loss of these samples (:func:`loss_description` says which): the tie-aware policy loss on their ``cells``,
     the perception loss on their true costs, or for ``vin-perception`` (Q, estimate) both of its terms."""
-    cost = torch.from_numpy(data.cost[rows]).to(step.device)
-    labelled = torch.from_numpy(cells[rows]).to(step.device)
+    def on_device(array: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(array).to(step.device)
+
     if step.config.arch == PERCEPTION:
-        return perception_loss(output.float(), cost)
+        return perception_loss(output.float(), on_device(data.cost[rows]))
     if step.config.arch == SAFE_MOVES:
         q, estimate = output
-        forbidden = torch.from_numpy(forbidden_moves(data.cost[rows])).to(step.device)
-        return perception_loss(estimate.float(), cost) + safe_move_loss(q.float(), forbidden, labelled)
-    optimal = torch.from_numpy(optimal_bits(data.action_mask[rows])).to(step.device)
-    return tie_loss(output.float(), optimal, labelled)
+        forbidden = on_device(forbidden_moves(data.cost[rows]))
+        return perception_loss(estimate.float(), on_device(data.cost[rows])) + safe_move_loss(q.float(), forbidden, on_device(cells[rows]))
+    return tie_loss(output.float(), on_device(optimal_bits(data.action_mask[rows])), on_device(cells[rows]))
 
 
 def loss_description(arch: str) -> str:

@@ -94,10 +94,7 @@ def rms_slope_deg(dem: np.ndarray, meters_per_pixel: float) -> float:
 def crater_expected_count(area_km2: float, density: float, sfd_slope: float, d_min: float, d_max: float) -> float:
     """Mean number of craters with d_min <= D < d_max under N(>=D) = density (D / 10 m)^-b per km^2."""
     ref = CRATER_REFERENCE_DIAMETER_M
-    try:
-        return area_km2 * density * ((d_min / ref) ** -sfd_slope - (d_max / ref) ** -sfd_slope)
-    except OverflowError:  # a slope so steep that small craters would be uncountable
-        return math.inf
+    return area_km2 * density * ((d_min / ref) ** -sfd_slope - (d_max / ref) ** -sfd_slope)
 
 
 def sample_crater_diameters(rng: np.random.Generator, n: int, sfd_slope: float, d_min: float, d_max: float) -> np.ndarray:

@@ -144,6 +144,19 @@ def test_it_starts_from_perception_weights_and_keeps_its_best_validation_success
     assert sidecar["network"]["vin_iterations"] == 40 and sidecar["input"]["channels"] == 2  # image and goal
 
 
+def test_planning_on_perception_holds_the_perception_weights_under_the_rule_asked_for():
+    from learned.perception import planning_on_perception
+    from learned.weights import load_network
+
+    network = planning_on_perception("auto", 2, 4, iterations=7, risk=3.0, corner_price=16.0)
+    perception = load_network("auto", "perception", 2, 4, "cpu").network.state_dict()
+    own = network.state_dict()
+    assert all(torch.equal(own[name], tensor) for name, tensor in perception.items())
+    assert network.iterations == 7
+    rule = {name: float(getattr(network, f"log_{name}").detach().exp()) for name in ("risk", "price", "corner_price")}
+    assert rule == pytest.approx({"risk": 3.0, "price": 64.0, "corner_price": 16.0})  # price: the default, not given
+
+
 def test_planner_changes_k_at_inference_and_plans_from_the_image_alone():
     world = terrain.make("grid-rects-v1", size=24, seed=5)
     free = np.argwhere(world.free)
