@@ -28,7 +28,7 @@ PAPER_NAMES = {
     "branch_one.features.5": "Pool-12",
     "branch_one.features.6": "Res-13",
     "branch_one.features.7": "Pool-13",
-    "branch_one.pool": "global avg pool",
+    "branch_one.pool": "avg pool (Fc-1's input)",
     "branch_one.fc1": "Fc-1",
     "branch_one.fc2": "Fc-2 (f1)",
     "branch_two.0": "Conv-20",
@@ -112,7 +112,8 @@ def _describe(module: torch.nn.Module) -> str:
         k, s = module.kernel_size, module.stride
         return f"max pool {k}x{k}, stride {s}"
     if isinstance(module, torch.nn.Sequential) and isinstance(module[0], torch.nn.AdaptiveAvgPool2d):
-        return "global average pool over all cells"
+        side = module[0].output_size
+        return "global average over all cells" if side == 1 else f"average over a {side}x{side} layout, flattened"
     if isinstance(module, torch.nn.Linear):
         return f"fully connected {module.in_features} -> {module.out_features}"
     if convs:

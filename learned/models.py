@@ -5,7 +5,10 @@ A *model id* names an architecture plus its input choices: ``dbcnn``,
 DB-CNN fed goal-relative coordinate channels as well (see
 :mod:`learned.inputs`), the variant the paper's network needs to see a
 distant goal; ``dbcnn-coord-ctx`` adds a coarse context branch to it, so
-each cell sees the obstacles of the whole map; ``vin-perception`` plans by
+each cell sees the obstacles of the whole map; ``dbcnn-flat`` is DB-CNN with
+branch one's features kept on a 4 x 4 layout for Fc-1, as the paper's flatten
+on 64 x 64 maps, where ``dbcnn`` averages them over the map (it is trained
+outside the reproduction, whose record it would change); ``vin-perception`` plans by
 value iteration on the cost map its perception layers estimate (on Mars
 images it starts from the perception model's weights, which the
 reproduction does not train, so the reproduction leaves it out).
@@ -31,7 +34,7 @@ from dataclasses import asdict, dataclass
 
 from .inputs import input_channels
 
-ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "vin", "resnet", "dcnn", "perception", "vin-perception")
+ARCHITECTURES = ("dbcnn", "dbcnn-ctx", "dbcnn-flat", "vin", "resnet", "dcnn", "perception", "vin-perception")
 #: The architectures that plan by K value iterations (K can be changed at inference).
 VALUE_ITERATION_ARCHS = ("vin", "vin-perception")
 #: The perception model's id (and architecture): image -> obstacle and cost estimate per cell.
@@ -85,6 +88,9 @@ MODELS: dict[str, Model] = _by_id(
     Model(id="dbcnn-coord-ctx", arch="dbcnn-ctx", coords=True, label="DB-CNN + coords + context",
           planner_class="DBCNNCoordContextPlanner",
           description="dbcnn-coord plus a coarse context branch, so each cell sees the obstacles of the whole map"),
+    Model(id="dbcnn-flat", arch="dbcnn-flat", coords=False, label="DB-CNN, flattened Fc-1",
+          planner_class="DBCNNFlatPlanner", in_reproduction=False,
+          description="DB-CNN whose Fc-1 reads branch one's features on a 4x4 layout, as the paper's flatten on 64x64 maps"),
     Model(id="vin", arch="vin", coords=False, label="VIN", planner_class="VINPlanner",
           description="Value Iteration Network (K recurrent value iterations), read out at every cell"),
     Model(id="resnet", arch="resnet", coords=False, label="ResNet", planner_class="ResNetPlanner",

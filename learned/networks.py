@@ -87,15 +87,25 @@ class Reprocessing(nn.Sequential):
 
 
 class BranchOne(nn.Module):
-    """Global features f1 (10 numbers per map): Conv-10, Res-11..13 with Pool-10..13, global pool, Fc-1 (192), Fc-2 (10)."""
+    """Global features f1 (10 numbers per map): Conv-10, Res-11..13 with Pool-10..13, a pool, Fc-1 (192), Fc-2 (10).
 
-    def __init__(self) -> None:
+    The pool averages the features over a ``layout x layout`` grid of the map,
+    flattened for Fc-1.  ``layout=1`` (``dbcnn``) is a global average: Fc-1
+    then learns where the goal is only from what the map's borders add to the
+    features near it.  ``layout=4`` (``dbcnn-flat``) follows the paper's
+    Fc-1, which reads the flattened Pool-13 output, 4 x 4 on a 64 x 64 map
+    after the paper's reprocessing pools; grid maps skip those pools here, so
+    Pool-13's 16 x 16 output is averaged to that 4 x 4 layout, on maps of any
+    size.
+    """
+
+    def __init__(self, layout: int = 1) -> None:
         super().__init__()
         self.features = nn.Sequential(
             ConvReLU(12, 20, 5), _pool(2), Residual(20), _pool(2), Residual(20), _pool(1), Residual(20), _pool(1)
         )
-        self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten())
-        self.fc1 = nn.Linear(20, 192)
+        self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(layout), nn.Flatten())
+        self.fc1 = nn.Linear(20 * layout * layout, 192)
         self.fc2 = nn.Linear(192, 10)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -152,13 +162,18 @@ class DBCNN(nn.Module):
     """Double-branch CNN: Q(cell) = Fc-3([f1, f2(cell)]), Fc-3 applied per cell as a 1x1 convolution.
 
     Architecture ``dbcnn-ctx`` feeds branch two a coarse context map as well
-    (:class:`ContextBranch`); the paper's layers are unchanged.
+    (:class:`ContextBranch`); ``dbcnn-flat`` gives Fc-1 branch one's features
+    on a 4 x 4 layout rather than their global average; the paper's layers are
+    otherwise unchanged.
     """
+
+    #: Fc-1's input layout (cells per side) for ``dbcnn-flat``: Pool-13's output on a 64 x 64 map.
+    FLAT_LAYOUT = 4
 
     def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
         self.reprocessing = Reprocessing(config.in_channels, config.cell_px)
-        self.branch_one = BranchOne()
+        self.branch_one = BranchOne(self.FLAT_LAYOUT if config.arch == "dbcnn-flat" else 1)
         self.branch_two = BranchTwo()
         self.context = ContextBranch() if config.arch == "dbcnn-ctx" else None
         self.fc3 = nn.Conv2d(20, N_ACTIONS, 1)
@@ -430,7 +445,7 @@ def build_network(config: NetworkConfig) -> nn.Module:
         return PerceptionCNN(config)
     if config.arch == "vin-perception":
         return PerceivingVIN(config)
-    if config.arch in ("dbcnn", "dbcnn-ctx"):
+    if config.arch in ("dbcnn", "dbcnn-ctx", "dbcnn-flat"):
         return DBCNN(config)
     if config.arch == "vin":
         return VIN(config)

@@ -157,8 +157,25 @@ def test_parameter_counts_follow_table_3_1():
     context = conv(12, 32, 3) + 8 * conv(32, 32, 3) + conv(32, 20, 1)
     coord_ctx = conv(c_in + 3, 6, 5) - conv(c_in, 6, 5) + parameter_count(build_network(NetworkConfig("dbcnn"))) + context
     assert parameter_count(build_network(NetworkConfig("dbcnn-ctx", coords=True))) == coord_ctx
+    flat_fc1 = (20 * 4 * 4 * 192 + 192) - (20 * 192 + 192)  # Fc-1 reads a 4x4 layout of branch one's 20 channels
+    assert parameter_count(build_network(NetworkConfig("dbcnn-flat"))) == parameter_count(build_network(NetworkConfig("dbcnn"))) + flat_fc1
     vin = conv(c_in, 150, 3) + 150 + 10 * 2 * 9 + 10 * 8
     assert parameter_count(build_network(NetworkConfig("vin"))) == vin
+
+
+def test_global_average_cannot_tell_where_the_goal_is_and_the_flattened_layout_can():
+    """On an empty map, moving the goal far from every border leaves dbcnn's f1 unchanged (its Fc-1 reads the
+    global average of translation-equivariant features); dbcnn-flat's Fc-1 reads a 4x4 layout and sees the move."""
+    empty = np.zeros((2, 1, 160, 160), dtype=np.float32)  # branch one's features reach about 27 px: goals 48 px apart
+    x = torch.from_numpy(batch_inputs(empty, np.array([[56, 56], [104, 104]]), 1, False))
+    for arch, moves in (("dbcnn", False), ("dbcnn-flat", True)):
+        torch.manual_seed(1)
+        network = build_network(NetworkConfig(arch)).eval()
+        with torch.no_grad():
+            network.branch_one.fc2.bias.fill_(0.5)  # f1 alive at this initialisation
+            f1 = network.branch_one(network.reprocessing(x))
+        assert f1[0].abs().sum() > 0
+        assert torch.allclose(f1[0], f1[1], atol=1e-6) != moves, arch
 
 
 def test_context_branch_lets_an_obstacle_far_away_change_q_cell_by_cell():
