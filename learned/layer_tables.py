@@ -11,7 +11,7 @@ import torch
 
 from .inputs import batch_inputs
 from .models import MODELS, model_config
-from .networks import PerceivingVIN, build_network, parameter_count
+from .networks import LayoutAverage, PerceivingVIN, build_network, parameter_count
 
 #: Module paths -> the paper's layer names (Table 3.1); VIN's follow Tamar et al.
 PAPER_NAMES = {
@@ -111,8 +111,8 @@ def _describe(module: torch.nn.Module) -> str:
     if isinstance(module, torch.nn.MaxPool2d):
         k, s = module.kernel_size, module.stride
         return f"max pool {k}x{k}, stride {s}"
-    if isinstance(module, torch.nn.Sequential) and isinstance(module[0], torch.nn.AdaptiveAvgPool2d):
-        side = module[0].output_size
+    if isinstance(module, LayoutAverage):
+        side = module.side
         return "global average over all cells" if side == 1 else f"average over a {side}x{side} layout, flattened"
     if isinstance(module, torch.nn.Linear):
         return f"fully connected {module.in_features} -> {module.out_features}"

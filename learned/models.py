@@ -6,8 +6,8 @@ DB-CNN fed goal-relative coordinate channels as well (see
 :mod:`learned.inputs`), the variant the paper's network needs to see a
 distant goal; ``dbcnn-coord-ctx`` adds a coarse context branch to it, so
 each cell sees the obstacles of the whole map; ``dbcnn-flat`` is DB-CNN with
-branch one's features kept on a 4 x 4 layout for Fc-1, as the paper's flatten
-on 64 x 64 maps, where ``dbcnn`` averages them over the map (it is trained
+branch one's features kept on a 4 x 4 layout for Fc-1, the size of the
+paper's Fc-1 input on 64 x 64 maps, where ``dbcnn`` averages them over the map (it is trained
 outside the reproduction, whose record it would change); ``vin-perception`` plans by
 value iteration on the cost map its perception layers estimate (on Mars
 images it starts from the perception model's weights, which the
@@ -59,7 +59,7 @@ class Model:
     planner_class: str
     #: drawn in the reproduction's value-map figure (the Fig. 5.2 analogue)
     value_map: bool = True
-    #: trained and tabled by ``compare reproduce paper`` (the paper's networks and their variants)
+    #: trained and tabled by ``compare reproduce paper`` (the paper's networks and the variants its record holds)
     in_reproduction: bool = True
 
     def __post_init__(self) -> None:
@@ -90,7 +90,8 @@ MODELS: dict[str, Model] = _by_id(
           description="dbcnn-coord plus a coarse context branch, so each cell sees the obstacles of the whole map"),
     Model(id="dbcnn-flat", arch="dbcnn-flat", coords=False, label="DB-CNN, flattened Fc-1",
           planner_class="DBCNNFlatPlanner", in_reproduction=False,
-          description="DB-CNN whose Fc-1 reads branch one's features on a 4x4 layout, as the paper's flatten on 64x64 maps"),
+          description="DB-CNN whose Fc-1 reads branch one's features on a 4x4 layout (the paper's Fc-1 input size on 64x64 "
+                      "maps), not their global average"),
     Model(id="vin", arch="vin", coords=False, label="VIN", planner_class="VINPlanner",
           description="Value Iteration Network (K recurrent value iterations), read out at every cell"),
     Model(id="resnet", arch="resnet", coords=False, label="ResNet", planner_class="ResNetPlanner",

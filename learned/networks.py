@@ -4,8 +4,9 @@ Every network maps inputs (B, C_in, H, W) at pixel resolution to Q values
 (B, 8, h, w) at planning-cell resolution (h = H / cell_px): one forward pass
 gives Q for all 8 actions at every cell, which is what lets many rovers share
 one pass.  Where the paper has fully connected layers over a flattened map
-(DB-CNN's branch one), global average pooling comes first, so any map size
-works; docs/models.md lists this and every other choice the paper leaves open.
+(DB-CNN's branch one), global average pooling comes first (``dbcnn``), or an
+average over a fixed 4 x 4 layout (``dbcnn-flat``), so any map size works;
+docs/models.md lists this and every other choice the paper leaves open.
 
 This module imports torch; import it only where a network is needed.
 """
@@ -86,6 +87,35 @@ class Reprocessing(nn.Sequential):
         super().__init__(*layers)
 
 
+class LayoutAverage(nn.Module):
+    """Means of a feature map over a ``side x side`` layout of it: the bins of adaptive average pooling.
+
+    ``side`` 1 is ``F.adaptive_avg_pool2d(x, 1)`` itself.  A larger layout is
+    written as two averaging matrices, because some devices (Apple's MPS)
+    refuse adaptive pooling where the map's size is not a multiple of the
+    layout's; on the CPU both give the same numbers.
+    """
+
+    def __init__(self, side: int) -> None:
+        super().__init__()
+        self.side = side
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.side == 1:
+            return F.adaptive_avg_pool2d(x, 1).flatten(1)
+        rows, cols = (_bin_means(size, self.side, x) for size in x.shape[-2:])
+        return torch.einsum("ih,bchw,jw->bcij", rows, x, cols).flatten(1)
+
+
+def _bin_means(size: int, side: int, like: torch.Tensor) -> torch.Tensor:
+    """(side, size) matrix whose row i averages the cells of bin i: [floor(i size / side), ceil((i + 1) size / side))."""
+    bins = torch.arange(side)
+    start, end = bins * size // side, -(-(bins + 1) * size // side)
+    cells = torch.arange(size)
+    member = ((cells >= start[:, None]) & (cells < end[:, None])).to(like.dtype)
+    return (member / member.sum(1, keepdim=True)).to(like.device)
+
+
 class BranchOne(nn.Module):
     """Global features f1 (10 numbers per map): Conv-10, Res-11..13 with Pool-10..13, a pool, Fc-1 (192), Fc-2 (10).
 
@@ -104,7 +134,7 @@ class BranchOne(nn.Module):
         self.features = nn.Sequential(
             ConvReLU(12, 20, 5), _pool(2), Residual(20), _pool(2), Residual(20), _pool(1), Residual(20), _pool(1)
         )
-        self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(layout), nn.Flatten())
+        self.pool = LayoutAverage(layout)
         self.fc1 = nn.Linear(20 * layout * layout, 192)
         self.fc2 = nn.Linear(192, 10)
 

@@ -8,7 +8,7 @@ import torch
 
 from learned.inputs import COORD_SCALE, batch_inputs, input_channels
 from learned.models import MODELS, NetworkConfig, model_config
-from learned.networks import bellman_init, build_network, network_from_weights, parameter_count, pool_strides
+from learned.networks import LayoutAverage, bellman_init, build_network, network_from_weights, parameter_count, pool_strides
 from learned.training import start_from
 from learned.weights import WeightsError, find
 from terrain.moves import ACTION_DELTAS, ACTION_LENGTHS
@@ -166,7 +166,9 @@ def test_parameter_counts_follow_table_3_1():
 def test_global_average_cannot_tell_where_the_goal_is_and_the_flattened_layout_can():
     """On an empty map, moving the goal far from every border leaves dbcnn's f1 unchanged (its Fc-1 reads the
     global average of translation-equivariant features); dbcnn-flat's Fc-1 reads a 4x4 layout and sees the move."""
-    empty = np.zeros((2, 1, 160, 160), dtype=np.float32)  # branch one's features reach about 27 px: goals 48 px apart
+    # Branch one's features reach about 27 px: each goal at least 54 px from every border, and the two 48 px
+    # apart, a multiple of branch one's total stride of 4, so the global average sees the same features moved.
+    empty = np.zeros((2, 1, 160, 160), dtype=np.float32)
     x = torch.from_numpy(batch_inputs(empty, np.array([[56, 56], [104, 104]]), 1, False))
     for arch, moves in (("dbcnn", False), ("dbcnn-flat", True)):
         torch.manual_seed(1)
@@ -175,7 +177,16 @@ def test_global_average_cannot_tell_where_the_goal_is_and_the_flattened_layout_c
             network.branch_one.fc2.bias.fill_(0.5)  # f1 alive at this initialisation
             f1 = network.branch_one(network.reprocessing(x))
         assert f1[0].abs().sum() > 0
-        assert torch.allclose(f1[0], f1[1], atol=1e-6) != moves, arch
+        assert torch.allclose(f1[0], f1[1], rtol=0, atol=1e-6) != moves, arch
+
+
+@pytest.mark.parametrize("shape", [(16, 16), (8, 8), (5, 7), (1, 3), (3, 1), (9, 23), (4, 4)])
+def test_layout_average_is_adaptive_average_pooling(shape):
+    """The device-portable layout average gives the bins of F.adaptive_avg_pool2d, on sizes that do not divide."""
+    x = torch.randn(2, 3, *shape, generator=torch.Generator().manual_seed(0))
+    for side in (1, 4):
+        expected = torch.nn.functional.adaptive_avg_pool2d(x, side).flatten(1)
+        assert torch.allclose(LayoutAverage(side)(x), expected, rtol=0, atol=1e-6)
 
 
 def test_context_branch_lets_an_obstacle_far_away_change_q_cell_by_cell():

@@ -173,11 +173,13 @@ def test_walled_in_goal_is_no_path_and_a_tiny_budget_is_timeout():
 
 
 def test_time_budget_alone_solves_an_easy_query():
+    """One second, several times what FMT*'s 5 000 samples need on an idle core: a loaded CI machine
+    once left 0.3 s short of them."""
     blocked = np.zeros((16, 16), dtype=bool)
     blocked[3:13, 8] = True
     map_ = Terrain.from_obstacles(blocked)
     for name in ("rrtstar", "fmt", "prmstar"):
-        rover = planners.make(name).plan(map_, (15, 15), (0, 0), budget=Budget(seconds=0.3), seed=2)[0]
+        rover = planners.make(name).plan(map_, (15, 15), (0, 0), budget=Budget(seconds=1.0), seed=2)[0]
         assert rover.solved and rover.expansions > 0, (name, rover)
         assert_valid_path(map_, (15, 15), rover, 0.05)
 
