@@ -398,7 +398,8 @@ def passed_max(grid: torch.Tensor) -> torch.Tensor:
 
 
 def cross_max(grid: torch.Tensor) -> torch.Tensor:
-    """(B, 1, h, w) the largest value of each cell and its four neighbours (:func:`learned.perception.doubt` in torch)."""
+    """(B, 1, h, w) the largest value of each cell and its four neighbours, 0 off the map (the doubt of
+    :func:`learned.perception.doubt`, ``astar-learned-map`` and ``vin-perception``)."""
     padded = F.pad(grid, (1, 1, 1, 1))
     return torch.stack([grid, padded[..., 1:-1, 2:], padded[..., 1:-1, :-2], padded[..., 2:, 1:-1], padded[..., :-2, 1:-1]]).amax(0)
 

@@ -33,7 +33,7 @@ from terrain.perception import obstacle_recovery, with_free_goal
 
 from .evaluation import score_actions, to_device
 from .models import PERCEPTION, NetworkConfig, model_config
-from .networks import PerceivingVIN
+from .networks import PerceivingVIN, cross_max
 from .trainset import TrainingSet
 from .weights import load_into, resolve
 
@@ -70,9 +70,7 @@ def doubt(obstacle: np.ndarray) -> np.ndarray:
     the validation maps of the shipped weights most failed drives failed that
     way (docs/models.md).
     """
-    padded = np.pad(obstacle, ((0, 0), (1, 1), (1, 1)))
-    neighbours = (padded[:, 1:-1, 2:], padded[:, 1:-1, :-2], padded[:, 2:, 1:-1], padded[:, :-2, 1:-1])
-    return np.maximum.reduce((obstacle, *neighbours))
+    return cross_max(torch.from_numpy(np.ascontiguousarray(obstacle))[:, None])[:, 0].numpy()
 
 
 def costs_from_output(output: np.ndarray, threshold: float = 0.5, risk: float = 0.0) -> np.ndarray:

@@ -210,12 +210,9 @@ def safe_move_loss(q: torch.Tensor, forbidden: torch.Tensor, cells: torch.Tensor
     be likely, not which legal move is best (the value iteration decides
     that).  Computed from the allowed moves, not as log(1 - P(forbidden)),
     which loses its gradient exactly where a forbidden move is near certain.
-    As in :func:`tie_loss`, cells outside ``cells`` allow every move, so their
-    term is exactly 0.
+    It is :func:`tie_loss` with the allowed moves as the good set.
     """
-    allowed = ~forbidden | ~cells[:, None]
-    log_allowed = torch.logsumexp(q.masked_fill(~allowed, float("-inf")), dim=1)
-    return (torch.logsumexp(q, dim=1) - log_allowed)[cells].mean()
+    return tie_loss(q, ~forbidden, cells)
 
 
 def optimal_bits(action_mask: np.ndarray) -> np.ndarray:
